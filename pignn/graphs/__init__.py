@@ -1,0 +1,1 @@
+"""Graph room: builders (full, radius, contact), features, normalisation. No pymunk, no lightning."""

@@ -1,0 +1,99 @@
+"""Seeded scene sampler: bodies placed without overlap, velocities aimed to collide.
+
+The same ``SamplerConfig`` and seed give the same scenes, bit for bit, on any
+machine (NumPy's PCG64 stream). Each scene is drawn from its own child stream
+(``SeedSequence(seed).spawn``), so scene k does not depend on how many scenes
+were drawn before it — which lets generation run in parallel workers.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .scene import Scene
+
+PLACEMENT_GAP = 0.05  # m; free space kept between disks at t = 0
+MAX_PLACEMENT_TRIES = 2000
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    """Ranges of the scene distribution (defaults: DESIGN §1)."""
+
+    n_bodies: tuple = (2, 3, 4, 5)
+    mass: tuple = (0.5, 5.0)  # kg
+    radius: tuple = (0.2, 1.0)  # m
+    speed: tuple = (0.5, 3.0)  # m/s
+    restitution: tuple = (1.0, 1.0)  # drawn uniformly per scene; (1, 1) is elastic
+    box: tuple | None = None  # (xmin, ymin, xmax, ymax) or None for free space
+    spread: float = 2.5  # m per sqrt(body): free-space placement radius = spread * sqrt(N)
+    aim: float = 0.8  # share of bodies aimed at another body (the rest move at random)
+    steps: int = 50
+    dt: float = 0.1
+
+    def __post_init__(self):
+        object.__setattr__(self, "n_bodies", tuple(int(n) for n in self.n_bodies))
+        for name in ("mass", "radius", "speed", "restitution"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"sampler: '{name}' range must be [low, high] with low <= high, got {lo}, {hi}")
+            object.__setattr__(self, name, (float(lo), float(hi)))
+        if min(self.n_bodies) < 1:
+            raise ValueError("sampler: 'n_bodies' must be >= 1")
+        if self.mass[0] <= 0 or self.radius[0] <= 0:
+            raise ValueError("sampler: mass and radius ranges must be > 0")
+        if not (0 <= self.restitution[0] and self.restitution[1] <= 1):
+            raise ValueError("sampler: restitution range must lie in [0, 1]")
+        if self.box is not None:
+            object.__setattr__(self, "box", tuple(float(b) for b in self.box))
+
+
+def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
+    """One scene; raises ValueError if the bodies cannot be placed without overlap."""
+    n = int(rng.choice(cfg.n_bodies))
+    masses = rng.uniform(*cfg.mass, size=n)
+    radii = rng.uniform(*cfg.radius, size=n)
+    positions = _place(n, radii, cfg, rng)
+    speeds = rng.uniform(*cfg.speed, size=n)
+    velocities = _aim(positions, speeds, cfg.aim, rng)
+    e = float(rng.uniform(*cfg.restitution))
+    return Scene(positions, velocities, masses, radii, restitution=e, box=cfg.box,
+                 steps=cfg.steps, dt=cfg.dt, source="sampler")
+
+
+def sample_scenes(cfg: SamplerConfig, count: int, seed: int, start: int = 0) -> list[Scene]:
+    """Scenes ``start .. start+count-1`` of the stream for ``seed`` (independent of ``start``)."""
+    children = np.random.SeedSequence(seed).spawn(start + count)[start:]
+    return [sample_scene(cfg, np.random.default_rng(child)) for child in children]
+
+
+def _place(n, radii, cfg, rng) -> np.ndarray:
+    if cfg.box is None:
+        half = cfg.spread * np.sqrt(n)
+        lo, hi = np.full(2, -half), np.full(2, half)
+    else:
+        lo, hi = np.array(cfg.box[:2]), np.array(cfg.box[2:])
+    pos = np.zeros((n, 2))
+    for i in range(n):
+        for _ in range(MAX_PLACEMENT_TRIES):
+            p = rng.uniform(lo + radii[i] + PLACEMENT_GAP, hi - radii[i] - PLACEMENT_GAP)
+            if i == 0 or np.all(np.linalg.norm(pos[:i] - p, axis=1) > radii[:i] + radii[i] + PLACEMENT_GAP):
+                pos[i] = p
+                break
+        else:
+            raise ValueError(f"sampler: cannot place {n} disks without overlap; widen the box or spread")
+    return pos
+
+
+def _aim(pos, speeds, aim, rng) -> np.ndarray:
+    """Point most bodies at another body (with jitter), so that most scenes collide."""
+    n = len(pos)
+    angles = rng.uniform(0, 2 * np.pi, size=n)
+    if n > 1:
+        aimed = rng.uniform(size=n) < aim
+        for i in np.flatnonzero(aimed):
+            j = rng.choice([k for k in range(n) if k != i])
+            d = pos[j] - pos[i]
+            angles[i] = np.arctan2(d[1], d[0]) + rng.normal(0.0, 0.15)
+    return speeds[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)

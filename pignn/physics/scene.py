@@ -1,0 +1,281 @@
+"""Scenes and trajectories: the state of DESIGN §1 and the file formats of §7.
+
+A :class:`Scene` is validated when it is built: every bad input raises
+``ValueError`` with a message that names the source, the body and the field,
+so the CLIs can print it as one line and exit with status 2.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+DEFAULT_DT = 0.1  # s, one frame
+DEFAULT_STEPS = 50  # frames in a rollout
+OVERLAP_TOL = 1e-9  # m; touching disks (gap within this) are allowed, overlapping ones are not
+
+
+def _as_array(value, name: str, shape_tail: tuple, where: str) -> np.ndarray:
+    """Float64 array with a trailing shape, or a ValueError naming the field."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: field '{name}' must hold numbers") from None
+    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
+        want = "[N]" if not shape_tail else "[N][" + "][".join(map(str, shape_tail)) + "]"
+        raise ValueError(f"{where}: field '{name}' must have shape {want}, got {list(arr.shape)}")
+    bad = np.flatnonzero(~np.isfinite(arr).reshape(len(arr), -1).all(axis=1))
+    if bad.size:
+        raise ValueError(f"{where}: body {bad[0]}: field '{name}' is not finite (NaN or inf)")
+    return arr
+
+
+@dataclass(frozen=True)
+class Scene:
+    """N disks in the plane.
+
+    positions (N, 2) m, velocities (N, 2) m/s, masses (N,) kg, radii (N,) m,
+    restitution e in [0, 1] for every contact (pairs and walls), optional box
+    (xmin, ymin, xmax, ymax) m. ``steps`` and ``dt`` are the rollout the scene asks for.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    masses: np.ndarray
+    radii: np.ndarray
+    restitution: float = 1.0
+    box: tuple | None = None
+    steps: int = DEFAULT_STEPS
+    dt: float = DEFAULT_DT
+    source: str = field(default="scene", compare=False, repr=False)
+
+    def __post_init__(self):
+        where = self.source
+        pos = _as_array(self.positions, "positions", (2,), where)
+        n = len(pos)
+        if n == 0:
+            raise ValueError(f"{where}: field 'positions' holds no bodies")
+        vel = _as_array(self.velocities, "velocities", (2,), where)
+        mass = _as_array(self.masses, "masses", (), where)
+        rad = _as_array(self.radii, "radii", (), where)
+        for name, arr in (("velocities", vel), ("masses", mass), ("radii", rad)):
+            if len(arr) != n:
+                raise ValueError(f"{where}: field '{name}' has {len(arr)} entries for {n} bodies")
+        for name, arr in (("masses", mass), ("radii", rad)):
+            bad = np.flatnonzero(arr <= 0)
+            if bad.size:
+                raise ValueError(f"{where}: body {bad[0]}: field '{name}' must be > 0, got {arr[bad[0]]:g}")
+        e = _scalar(self.restitution, "restitution", where)
+        if not 0.0 <= e <= 1.0:
+            raise ValueError(f"{where}: field 'restitution' must lie in [0, 1], got {e:g}")
+        steps = self.steps
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps <= 0:
+            raise ValueError(f"{where}: field 'steps' must be a positive integer, got {steps!r}")
+        dt = _scalar(self.dt, "dt", where)
+        if dt <= 0:
+            raise ValueError(f"{where}: field 'dt' must be > 0, got {dt:g}")
+        box = None if self.box is None else _check_box(self.box, pos, rad, where)
+        _check_overlaps(pos, rad, where)
+        for name, value in (("positions", pos), ("velocities", vel), ("masses", mass), ("radii", rad)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "restitution", e)
+        object.__setattr__(self, "box", box)
+        object.__setattr__(self, "steps", int(steps))
+        object.__setattr__(self, "dt", dt)
+
+    @property
+    def n(self) -> int:
+        return len(self.positions)
+
+    # --- JSON -----------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data, source: str = "scene") -> "Scene":
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: a scene must be a JSON object")
+        missing = [k for k in ("positions", "velocities", "masses", "radii") if k not in data]
+        if missing:
+            raise ValueError(f"{source}: missing field '{missing[0]}'")
+        unknown = sorted(set(data) - {"positions", "velocities", "masses", "radii",
+                                      "restitution", "box", "steps", "dt"})
+        if unknown:
+            raise ValueError(f"{source}: unknown field '{unknown[0]}'")
+        return cls(positions=data["positions"], velocities=data["velocities"],
+                   masses=data["masses"], radii=data["radii"],
+                   restitution=data.get("restitution", 1.0), box=data.get("box"),
+                   steps=data.get("steps", DEFAULT_STEPS), dt=data.get("dt", DEFAULT_DT),
+                   source=source)
+
+    @classmethod
+    def from_json(cls, path) -> "Scene":
+        """Read one scene from a ``.json`` file (see :func:`read_scenes` for ``.jsonl``)."""
+        path = Path(path)
+        return cls.from_dict(_load_json(path.read_text() if path.exists() else None, str(path)), str(path))
+
+    def to_dict(self) -> dict:
+        d = {"positions": self.positions.tolist(), "velocities": self.velocities.tolist(),
+             "masses": self.masses.tolist(), "radii": self.radii.tolist(),
+             "restitution": self.restitution, "box": None if self.box is None else list(self.box)}
+        if self.steps != DEFAULT_STEPS:
+            d["steps"] = self.steps
+        if self.dt != DEFAULT_DT:
+            d["dt"] = self.dt
+        return d
+
+    def to_json(self, path=None) -> str:
+        text = json.dumps(self.to_dict())
+        if path is not None:
+            atomic_write_text(path, text + "\n")
+        return text
+
+    def with_state(self, positions, velocities) -> "Scene":
+        """The same bodies, moved to a new state (used to restart a rollout)."""
+        return Scene(positions, velocities, self.masses, self.radii, self.restitution,
+                     self.box, self.steps, self.dt, self.source)
+
+
+def _scalar(value, name, where) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{where}: field '{name}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: field '{name}' is not finite (NaN or inf)")
+    return value
+
+
+def _check_box(box, pos, rad, where) -> tuple:
+    if not isinstance(box, (list, tuple, np.ndarray)) or len(box) != 4:
+        raise ValueError(f"{where}: field 'box' must be [xmin, ymin, xmax, ymax] or null")
+    box = tuple(_scalar(b, "box", where) for b in box)
+    xmin, ymin, xmax, ymax = box
+    if xmax <= xmin or ymax <= ymin:
+        raise ValueError(f"{where}: field 'box' must have xmax > xmin and ymax > ymin")
+    lo = np.array([xmin, ymin]) + rad[:, None]
+    hi = np.array([xmax, ymax]) - rad[:, None]
+    out = np.flatnonzero(((pos < lo - OVERLAP_TOL) | (pos > hi + OVERLAP_TOL)).any(axis=1))
+    if out.size:
+        i = out[0]
+        raise ValueError(f"{where}: body {i}: field 'positions' puts the disk outside the box "
+                         f"({pos[i, 0]:g}, {pos[i, 1]:g}) with radius {rad[i]:g}")
+    return box
+
+
+def _check_overlaps(pos, rad, where) -> None:
+    """Refuse overlapping disks; a k-d tree keeps this cheap for 10,000 bodies."""
+    from scipy.spatial import cKDTree
+
+    if len(pos) < 2:
+        return
+    tree = cKDTree(pos)
+    pairs = tree.query_pairs(2.0 * rad.max(), output_type="ndarray")
+    if len(pairs) == 0:
+        return
+    i, j = pairs[:, 0], pairs[:, 1]
+    depth = rad[i] + rad[j] - np.linalg.norm(pos[i] - pos[j], axis=1)
+    bad = np.flatnonzero(depth > OVERLAP_TOL)
+    if bad.size:
+        k = bad[np.lexsort((j[bad], i[bad]))[0]]
+        raise ValueError(f"{where}: bodies {i[k]} and {j[k]} overlap by {depth[k]:.3g} m (field 'positions')")
+
+
+def _load_json(text, where):
+    if text is None:
+        raise ValueError(f"{where}: no such file")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{where}: unreadable JSON ({err.msg} at line {err.lineno} column {err.colno})") from None
+
+
+def read_scenes(path) -> list[Scene]:
+    """Scenes from a ``.json`` (one scene) or ``.jsonl`` (one scene a line) file.
+
+    A bad line raises ValueError naming ``file:line``, before anything is returned.
+    """
+    path = Path(path)
+    if path.suffix != ".jsonl":
+        return [Scene.from_json(path)]
+    if not path.exists():
+        raise ValueError(f"{path}: no such file")
+    scenes = []
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        where = f"{path}:{lineno}"
+        scenes.append(Scene.from_dict(_load_json(line, where), where))
+    if not scenes:
+        raise ValueError(f"{path}: holds no scenes")
+    return scenes
+
+
+@dataclass
+class Trajectory:
+    """A rollout: positions (T+1, N, 2), velocities (T+1, N, 2); frame 0 is the input state.
+
+    ``diverged`` is set by a learned rollout that had to stop trusting itself
+    (non-finite or exploding state); the frames after that are held at the last good state.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    dt: float = DEFAULT_DT
+    diverged: bool = False
+    collisions: int | None = None  # pair contacts resolved, where the engine counts them
+
+    @property
+    def steps(self) -> int:
+        return len(self.positions) - 1
+
+    def to_dict(self) -> dict:
+        d = {"dt": self.dt, "positions": np.asarray(self.positions).tolist(),
+             "velocities": np.asarray(self.velocities).tolist()}
+        if self.diverged:
+            d["diverged"] = True
+        return d
+
+    @classmethod
+    def from_dict(cls, d) -> "Trajectory":
+        return cls(np.asarray(d["positions"], float), np.asarray(d["velocities"], float),
+                   float(d.get("dt", DEFAULT_DT)), bool(d.get("diverged", False)))
+
+
+def write_trajectories(path, trajectories: Sequence[Trajectory]) -> None:
+    """``.json`` for one trajectory, ``.jsonl`` for many; written atomically."""
+    path = Path(path)
+    if path.suffix == ".jsonl":
+        text = "".join(json.dumps(t.to_dict()) + "\n" for t in trajectories)
+    else:
+        if len(trajectories) != 1:
+            raise ValueError(f"{path}: {len(trajectories)} trajectories need a .jsonl output")
+        text = json.dumps(trajectories[0].to_dict()) + "\n"
+    atomic_write_text(path, text)
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write to a temporary file beside ``path`` and rename: a crash leaves no half file."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def stack_scenes(scenes: Iterable[Scene]):
+    """Concatenate scenes into flat arrays plus a per-body scene index (for batched engines)."""
+    scenes = list(scenes)
+    counts = np.array([s.n for s in scenes])
+    return (np.concatenate([s.positions for s in scenes]), np.concatenate([s.velocities for s in scenes]),
+            np.concatenate([s.masses for s in scenes]), np.concatenate([s.radii for s in scenes]),
+            np.repeat(np.arange(len(scenes)), counts))
