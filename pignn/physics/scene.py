@@ -19,19 +19,51 @@ DEFAULT_STEPS = 50  # frames in a rollout
 OVERLAP_TOL = 1e-9  # m; touching disks (gap within this) are allowed, overlapping ones are not
 
 
-def _as_array(value, name: str, shape_tail: tuple, where: str) -> np.ndarray:
-    """Float64 array with a trailing shape, or a ValueError naming the field."""
+def _number(x, name: str, where: str) -> float:
+    """One JSON number as a float; strings, booleans and ints too big for a float are refused."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{where}: field '{name}' must hold numbers, got {x!r:.40}")
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: field '{name}' must hold numbers") from None
-    if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
-        want = "[N]" if not shape_tail else "[N][" + "][".join(map(str, shape_tail)) + "]"
-        raise ValueError(f"{where}: field '{name}' must have shape {want}, got {list(arr.shape)}")
-    bad = np.flatnonzero(~np.isfinite(arr).reshape(len(arr), -1).all(axis=1))
+        return float(x)
+    except OverflowError:
+        raise ValueError(f"{where}: field '{name}' holds a number too large for a float") from None
+
+
+def _as_array(value, name: str, shape_tail: tuple, where: str) -> np.ndarray:
+    """Float64 array (a copy) with a trailing shape, or a ValueError naming the field and the body."""
+    if (isinstance(value, np.ndarray) and value.dtype.kind in "fiu"
+            and value.ndim == 1 + len(shape_tail) and value.shape[1:] == shape_tail):
+        arr = np.array(value, dtype=np.float64)  # a copy: the Scene freezes its arrays, not the caller's
+    else:
+        arr = _rows_as_array(value, name, shape_tail, where)
+    bad = np.flatnonzero(~np.isfinite(arr).all(axis=tuple(range(1, arr.ndim))))  # per body; safe for N = 0
     if bad.size:
         raise ValueError(f"{where}: body {bad[0]}: field '{name}' is not finite (NaN or inf)")
     return arr
+
+
+def _rows_as_array(value, name: str, shape_tail: tuple, where: str) -> np.ndarray:
+    """The slow path, row by row, so that the message names the first bad body.
+
+    ``np.asarray(..., dtype=float)`` alone would quietly accept ``"1.5"`` and ``true``.
+    """
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    want = "a list of numbers" if not shape_tail else "a list of [x, y] pairs"
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{where}: field '{name}' must be {want}, got {value!r:.40}")
+    rows = []
+    for i, row in enumerate(value):
+        here = f"{where}: body {i}"
+        if not shape_tail:
+            rows.append(_number(row, name, here))
+            continue
+        if isinstance(row, np.ndarray):
+            row = row.tolist()
+        if not isinstance(row, (list, tuple)) or len(row) != shape_tail[0]:
+            raise ValueError(f"{here}: field '{name}' must be [x, y], got {row!r:.40}")
+        rows.append([_number(x, name, here) for x in row])
+    return np.array(rows, dtype=np.float64).reshape((len(rows),) + shape_tail)
 
 
 @dataclass(frozen=True)
@@ -64,7 +96,8 @@ class Scene:
         rad = _as_array(self.radii, "radii", (), where)
         for name, arr in (("velocities", vel), ("masses", mass), ("radii", rad)):
             if len(arr) != n:
-                raise ValueError(f"{where}: field '{name}' has {len(arr)} entries for {n} bodies")
+                raise ValueError(f"{where}: body {min(len(arr), n)}: field '{name}' has "
+                                 f"{len(arr)} entries for {n} bodies")
         for name, arr in (("masses", mass), ("radii", rad)):
             bad = np.flatnonzero(arr <= 0)
             if bad.size:
@@ -114,7 +147,7 @@ class Scene:
     def from_json(cls, path) -> "Scene":
         """Read one scene from a ``.json`` file (see :func:`read_scenes` for ``.jsonl``)."""
         path = Path(path)
-        return cls.from_dict(_load_json(path.read_text() if path.exists() else None, str(path)), str(path))
+        return cls.from_dict(_load_json(_read_text(path), str(path)), str(path))
 
     def to_dict(self) -> dict:
         d = {"positions": self.positions.tolist(), "velocities": self.velocities.tolist(),
@@ -141,7 +174,7 @@ class Scene:
 def _scalar(value, name, where) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ValueError(f"{where}: field '{name}' must be a number, got {value!r}")
-    value = float(value)
+    value = _number(value, name, where)
     if not math.isfinite(value):
         raise ValueError(f"{where}: field '{name}' is not finite (NaN or inf)")
     return value
@@ -182,6 +215,16 @@ def _check_overlaps(pos, rad, where) -> None:
         raise ValueError(f"{where}: bodies {i[k]} and {j[k]} overlap by {depth[k]:.3g} m (field 'positions')")
 
 
+def _read_text(path: Path) -> str | None:
+    """The file's text, None if it does not exist; a file that is not UTF-8 is a ValueError naming it."""
+    if not path.exists():
+        return None
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: unreadable JSON (not UTF-8 text: byte {err.start})") from None
+
+
 def _load_json(text, where):
     if text is None:
         raise ValueError(f"{where}: no such file")
@@ -199,10 +242,12 @@ def read_scenes(path) -> list[Scene]:
     path = Path(path)
     if path.suffix != ".jsonl":
         return [Scene.from_json(path)]
-    if not path.exists():
+    text = _read_text(path)
+    if text is None:
         raise ValueError(f"{path}: no such file")
     scenes = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    # split on "\n" only: str.splitlines() also breaks at \x0c, \x1c, U+2028 ..., which would shift line numbers
+    for lineno, line in enumerate(text.split("\n"), start=1):
         if not line.strip():
             continue
         where = f"{path}:{lineno}"

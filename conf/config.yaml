@@ -1,0 +1,29 @@
+# pignn main configuration: python -m pignn.train [+experiment=NAME] [key=value ...]
+defaults:
+  - data: default
+  - graph: contact
+  - model: default
+  - loss: default
+  - optim: default
+  - trainer: default
+  - _self_
+
+seed: 0
+ckpt_path: null          # resume: ckpt_path=outputs/.../checkpoints/last.ckpt
+name: main               # shown in reports and TensorBoard
+threads: null            # torch threads; null = torch's default (sweeps set 1 per job)
+eval:
+  rollout_scenes: 64     # validation scenes rolled out every epoch for the §6 metrics
+  figure_scene: 0        # the fixed validation scene drawn to TensorBoard each epoch
+
+hydra:
+  run:
+    dir: outputs/${hydra.job.name}/${name}_${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [hydra.launcher.n_jobs]

@@ -1,0 +1,22 @@
+# The default dataset: small enough that the main job generates it in seconds.
+name: default
+root: data               # datasets live in <root>/<name>-<config-hash>/
+seed: 0                  # the dataset's own seed (fixed across model seeds, so a sweep shares one cache)
+engine: pymunk           # pymunk (corrected settings) | exact
+substeps: 10             # pymunk substeps per frame (ignored by exact)
+n_train: 4000
+n_val: 200
+n_test: 500
+n_bodies: [2, 3, 4, 5]
+test_n_bodies: null      # null: the same as n_bodies; a list tests on other counts (generalize)
+mass: [0.5, 5.0]         # kg
+radius: [0.2, 1.0]       # m
+speed: [0.5, 3.0]        # m/s
+restitution: [1.0, 1.0]  # drawn uniformly per scene
+box: null                # null (free space) or [xmin, ymin, xmax, ymax]
+steps: 50
+dt: 0.1                  # s
+workers: 2               # generation processes
+batch_size: 128          # training windows per batch
+unroll: 2                # frames per training window (the unrolled loss)
+num_workers: 0           # DataLoader workers

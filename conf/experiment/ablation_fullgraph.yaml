@@ -1,0 +1,5 @@
+# @package _global_
+# python -m pignn.train +experiment=ablation_fullgraph
+defaults:
+  - override /graph: full
+name: ablation_fullgraph

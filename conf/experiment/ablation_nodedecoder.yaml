@@ -1,0 +1,5 @@
+# @package _global_
+# python -m pignn.train +experiment=ablation_nodedecoder
+name: ablation_nodedecoder
+model:
+  decoder: node

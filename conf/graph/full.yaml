@@ -1,0 +1,4 @@
+defaults:
+  - contact
+  - _self_
+kind: full

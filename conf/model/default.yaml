@@ -1,0 +1,6 @@
+# Encoder -> layers x message passing (width hidden) -> decoder (DESIGN §4).
+hidden: 128
+layers: 3
+heads: 8
+attention: true          # false: plain MessagePassing of the same width (ablation)
+decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv)

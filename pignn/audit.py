@@ -1,0 +1,27 @@
+"""Simulator audit: ``python -m pignn.audit [n_scenes=20] [steps=50] [n_bodies=[5,10]]``.
+
+Naive pymunk vs corrected pymunk (1, 10, 100 substeps) vs the exact engine on the
+same seeded scenes; writes audit.md, audit.json and audit.png into the run folder
+(``outputs/audit/<date>``) and prints the table. The logic lives in ``pignn.eval.audit``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="audit")
+def main(cfg: DictConfig) -> None:
+    from .eval.audit import run_audit
+
+    out = Path(HydraConfig.get().runtime.output_dir)
+    result = run_audit(OmegaConf.to_container(cfg, resolve=True), out)
+    print(result["markdown_table"])
+    print(f"\nwritten: {out / 'audit.md'}, {out / 'audit.json'}, {out / 'audit.png'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,208 @@
+"""Rollout datasets on disk: ``<root>/<name>-<config-hash>/``, one PyG InMemoryDataset per split.
+
+The folder name carries a hash of the generator config and the engine
+version, so a changed config gets a new cache (PyG itself only warns when
+``pre_transform`` changes). The folder is built in a private temporary
+folder and renamed into place (atomic on one filesystem), under a file lock
+so two processes of a parallel sweep do not both generate it. ``meta.json``
+holds SHA-256 sums of every file; a cache whose sums do not match (truncated,
+corrupted, half-copied) is moved aside and rebuilt, never loaded.
+"""
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import json
+import logging
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch_geometric.data import Data, InMemoryDataset
+
+from ..physics.sampler import SamplerConfig
+from .generation import SplitSpec, generate_split
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1  # bump when the on-disk layout changes
+SPLITS = ("train", "val", "test")
+GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n_bodies", "test_n_bodies",
+                  "mass", "radius", "speed", "restitution", "box", "steps", "dt")
+
+
+def engine_version(engine: str) -> str:
+    """A string that changes whenever an engine's output could change."""
+    if engine == "exact":
+        from ..physics import exact
+
+        return f"exact-{getattr(exact, 'VERSION', '1')}"
+    import pymunk
+
+    from ..physics import pymunk_engine
+
+    return f"pymunk-{pymunk.version}-{getattr(pymunk_engine, 'VERSION', '1')}"
+
+
+def generator_config(data_cfg) -> dict:
+    """The part of ``cfg.data`` that determines the dataset's content (plain types)."""
+    d = {k: data_cfg[k] for k in GENERATOR_KEYS if k in data_cfg}
+    d = json.loads(json.dumps(d, default=list))
+    d["engine_version"] = engine_version(d["engine"])
+    d["format"] = FORMAT_VERSION
+    return d
+
+
+def config_hash(gen_cfg: dict) -> str:
+    return hashlib.sha256(json.dumps(gen_cfg, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def dataset_dir(data_cfg) -> Path:
+    return Path(data_cfg["root"]) / f"{data_cfg['name']}-{config_hash(generator_config(data_cfg))}"
+
+
+def sampler_config(gen: dict, split: str) -> SamplerConfig:
+    counts = gen["test_n_bodies"] if split == "test" and gen.get("test_n_bodies") else gen["n_bodies"]
+    return SamplerConfig(n_bodies=tuple(counts), mass=tuple(gen["mass"]), radius=tuple(gen["radius"]),
+                         speed=tuple(gen["speed"]), restitution=tuple(gen["restitution"]),
+                         box=None if gen["box"] is None else tuple(gen["box"]),
+                         steps=gen["steps"], dt=gen["dt"])
+
+
+class RolloutDataset(InMemoryDataset):
+    """One split of a generated dataset; each item is one scene's whole rollout.
+
+    Data fields: pos (N, T+1, 2) and vel (N, T+1, 2) float64, mass (N,), radius (N,),
+    restitution (N,) (the scene's e per body), box (1, 4) (NaN for free space), n_bodies, collisions.
+    Build the folder with :func:`ensure_dataset`; this class only reads it.
+    """
+
+    def __init__(self, root, split: str = "train"):
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+        self.split = split
+        super().__init__(str(root), log=False)
+        self.load(self.processed_paths[0])
+
+    @property
+    def raw_file_names(self):
+        return [f"{self.split}.npz"]
+
+    @property
+    def processed_file_names(self):
+        return [f"{self.split}.pt"]
+
+    def download(self):
+        raise RuntimeError(f"{self.raw_paths[0]} is missing: build the dataset with pignn.data.ensure_dataset")
+
+    def process(self):
+        arrays = dict(np.load(self.raw_paths[0]))
+        self.save(list(scenes_as_data(arrays)), self.processed_paths[0])
+
+
+def scenes_as_data(a: dict):
+    ptr = a["ptr"]
+    for s in range(len(ptr) - 1):
+        lo, hi = ptr[s], ptr[s + 1]
+        n = int(hi - lo)
+        yield Data(pos=torch.from_numpy(a["pos"][lo:hi]), vel=torch.from_numpy(a["vel"][lo:hi]),
+                   mass=torch.from_numpy(a["mass"][lo:hi]), radius=torch.from_numpy(a["radius"][lo:hi]),
+                   restitution=torch.full((n,), float(a["restitution"][s]), dtype=torch.float64),
+                   box=torch.from_numpy(a["box"][s:s + 1]), n_bodies=n,
+                   collisions=int(a["collisions"][s]), num_nodes=n)
+
+
+# --- the cache ---------------------------------------------------------------------
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def verify_dataset(folder: Path, gen: dict | None = None) -> str | None:
+    """None if the cache at ``folder`` is complete and intact, else the reason it is not."""
+    meta_path = folder / "meta.json"
+    if not meta_path.exists():
+        return "meta.json is missing (an interrupted or foreign folder)"
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError:
+        return "meta.json is unreadable"
+    if gen is not None and meta.get("generator") != gen:
+        return "it was made by another generator config or engine version"
+    for rel, digest in meta.get("files", {}).items():
+        path = folder / rel
+        if not path.exists():
+            return f"{rel} is missing"
+        if _sha256(path) != digest:
+            return f"{rel} is corrupted (checksum mismatch)"
+    if not meta.get("files"):
+        return "meta.json lists no files"
+    return None
+
+
+def ensure_dataset(data_cfg, workers: int | None = None, progress: bool = True) -> Path:
+    """Return the folder of a valid dataset for ``data_cfg``, generating it if needed."""
+    gen = generator_config(data_cfg)
+    folder = dataset_dir(data_cfg)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    with open(folder.parent / f".{folder.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # a parallel sweep: the second process waits, then reuses
+        if folder.exists():
+            problem = verify_dataset(folder, gen)
+            if problem is None:
+                return folder
+            log.warning("dataset cache %s is not usable (%s): rebuilding it", folder, problem)
+            aside = folder.with_name(f".{folder.name}.bad-{int(time.time())}")
+            os.rename(folder, aside)
+            shutil.rmtree(aside, ignore_errors=True)
+        _build(folder, gen, data_cfg.get("workers", 1) if workers is None else workers, progress)
+    return folder
+
+
+def _build(folder: Path, gen: dict, workers: int, progress: bool) -> None:
+    tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.tmp-"))
+    try:
+        (tmp / "raw").mkdir()
+        stats = {}
+        t0 = time.perf_counter()
+        for split in SPLITS:
+            spec = SplitSpec(sampler_config(gen, split), int(gen[f"n_{split}"]), int(gen["seed"]), split,
+                             gen["engine"], int(gen["substeps"]))
+            arrays = generate_split(spec, workers=workers, progress=progress)
+            np.savez(tmp / "raw" / f"{split}.npz", **arrays)
+            stats[split] = _split_stats(arrays)
+        for split in SPLITS:
+            RolloutDataset(tmp, split)  # processes raw -> processed/<split>.pt
+        files = {str(p.relative_to(tmp)): _sha256(p) for p in sorted(tmp.rglob("*"))
+                 if p.is_file() and p.suffix in (".npz", ".pt")}
+        meta = {"generator": gen, "files": files, "stats": stats,
+                "seconds": round(time.perf_counter() - t0, 2)}
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
+        os.rename(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _split_stats(a: dict) -> dict:
+    coll = a["collisions"]
+    counts = np.diff(a["ptr"])
+    out = {"scenes": int(len(counts)), "bodies": {int(n): int((counts == n).sum()) for n in np.unique(counts)}}
+    if (coll >= 0).all():
+        out["collisions_mean"] = float(coll.mean())
+        out["share_with_collision"] = float((coll > 0).mean())
+    return out
+
+
+def dataset_summary(folder: Path) -> dict:
+    meta = json.loads((Path(folder) / "meta.json").read_text())
+    size = sum(p.stat().st_size for p in Path(folder).rglob("*") if p.is_file())
+    return {"folder": str(folder), "bytes": size, "seconds": meta["seconds"], **meta["stats"]}

@@ -1,0 +1,43 @@
+"""Reference predictors that every learned model must beat."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..physics.scene import Scene, Trajectory, stack_scenes
+
+
+def _ballistic(pos: np.ndarray, vel: np.ndarray, steps: int, dt: float):
+    """positions p0 + v t and constant velocities, both (steps+1, N, 2)."""
+    t = dt * np.arange(steps + 1)[:, None, None]
+    return pos[None] + t * vel[None], np.repeat(vel[None], steps + 1, axis=0)
+
+
+def constant_velocity(scene: Scene | Sequence[Scene], steps: int | None = None):
+    """Ballistic rollout p(t) = p(0) + v(0) t that ignores every contact and wall.
+
+    Returns a :class:`Trajectory` with positions, velocities (steps+1, N, 2), or a list of
+    them for a list of scenes. ``steps`` defaults to ``scene.steps``.
+    """
+    if not isinstance(scene, Scene):
+        return constant_velocity_batch(scene, steps)
+    steps = scene.steps if steps is None else int(steps)
+    pos, vel = _ballistic(scene.positions, scene.velocities, steps, scene.dt)
+    return Trajectory(pos, vel, scene.dt, collisions=0)
+
+
+def constant_velocity_batch(scenes: Sequence[Scene], steps: int | None = None) -> list[Trajectory]:
+    """:func:`constant_velocity` for many scenes in one vectorised pass (scenes sharing steps and dt)."""
+    scenes = list(scenes)
+    if not scenes:
+        return []
+    steps_of = {s.steps if steps is None else int(steps) for s in scenes}
+    dts = {s.dt for s in scenes}
+    if len(steps_of) > 1 or len(dts) > 1:  # mixed horizons: one pass per scene
+        return [constant_velocity(s, steps) for s in scenes]
+    pos, vel, _, _, index = stack_scenes(scenes)
+    P, V = _ballistic(pos, vel, steps_of.pop(), dts.pop())
+    bounds = np.cumsum([0] + [s.n for s in scenes])
+    return [Trajectory(P[:, a:b].copy(), V[:, a:b].copy(), s.dt, collisions=0)
+            for s, a, b in zip(scenes, bounds[:-1], bounds[1:])]

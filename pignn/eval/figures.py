@@ -1,0 +1,294 @@
+"""Figures for reports and dashboards: each ``*_plot`` writes a PNG and returns its path.
+
+Built on ``matplotlib.figure.Figure`` with the Agg canvas, never pyplot, so no
+display is needed and no global backend is changed. Truth is drawn solid,
+prediction dashed, one colour per body; thresholds come from :mod:`.metrics`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+
+from .metrics import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, scene_errors
+
+LOG_FLOOR = 1e-12  # errors below this are drawn at it on log axes (0 has no logarithm)
+DPI = 120
+
+
+def _figure(w: float = 6.4, h: float = 4.8) -> Figure:
+    fig = Figure(figsize=(w, h), dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _as_lists(scenes, truths, preds):
+    if not isinstance(scenes, (list, tuple)):
+        return [scenes], [truths], [preds]
+    return list(scenes), list(truths), list(preds)
+
+
+def _colors(n: int):
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if n <= 10 else "turbo"]
+    return [cmap(i % 10) if n <= 10 else cmap(i / max(n - 1, 1)) for i in range(n)]
+
+
+def _draw_box(ax, box) -> None:
+    if box is not None:
+        xmin, ymin, xmax, ymax = box
+        ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, lw=1.5, color="0.3"))
+
+
+# --- one scene ------------------------------------------------------------------
+def trajectory_figure(scene, truth, pred, title: str | None = None) -> Figure:
+    """Predicted (dashed) vs true (solid) paths, disks to scale at the start (filled) and end.
+
+    truth.positions, pred.positions (T+1, N, 2). Returns the Figure (for TensorBoard's add_figure).
+    """
+    fig = _figure(6.4, 6.0)
+    ax = fig.add_subplot()
+    P, Ph, r = np.asarray(truth.positions), np.asarray(pred.positions), scene.radii
+    for i, c in enumerate(_colors(scene.n)):
+        ax.plot(P[:, i, 0], P[:, i, 1], "-", color=c, lw=1.6)
+        ax.plot(Ph[:, i, 0], Ph[:, i, 1], "--", color=c, lw=1.4)
+        ax.add_patch(Circle(P[0, i], r[i], color=c, alpha=0.35, lw=0))
+        ax.add_patch(Circle(P[-1, i], r[i], fill=False, color=c, lw=1.6))
+        if np.isfinite(Ph[-1, i]).all():
+            ax.add_patch(Circle(Ph[-1, i], r[i], fill=False, color=c, lw=1.4, ls="--"))
+    _draw_box(ax, scene.box)
+    ax.plot([], [], "-", color="0.2", label="truth")
+    ax.plot([], [], "--", color="0.2", label="prediction")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.set(xlabel="x (m)", ylabel="y (m)",
+           title=title or f"{scene.n} bodies, e = {scene.restitution:g}, T = {len(P) - 1} frames")
+    ax.legend(loc="best", fontsize=8, title="filled: start, rings: end", title_fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def trajectory_plot(scene, truth, pred, path, title: str | None = None) -> Path:
+    """:func:`trajectory_figure` written to ``path`` (PNG)."""
+    return _save(trajectory_figure(scene, truth, pred, title), path)
+
+
+def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: int = 60,
+                fps: int = 10) -> Path:
+    """Animated GIF of a rollout: truth filled, prediction as dashed rings (pillow writer).
+
+    About ``px_per_m`` pixels per metre (100 px per 5 m); at most ``max_frames`` frames,
+    evenly subsampled from the T+1 of the rollout.
+    """
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    P, Ph, r = np.asarray(truth.positions), np.asarray(pred.positions), scene.radii
+    frames = np.unique(np.linspace(0, len(P) - 1, min(max_frames, len(P))).round().astype(int))
+    finite = np.concatenate([P.reshape(-1, 2), Ph[np.isfinite(Ph).all(-1)].reshape(-1, 2)])
+    pad = r.max()
+    lo, hi = finite.min(0) - pad, finite.max(0) + pad
+    if scene.box is not None:
+        lo, hi = np.minimum(lo, scene.box[:2]), np.maximum(hi, scene.box[2:])
+    hi = np.minimum(hi, lo + 50.0)  # a runaway prediction must not make a huge GIF
+    size = np.maximum((hi - lo) * px_per_m, 60.0)
+    fig = Figure(figsize=tuple(size / 50.0), dpi=50)
+    FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal")
+    ax.axis("off")
+    _draw_box(ax, scene.box)
+    colors = _colors(scene.n)
+    true_disks = [ax.add_patch(Circle(P[0, i], r[i], color=c, alpha=0.6)) for i, c in enumerate(colors)]
+    pred_disks = [ax.add_patch(Circle(Ph[0, i], r[i], fill=False, color=c, lw=1.5, ls="--"))
+                  for i, c in enumerate(colors)]
+    label = ax.text(lo[0], hi[1], "", va="top", fontsize=8)
+
+    def draw(k):
+        for i in range(scene.n):
+            true_disks[i].center = P[k, i]
+            pred_disks[i].center = Ph[k, i] if np.isfinite(Ph[k, i]).all() else (np.nan, np.nan)
+        label.set_text(f" t = {k * truth.dt:.1f} s")
+        return true_disks + pred_disks + [label]
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(path, writer=PillowWriter(fps=fps), dpi=50)
+    return path
+
+
+# --- many scenes ----------------------------------------------------------------
+def _band(ax, x, values_by_k, color, label):
+    """Median line and 5–95 % band of a ragged list of per-frame samples."""
+    q = np.array([np.percentile(v, [5, 50, 95]) if len(v) else [np.nan] * 3 for v in values_by_k])
+    ax.fill_between(x, q[:, 0], q[:, 2], color=color, alpha=0.25, lw=0, label=f"{label}: 90 % band")
+    ax.plot(x, q[:, 1], color=color, lw=1.8, label=f"{label}: median")
+
+
+def _per_frame(errors: list[dict], key: str, floor: float | None = None):
+    """Frame index k = 1..T_max and, per k, the pooled samples of ``key`` over scenes (and bodies)."""
+    t_max = max(len(e[key]) for e in errors)
+    samples = [np.concatenate([np.ravel(e[key][k]) for e in errors if k < len(e[key])]) for k in range(t_max)]
+    if floor is not None:
+        samples = [np.clip(np.where(np.isfinite(s), s, np.nan), floor, None) for s in samples]
+        samples = [s[np.isfinite(s)] for s in samples]
+    return np.arange(1, t_max + 1), samples
+
+
+def conservation_plot(scenes, truths, preds, path) -> Path:
+    """ε_E(k) and ε_P(k) over the rollout: median and 90 % band over scenes, tolerance line."""
+    errors = [scene_errors(*a) for a in zip(*_as_lists(scenes, truths, preds))]
+    fig = _figure(8.0, 3.6)
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, key, name, c in zip(axes, ("energy_error", "momentum_error"), ("energy ε_E", "momentum ε_P"),
+                                ("tab:red", "tab:blue")):
+        k, samples = _per_frame(errors, key, floor=LOG_FLOOR)
+        _band(ax, k, samples, c, name)
+        ax.axhline(CONSERVATION_TOL, color="k", ls=":", lw=1, label=f"tolerance {CONSERVATION_TOL:g}")
+        ax.set(yscale="log", xlabel="frame k", title=f"{name} over the rollout ({len(errors)} scenes)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("relative error")
+    return _save(fig, path)
+
+
+def error_growth_plot(scenes, truths, preds, path) -> Path:
+    """Position error err/r per frame, pooled over bodies and scenes: median and 90 % band."""
+    errors = [scene_errors(*a) for a in zip(*_as_lists(scenes, truths, preds))]
+    k, samples = _per_frame(errors, "err_over_r", floor=1e-6)
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot()
+    _band(ax, k, samples, "tab:purple", "err / r")
+    for tau in ACCURACY_TAUS:
+        bold = tau == HEADLINE_TAU
+        ax.axhline(tau, color="k", ls="-" if bold else ":", lw=1.2 if bold else 0.8)
+        ax.annotate(f"{tau:g} r" + (" (accuracy)" if bold else ""), (k[0], tau), fontsize=7,
+                    xytext=(2, 2), textcoords="offset points")
+    ax.set(yscale="log", xlabel="frame k", ylabel="err / r",
+           title=f"Error growth over the rollout ({len(errors)} scenes)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="lower right")
+    return _save(fig, path)
+
+
+def error_histogram(scenes, truths, preds, path) -> Path:
+    """Distribution of the final-frame error err_i(T) / r_i over all bodies, with the τ lines."""
+    errors = [scene_errors(*a) for a in zip(*_as_lists(scenes, truths, preds))]
+    final = np.concatenate([e["err_over_r"][-1] for e in errors])
+    n_bad = int((~np.isfinite(final)).sum())
+    final = np.clip(final[np.isfinite(final)], 1e-4, None)
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot()
+    if final.size:
+        bins = np.logspace(np.log10(final.min()) - 0.05, np.log10(final.max()) + 0.05, 40)
+        ax.hist(final, bins=bins, color="tab:gray", edgecolor="white")
+    for tau in ACCURACY_TAUS:
+        share = float((final <= tau).sum()) / max(len(final) + n_bad, 1)
+        ax.axvline(tau, color="k", ls="-" if tau == HEADLINE_TAU else ":", lw=1)
+        ax.annotate(f"≤{tau:g} r: {share:.0%}", (tau, 1), xycoords=("data", "axes fraction"),
+                    rotation=90, va="top", ha="right", fontsize=7)
+    extra = f", {n_bad} non-finite" if n_bad else ""
+    ax.set(xscale="log", xlabel="final-frame err / r", ylabel="bodies",
+           title=f"Final error distribution ({len(final) + n_bad} bodies{extra})")
+    return _save(fig, path)
+
+
+# --- summaries ------------------------------------------------------------------
+def accuracy_by_bodies_plot(metrics: Mapping[str, float], path,
+                            reference: Mapping[int, float] | None = None) -> Path:
+    """Bars of ``accuracy_{n}body`` (err ≤ 0.5 r) per body count; ticks for τ = 0.25 and 1.0.
+
+    ``reference``: optional {n: accuracy} drawn as markers (e.g. a paper's undefined figures).
+    """
+    counts = sorted(int(k[len("accuracy_"):-len("body")]) for k in metrics
+                    if k.startswith("accuracy_") and k.endswith("body"))
+    x = np.arange(len(counts))
+    fig = _figure(6.4, 4.2)
+    ax = fig.add_subplot()
+    acc = [metrics[f"accuracy_{n}body"] for n in counts]
+    bars = ax.bar(x, acc, color="tab:green", width=0.6, label=f"accuracy (err ≤ {HEADLINE_TAU:g} r)")
+    ax.bar_label(bars, labels=[f"{a:.1%}" for a in acc], fontsize=9, label_type="center", color="white")
+    for tau, marker in ((0.25, "v"), (1.0, "^")):
+        vals = [metrics.get(f"accuracy@{tau}_{n}body", np.nan) for n in counts]
+        ax.plot(x, vals, marker, color="0.25", ls="none", label=f"err ≤ {tau:g} r")
+    if reference:
+        ax.plot([i for i, n in enumerate(counts) if n in reference],
+                [reference[n] for n in counts if n in reference], "D", color="tab:red", ls="none",
+                label="reference")
+    ax.axhline(metrics.get("accuracy", np.nan), color="tab:green", ls="--", lw=1)
+    ax.annotate(f"all scenes: {metrics.get('accuracy', np.nan):.1%} of body-frames within {HEADLINE_TAU:g} r",
+                (0.01, 0.02), xycoords="axes fraction", fontsize=8)
+    ax.set(xticks=x, xticklabels=[str(n) for n in counts], ylim=(0, 1.3), xlabel="bodies per scene",
+           ylabel="share of body-frames", title="Accuracy against body count")
+    ax.set_yticks(np.linspace(0, 1, 6))
+    ax.legend(fontsize=7, loc="upper center", ncol=2)
+    return _save(fig, path)
+
+
+def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path) -> Path:
+    """Each loss component against the training step; history: name -> [(step, value), ...]."""
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot()
+    positive = True
+    for name, points in history.items():
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        if len(pts):
+            ax.plot(pts[:, 0], pts[:, 1], lw=1.4, label=name, marker="." if len(pts) < 30 else None)
+            positive &= bool((pts[:, 1] > 0).all())
+    if positive and history:
+        ax.set_yscale("log")
+    ax.set(xlabel="step", ylabel="loss", title="Loss components during training")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def parameter_counts_plot(module, path) -> Path:
+    """Horizontal bars of parameter counts (trainable or not) per top-level child of a torch module."""
+    rows = [(name, sum(p.numel() for p in child.parameters())) for name, child in module.named_children()]
+    own = sum(p.numel() for p in module.parameters(recurse=False))
+    if own:
+        rows.append(("(own)", own))
+    total = sum(n for _, n in rows)
+    fig = _figure(6.4, max(2.0, 0.45 * len(rows) + 1.2))
+    ax = fig.add_subplot()
+    y = np.arange(len(rows))
+    bars = ax.barh(y, [n for _, n in rows], color="tab:blue")
+    ax.bar_label(bars, labels=[f"{n:,} ({n / max(total, 1):.0%})" for _, n in rows], fontsize=8, padding=2)
+    ax.set(yticks=y, yticklabels=[name for name, _ in rows], xlabel="parameters",
+           title=f"{type(module).__name__}: {total:,} parameters")
+    ax.invert_yaxis()
+    ax.margins(x=0.25)
+    return _save(fig, path)
+
+
+def pareto_plot(rows: Sequence[Mapping], path) -> Path:
+    """Speed against accuracy; rows of {name, frames_per_s, accuracy}; log x; Pareto front joined."""
+    fig = _figure(6.4, 4.4)
+    ax = fig.add_subplot()
+    pts = [(float(r["frames_per_s"]), float(r["accuracy"]), str(r["name"])) for r in rows]
+    for fps, acc, name in pts:
+        ax.plot(fps, acc, "o", ms=7)
+        ax.annotate(name, (fps, acc), xytext=(4, 4), textcoords="offset points", fontsize=8)
+    # a point is on the front when nothing is both faster and more accurate
+    front = sorted((p for p in pts if not any(q[0] >= p[0] and q[1] >= p[1] and q != p for q in pts)),
+                   key=lambda p: p[0])
+    if len(front) > 1:
+        ax.step([p[0] for p in front], [p[1] for p in front], where="pre", color="0.4", ls="--",
+                lw=1, label="Pareto front")
+        ax.legend(fontsize=8)
+    ax.set(xscale="log", xlabel="scene-frames per second", ylabel=f"accuracy (err ≤ {HEADLINE_TAU:g} r)",
+           title="Speed against accuracy")
+    ax.grid(alpha=0.3, which="both")
+    return _save(fig, path)

@@ -1,0 +1,273 @@
+"""The metrics of DESIGN §6: one definition, used by every report and benchmark.
+
+For a scene with truth P(k), V(k) and prediction P̂(k), V̂(k), k = 1..T:
+
+- err_i(k) = |P̂_i(k) − P_i(k)| (m); ``accuracy@τ`` is the share of body-frames with
+  err_i(k) ≤ τ r_i, pooled over every body-frame of every scene (a 5-body scene
+  weighs 2.5 times a 2-body one); ``accuracy`` is τ = HEADLINE_TAU.
+- ``ade_over_r``: mean of err/r over the same pooled body-frames; ``fde_over_r``:
+  mean of err/r over the bodies of every scene at its last frame k = T.
+- ε_E(k) = |E(V̂(k)) − E(V(k))| / E(V(0)), ε_P(k) = |Σ m V̂(k) − Σ m V(k)| / Σ m_i |v_i(0)|.
+- δ(k) = max over pairs of (r_i + r_j − d_ij) / min(r_i, r_j), ≥ 0, of the
+  *prediction*; in a box the deepest wall excursion over r_i counts too (the max of both).
+- ``energy_rate`` / ``momentum_rate``: share of scene-frames with ε ≤ CONSERVATION_TOL;
+  ``compliance``: share with ε_E ≤ CONSERVATION_TOL, ε_P ≤ CONSERVATION_TOL and
+  δ ≤ PENETRATION_TOL. Frame shares and means of ε and δ are pooled over scene-frames.
+- ``valid_time``: k* / T, k* the first frame (1-based) at which any body's
+  err > VALID_TAU r; T / T = 1.0 when no frame fails. A failure at frame 7 of 10
+  gives 0.7, a failure at frame 1 gives 1/T. Averaged over scenes.
+
+A diverged rollout (``Trajectory.diverged`` or a non-finite prediction) counts in
+``n_diverged``; its non-finite errors become +inf, so they fail every threshold.
+A scene at rest (E(V(0)) = 0 or Σ m|v(0)| = 0) scores 0 where the prediction matches
+and +inf elsewhere.
+
+Every number is built from per-scene sufficient statistics (:func:`scene_stats`),
+so :func:`aggregate` and :class:`RolloutMetrics` run the same reduction.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+from torchmetrics import Metric
+from torchmetrics.utilities import dim_zero_cat
+
+from ..physics.quantities import kinetic_energy, momentum, momentum_scale, penetration, wall_penetration
+
+ACCURACY_TAUS = (0.1, 0.25, 0.5, 1.0)  # thresholds on err / r
+HEADLINE_TAU = 0.5  # err ≤ 0.5 r: the headline "accuracy"
+VALID_TAU = HEADLINE_TAU  # err > 0.5 r ends the valid prediction time
+CONSERVATION_TOL = 0.01  # ε_E, ε_P at or below this count as conserved
+PENETRATION_TOL = 0.05  # δ at or below this (5 % of the smaller radius) counts as no penetration
+
+# Per-scene sufficient statistics, one float each; sums unless listed in _MAX_STATS.
+_HIT_KEYS = tuple(f"hits@{tau}" for tau in ACCURACY_TAUS)
+STAT_KEYS = (("n_bodies", "elastic", "box", "body_frames") + _HIT_KEYS
+             + ("sum_err_r", "final_bodies", "sum_final_err_r", "frames",
+                "sum_energy", "max_energy", "sum_momentum", "max_momentum", "sum_pen", "max_pen",
+                "energy_ok", "momentum_ok", "compliant", "valid_time", "scenes", "diverged"))
+_MAX_STATS = ("max_energy", "max_momentum", "max_pen")
+_COUNT_KEYS = ("n_scenes", "n_diverged")  # reported as int
+
+
+def _ratio(num: np.ndarray, den: float) -> np.ndarray:
+    """num / den, where a zero denominator gives 0 for a zero numerator and inf otherwise."""
+    if den > 0:
+        return num / den
+    return np.where(num == 0, 0.0, np.inf)
+
+
+def _finite_or_inf(a: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(a), a, np.inf)
+
+
+def errors_from_arrays(true_pos, true_vel, pred_pos, pred_vel, masses, radii, box=None) -> dict:
+    """Per-frame errors of one scene, k = 1..T.
+
+    true_pos, true_vel, pred_pos, pred_vel (T+1, N, 2) with frame 0 the input state;
+    masses, radii (N,); box (xmin, ymin, xmax, ymax) or None. Returns
+    ``err`` (T, N) m, ``err_over_r`` (T, N), ``energy_error``, ``momentum_error``,
+    ``penetration`` (T,), and booleans ``energy_ok``, ``momentum_ok``,
+    ``penetration_ok``, ``compliant`` (T,).
+    """
+    # C-contiguous float64 everywhere: numpy's reductions sum in a layout-dependent order,
+    # and RolloutMetrics must reproduce aggregate() to the last bit
+    P, V, Ph, Vh, m, r = (np.ascontiguousarray(a, dtype=np.float64)
+                          for a in (true_pos, true_vel, pred_pos, pred_vel, masses, radii))
+    if not (P.shape == V.shape == Ph.shape == Vh.shape) or P.ndim != 3 or P.shape[1:] != (len(m), 2):
+        raise ValueError(f"truth and prediction must share shape (T+1, N, 2) with N = {len(m)}; got "
+                         f"{P.shape}, {V.shape}, {Ph.shape}, {Vh.shape}")
+    if len(P) < 2:
+        raise ValueError("a rollout needs at least one predicted frame (T ≥ 1)")
+    with np.errstate(invalid="ignore", over="ignore"):
+        err = _finite_or_inf(np.linalg.norm(Ph[1:] - P[1:], axis=-1))
+        e_true, e_pred = kinetic_energy(V[1:], m), kinetic_energy(Vh[1:], m)
+        energy = _finite_or_inf(_ratio(np.abs(e_pred - e_true), float(kinetic_energy(V[0], m))))
+        dp = np.linalg.norm(momentum(Vh[1:], m) - momentum(V[1:], m), axis=-1)
+        mom = _finite_or_inf(_ratio(dp, momentum_scale(V[0], m)))
+        pen = np.maximum(penetration(Ph[1:], r), wall_penetration(Ph[1:], r, box))
+        pen = _finite_or_inf(pen)
+    energy_ok, momentum_ok = energy <= CONSERVATION_TOL, mom <= CONSERVATION_TOL
+    penetration_ok = pen <= PENETRATION_TOL
+    return {"err": err, "err_over_r": err / r, "energy_error": energy, "momentum_error": mom,
+            "penetration": pen, "energy_ok": energy_ok, "momentum_ok": momentum_ok,
+            "penetration_ok": penetration_ok, "compliant": energy_ok & momentum_ok & penetration_ok}
+
+
+def scene_errors(scene, truth, pred) -> dict:
+    """Per-frame errors of one :class:`Scene` with its truth and predicted :class:`Trajectory`.
+
+    See :func:`errors_from_arrays` for the keys; shapes (T, N) and (T,), k = 1..T.
+    """
+    return errors_from_arrays(truth.positions, truth.velocities, pred.positions, pred.velocities,
+                              scene.masses, scene.radii, scene.box)
+
+
+def valid_time(err_over_r: np.ndarray) -> float:
+    """k* / T for the first frame k* (1-based) with any err > VALID_TAU r; 1.0 if none. err_over_r (T, N)."""
+    bad = np.flatnonzero((err_over_r > VALID_TAU).any(axis=1))
+    T = len(err_over_r)
+    return float(bad[0] + 1) / T if bad.size else 1.0
+
+
+def scene_stats(errors: dict, restitution: float = 1.0, box=None, diverged: bool = False) -> np.ndarray:
+    """Sufficient statistics of one scene, a float64 vector ordered as :data:`STAT_KEYS`."""
+    er = errors["err_over_r"]
+    T, n = er.shape
+    eps_e, eps_p, pen = errors["energy_error"], errors["momentum_error"], errors["penetration"]
+    diverged = bool(diverged) or not (np.isfinite(er).all() and np.isfinite(eps_e).all()
+                                      and np.isfinite(eps_p).all())
+    s = {"n_bodies": n, "elastic": float(restitution == 1.0), "box": float(box is not None),
+         "body_frames": er.size, "sum_err_r": er.sum(), "final_bodies": n, "sum_final_err_r": er[-1].sum(),
+         "frames": T, "sum_energy": eps_e.sum(), "max_energy": eps_e.max(),
+         "sum_momentum": eps_p.sum(), "max_momentum": eps_p.max(), "sum_pen": pen.sum(), "max_pen": pen.max(),
+         "energy_ok": errors["energy_ok"].sum(), "momentum_ok": errors["momentum_ok"].sum(),
+         "compliant": errors["compliant"].sum(), "valid_time": valid_time(er), "scenes": 1,
+         "diverged": float(diverged)}
+    for key, tau in zip(_HIT_KEYS, ACCURACY_TAUS):
+        s[key] = (er <= tau).sum()
+    return np.array([float(s[k]) for k in STAT_KEYS])
+
+
+def _reduce(rows: np.ndarray) -> dict[str, float]:
+    """Metrics of DESIGN §6 from stacked per-scene statistics rows (S, len(STAT_KEYS))."""
+    col = {k: rows[:, i] for i, k in enumerate(STAT_KEYS)}
+    tot = {k: (v.max() if k in _MAX_STATS else v.sum()) for k, v in col.items()}
+    out = {}
+    for key, tau in zip(_HIT_KEYS, ACCURACY_TAUS):
+        out[f"accuracy@{tau}"] = tot[key] / tot["body_frames"]
+    out["accuracy"] = out.pop(f"accuracy@{HEADLINE_TAU}")
+    frames = tot["frames"]
+    out.update({
+        "ade_over_r": tot["sum_err_r"] / tot["body_frames"],
+        "fde_over_r": tot["sum_final_err_r"] / tot["final_bodies"],
+        "energy_error": tot["sum_energy"] / frames, "energy_error_max": tot["max_energy"],
+        "momentum_error": tot["sum_momentum"] / frames, "momentum_error_max": tot["max_momentum"],
+        "penetration_max": tot["max_pen"], "penetration_mean": tot["sum_pen"] / frames,
+        "energy_rate": tot["energy_ok"] / frames, "momentum_rate": tot["momentum_ok"] / frames,
+        "compliance": tot["compliant"] / frames, "valid_time": tot["valid_time"] / tot["scenes"],
+        "n_scenes": tot["scenes"], "n_diverged": tot["diverged"]})
+    return {k: int(v) if k in _COUNT_KEYS else float(v) for k, v in out.items()}
+
+
+def _groups(rows: np.ndarray) -> dict[str, np.ndarray]:
+    """Key suffix -> boolean row mask: '' (all), '_{n}body', '_elastic'/'_inelastic', '_free'/'_box'."""
+    n = rows[:, STAT_KEYS.index("n_bodies")].astype(int)
+    elastic = rows[:, STAT_KEYS.index("elastic")] > 0
+    box = rows[:, STAT_KEYS.index("box")] > 0
+    groups = {"": np.ones(len(rows), bool)}
+    groups.update({f"_{k}body": n == k for k in sorted(set(n.tolist()))})
+    groups.update({"_elastic": elastic, "_inelastic": ~elastic, "_free": ~box, "_box": box})
+    return {k: mask for k, mask in groups.items() if mask.any()}
+
+
+def reduce_stats(rows) -> dict[str, float]:
+    """All metric keys, overall and per group, from per-scene statistics rows (S, len(STAT_KEYS))."""
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1, len(STAT_KEYS))
+    if len(rows) == 0:
+        return {"n_scenes": 0, "n_diverged": 0}
+    out = {}
+    for suffix, mask in _groups(rows).items():
+        out.update({k + suffix: v for k, v in _reduce(rows[mask]).items()})
+    return out
+
+
+def aggregate(scenes: Sequence, truths: Sequence, preds: Sequence) -> dict[str, float]:
+    """DESIGN §6 over a test set: ``accuracy``, ``accuracy@0.1`` …, ``compliance``, ``valid_time``,
+    ``n_scenes``, ``n_diverged``, each also per body count (``accuracy_2body``), per restitution
+    (``_elastic`` / ``_inelastic``) and per space (``_free`` / ``_box``) where such scenes exist.
+    """
+    if not len(scenes) == len(truths) == len(preds):
+        raise ValueError(f"{len(scenes)} scenes, {len(truths)} truths and {len(preds)} predictions")
+    rows = [scene_stats(scene_errors(s, t, p), s.restitution, s.box, getattr(p, "diverged", False))
+            for s, t, p in zip(scenes, truths, preds)]
+    return reduce_stats(np.stack(rows) if rows else np.zeros((0, len(STAT_KEYS))))
+
+
+def _np(x) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu().double().numpy()
+    return np.asarray(x, dtype=np.float64)
+
+
+def _boxes(box, n_scenes: int) -> list:
+    """One box (tuple) or None per scene, from None, one shared box, a (B, 4) array
+    with NaN rows for free scenes, or a list of boxes/None."""
+    if box is None:
+        return [None] * n_scenes
+    if isinstance(box, (list, tuple)) and not all(np.ndim(b) == 0 and b is not None for b in box):
+        entries = list(box)
+    else:
+        arr = _np(box)
+        entries = [arr] * n_scenes if arr.ndim == 1 else list(arr)
+    if len(entries) != n_scenes:
+        raise ValueError(f"box: {len(entries)} entries for {n_scenes} scenes")
+    out = []
+    for b in entries:
+        b = None if b is None else tuple(float(v) for v in _np(b).ravel())
+        out.append(None if b is None or any(np.isnan(b)) else b)
+    return out
+
+
+def _scalars(value, n_scenes: int, name: str, default) -> list:
+    """A value shared by every scene, or one per scene."""
+    if value is None:
+        return [default] * n_scenes
+    arr = _np(value)
+    if arr.ndim == 0:
+        return [arr.item()] * n_scenes
+    if len(arr) != n_scenes:
+        raise ValueError(f"{name}: {len(arr)} entries for {n_scenes} scenes")
+    return arr.tolist()
+
+
+class RolloutMetrics(Metric):
+    """DESIGN §6 accumulated over batches of rollouts; ``compute()`` equals :func:`aggregate`.
+
+    The state is one row of :data:`STAT_KEYS` per scene (concatenated across DDP
+    ranks), reduced by the same code as :func:`aggregate`, so the two agree exactly.
+
+        metric = RolloutMetrics()
+        metric.update(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, box, restitution)
+        metrics = metric.compute()   # {"accuracy": ..., "accuracy_2body": ..., ...}
+    """
+
+    full_state_update = False
+    higher_is_better = None
+    is_differentiable = False
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.add_state("rows", default=[], dist_reduce_fx="cat")
+
+    def update(self, pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch=None,
+               box=None, restitution=1.0, diverged=None) -> None:
+        """Add a batch of B scenes with N bodies in all.
+
+        pred_pos, pred_vel, true_pos, true_vel (T+1, N, 2), frame 0 the input state;
+        mass, radius (N,); batch (N,) scene index 0..B-1 (None: one scene); box None,
+        one (xmin, ymin, xmax, ymax) for all, (B, 4) with NaN rows for free scenes, or a
+        list of boxes/None; restitution a float or (B,); diverged None, a bool or (B,).
+        Torch tensors or numpy arrays.
+        """
+        arrays = [_np(a) for a in (pred_pos, pred_vel, true_pos, true_vel, mass, radius)]
+        n_total = len(arrays[4])
+        batch = np.zeros(n_total, int) if batch is None else _np(batch).astype(int)
+        scene_ids = np.unique(batch)
+        n_scenes = int(batch.max()) + 1 if n_total else 0
+        boxes = _boxes(box, n_scenes)
+        rest = _scalars(restitution, n_scenes, "restitution", 1.0)
+        div = _scalars(diverged, n_scenes, "diverged", False)
+        for b in scene_ids:
+            idx = np.flatnonzero(batch == b)
+            pp, pv, tp, tv = (a[:, idx] for a in arrays[:4])
+            errors = errors_from_arrays(tp, tv, pp, pv, arrays[4][idx], arrays[5][idx], boxes[b])
+            row = scene_stats(errors, float(rest[b]), boxes[b], bool(div[b]))
+            self.rows.append(torch.as_tensor(row, dtype=torch.float64).unsqueeze(0))
+
+    def compute(self) -> dict[str, float]:
+        if isinstance(self.rows, list) and not self.rows:
+            return reduce_stats(np.zeros((0, len(STAT_KEYS))))
+        return reduce_stats(dim_zero_cat(self.rows).cpu().double().numpy())

@@ -1,0 +1,164 @@
+"""pymunk rollouts of a :class:`Scene`, with the settings that make pymunk agree with the physics.
+
+pymunk (Chipmunk2D) is the design card's generator, but its defaults simulate a
+different world than DESIGN §1: elasticities multiply, friction spins disks,
+contacts are found only after overlap, slop lets disks sink in. Every knob is a
+named field of :class:`PymunkSettings`; ``PRESETS["naive"]`` is what a newcomer
+writes, ``PRESETS["corrected"]`` is what the dataset uses. ``python -m pignn.audit``
+measures what each difference costs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import pymunk
+
+from .scene import Scene, Trajectory
+
+DISK, WALL = 1, 2  # pymunk collision types; a disk-disk begin() counts one pair contact
+
+
+@dataclass(frozen=True)
+class PymunkSettings:
+    """How a scene is turned into a pymunk Space. Each field says why it has its corrected value."""
+
+    # Steps of dt/substeps per frame. pymunk finds a contact only once the shapes
+    # overlap, so a step is late by up to v*dt and fast small disks pass through
+    # each other at 1 step per 0.1 s frame; the error shrinks about linearly with substeps.
+    substeps: int = 10
+    # "sqrt": each shape gets sqrt(e), because pymunk multiplies the two shapes'
+    # elasticities (e on both gives e^2). Walls get sqrt(e) too, so disk-wall is e as well.
+    # "raw": e on every shape (the newcomer's choice: e = 0.5 behaves as 0.25).
+    elasticity: str = "sqrt"
+    # Coulomb friction of every shape (combined by product too). Any friction > 0 turns
+    # tangential velocity into spin (or, with infinite moment, into heat): the disks of
+    # DESIGN §1 are frictionless.
+    friction: float = 0.0
+    # Overlap (m) pymunk tolerates before pushing shapes apart. The default 0.1 m is half a
+    # small disk; ~0 keeps the contact where the physics puts it.
+    collision_slop: float = 1e-9
+    # Fraction of an overlap left after 1 s of position correction. None keeps pymunk's
+    # default (0.9^60); the correction moves positions through bias velocities, not energy.
+    collision_bias: float | None = None
+    # Solver iterations per step. With the default 10, two contacts in one step (a disk
+    # squeezed between two others, or a disk and a wall) do not converge and an elastic hit
+    # can lose half its energy; 100 converge to round-off for the scenes of DESIGN §1.
+    iterations: int = 100
+    # "box": four thick static boxes outside the scene's box, so a disk that moved past the
+    # wall within a step is still found and pushed back. "segment": radius-0 segments along
+    # the walls, which a disk can cross in one step and then leak out of.
+    walls: str = "box"
+    # Thickness (m) of each wall box; larger than any one-step excursion of a disk.
+    wall_thickness: float = 10.0
+    # False: infinite moment of inertia, the disks never spin (DESIGN §1: no rotation).
+    # True: pymunk.moment_for_circle, so friction can store energy in spin.
+    rotation: bool = False
+
+    def __post_init__(self):
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, (int, np.integer)) or self.substeps < 1:
+            raise ValueError(f"pymunk: 'substeps' must be a positive integer, got {self.substeps!r}")
+        if self.elasticity not in ("sqrt", "raw"):
+            raise ValueError(f"pymunk: 'elasticity' must be 'sqrt' or 'raw', got {self.elasticity!r}")
+        if self.walls not in ("box", "segment"):
+            raise ValueError(f"pymunk: 'walls' must be 'box' or 'segment', got {self.walls!r}")
+        if self.iterations < 1 or self.friction < 0 or self.collision_slop < 0 or self.wall_thickness <= 0:
+            raise ValueError("pymunk: iterations >= 1, friction >= 0, collision_slop >= 0, wall_thickness > 0")
+        object.__setattr__(self, "substeps", int(self.substeps))
+
+
+PRESETS = {
+    # What a newcomer copies from the pymunk examples.
+    "naive": PymunkSettings(substeps=1, elasticity="raw", friction=0.7, collision_slop=0.1,
+                            iterations=10, walls="segment", rotation=True),
+    # What the dataset uses (DESIGN §2).
+    "corrected": PymunkSettings(),
+}
+
+
+def settings_for(preset: str | PymunkSettings = "corrected", substeps: int | None = None,
+                 **overrides) -> PymunkSettings:
+    """A preset (by name or as settings), with ``substeps`` and any field overridden."""
+    if isinstance(preset, PymunkSettings):
+        base = preset
+    elif preset in PRESETS:
+        base = PRESETS[preset]
+    else:
+        raise ValueError(f"pymunk: preset must be one of {', '.join(PRESETS)}, got {preset!r}")
+    names = {f.name for f in fields(PymunkSettings)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"pymunk: unknown setting '{unknown[0]}' (known: {', '.join(sorted(names))})")
+    if substeps is not None:
+        overrides["substeps"] = substeps
+    return replace(base, **overrides) if overrides else base
+
+
+def build_space(scene: Scene, settings: PymunkSettings) -> tuple[pymunk.Space, list[pymunk.Body], list]:
+    """A Space holding the scene's disks (and walls); returns (space, bodies, contact counter)."""
+    space = pymunk.Space()
+    space.gravity = (0.0, 0.0)
+    space.damping = 1.0  # 1 = no velocity damping
+    space.iterations = int(settings.iterations)
+    space.collision_slop = float(settings.collision_slop)
+    if settings.collision_bias is not None:
+        space.collision_bias = float(settings.collision_bias)
+    e = scene.restitution
+    shape_e = math.sqrt(e) if settings.elasticity == "sqrt" else e
+    bodies = []
+    for p, v, m, r in zip(scene.positions, scene.velocities, scene.masses, scene.radii):
+        moment = pymunk.moment_for_circle(float(m), 0.0, float(r)) if settings.rotation else math.inf
+        body = pymunk.Body(float(m), moment)
+        body.position = (float(p[0]), float(p[1]))
+        body.velocity = (float(v[0]), float(v[1]))
+        shape = pymunk.Circle(body, float(r))
+        shape.elasticity, shape.friction, shape.collision_type = shape_e, settings.friction, DISK
+        space.add(body, shape)
+        bodies.append(body)
+    if scene.box is not None:
+        for wall in _walls(space.static_body, scene.box, settings):
+            wall.elasticity, wall.friction, wall.collision_type = shape_e, settings.friction, WALL
+            space.add(wall)
+    contacts = [0]
+
+    def _count(arbiter, space, data):
+        contacts[0] += 1
+
+    space.on_collision(DISK, DISK, begin=_count)
+    return space, bodies, contacts
+
+
+def _walls(static: pymunk.Body, box, settings: PymunkSettings) -> list:
+    xmin, ymin, xmax, ymax = box
+    if settings.walls == "segment":
+        corners = [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
+        return [pymunk.Segment(static, corners[k], corners[(k + 1) % 4], 0.0) for k in range(4)]
+    w = settings.wall_thickness
+    bbs = [pymunk.BB(xmin - w, ymin - w, xmin, ymax + w), pymunk.BB(xmax, ymin - w, xmax + w, ymax + w),
+           pymunk.BB(xmin - w, ymin - w, xmax + w, ymin), pymunk.BB(xmin - w, ymax, xmax + w, ymax + w)]
+    return [pymunk.Poly.create_box_bb(static, bb) for bb in bbs]
+
+
+def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings = "corrected",
+            substeps: int | None = None, **overrides) -> Trajectory:
+    """Roll ``scene`` out for ``steps`` frames of ``scene.dt`` with pymunk.
+
+    ``preset``: "corrected" (default) or "naive" or a :class:`PymunkSettings`;
+    ``substeps`` and ``overrides`` (any settings field) change it. Returns a
+    Trajectory with positions/velocities (steps+1, N, 2) float64 and the number of
+    disk-disk contacts that began.
+    """
+    settings = settings_for(preset, substeps, **overrides)
+    steps = scene.steps if steps is None else int(steps)
+    space, bodies, contacts = build_space(scene, settings)
+    h = scene.dt / settings.substeps
+    pos = np.empty((steps + 1, scene.n, 2))
+    vel = np.empty((steps + 1, scene.n, 2))
+    pos[0], vel[0] = scene.positions, scene.velocities
+    for k in range(1, steps + 1):
+        for _ in range(settings.substeps):
+            space.step(h)
+        pos[k] = [tuple(b.position) for b in bodies]
+        vel[k] = [tuple(b.velocity) for b in bodies]
+    return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0])

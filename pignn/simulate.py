@@ -1,0 +1,94 @@
+"""usage: python -m pignn.simulate scene=S.json|S.jsonl engine=exact|pymunk|pymunk_naive out=T.json|T.jsonl
+                               [steps=N] [substeps=K]
+
+Roll scenes out with a ground-truth engine and write their trajectories (DESIGN §7).
+
+  scene=     a scene file (.json), or one scene a line (.jsonl)
+  engine=    exact (event-driven, the truth), pymunk (corrected settings), pymunk_naive
+  out=       the trajectory file: {"dt", "positions" [T+1][N][2], "velocities" [T+1][N][2]},
+             frame 0 being the input; a .jsonl scene file gives a .jsonl of trajectories in
+             the same order (a .json out only when it holds one scene)
+  steps=     frames to roll out (default: each scene's "steps", else 50)
+  substeps=  pymunk steps per frame (pymunk engines only)
+
+Every scene is checked before anything runs: bad input exits with status 2 and
+one line naming the file, the body and the field, and writes no output file.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import types
+from pathlib import Path
+
+from pignn.cli.args import choice, cli_main, parse_kv, positive_int
+from pignn.physics.engines import ENGINES, simulate
+from pignn.physics.scene import Scene, Trajectory, read_scenes, write_trajectories
+
+SUFFIXES = (".json", ".jsonl")
+SPEC = {"scene": Path, "engine": choice(*ENGINES), "out": Path,
+        "steps": positive_int, "substeps": positive_int}
+REQUIRED = {"scene", "engine", "out"}
+PROGRESS_MIN_SCENES = 20  # below this a bar is noise
+CHUNK = 16  # scenes per engine call: big enough for a batched engine, small enough for a live bar
+
+
+@cli_main(prog="pignn.simulate")
+def main(argv: list[str]) -> int:
+    args = parse_kv(argv, SPEC, REQUIRED)
+    scenes, out = _checked_inputs(args)
+    options = {"substeps": args["substeps"]} if "substeps" in args else {}
+    start = time.perf_counter()
+    trajectories = _rollout(scenes, args["engine"], args.get("steps"), options)
+    write_trajectories(out, trajectories)
+    seconds = time.perf_counter() - start
+    frames = sum(len(t.positions) for t in trajectories)
+    print(f"pignn.simulate: {len(scenes)} scene{'s' * (len(scenes) != 1)}, {frames} frames, "
+          f"engine={args['engine']}, {seconds:.2f} s -> {out}")
+    return 0
+
+
+def _checked_inputs(args: dict) -> tuple[list[Scene], Path]:
+    """Everything that can be refused, refused before any engine runs or any file is written."""
+    src, out = args["scene"], args["out"]
+    for key, path in (("scene", src), ("out", out)):
+        if path.suffix not in SUFFIXES:
+            raise ValueError(f"{key}={path}: must end in .json or .jsonl")
+    if "substeps" in args and not args["engine"].startswith("pymunk"):
+        raise ValueError(f"substeps={args['substeps']}: only the pymunk engines take substeps")
+    if out.is_dir():
+        raise ValueError(f"out={out}: is a directory")
+    if out.exists() and src.exists() and out.resolve() == src.resolve():
+        raise ValueError(f"out={out}: is the scene file itself")
+    scenes = read_scenes(src)  # validated: a bad scene raises ValueError naming file[:line], body, field
+    if out.suffix == ".json" and len(scenes) != 1:
+        raise ValueError(f"out={out}: {src} holds {len(scenes)} scenes; name a .jsonl output")
+    return scenes, out
+
+
+def _rollout(scenes: list[Scene], engine: str, steps: int | None, options: dict) -> list[Trajectory]:
+    from tqdm import tqdm
+
+    quiet = len(scenes) < PROGRESS_MIN_SCENES or not sys.stderr.isatty()
+    trajectories: list[Trajectory] = []
+    with tqdm(total=len(scenes), unit="scene", file=sys.stderr, disable=quiet) as bar:
+        for i in range(0, len(scenes), CHUNK):
+            chunk = scenes[i:i + CHUNK]
+            trajectories += simulate(chunk, steps, engine, **options)
+            bar.update(len(chunk))
+    return trajectories
+
+
+class _CallableModule(types.ModuleType):
+    """``import pignn.simulate`` rebinds the package attribute ``pignn.simulate`` (the API
+    function of DESIGN §7) to this module; calling the module keeps ``pignn.simulate(scene, ...)``
+    and a later ``from pignn import simulate`` working."""
+
+    def __call__(self, *args, **kwargs):
+        return simulate(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,20 @@
+"""python -m pignn.train [+experiment=NAME] [key=value ...]: generate if needed, fit, test, report."""
+import hydra
+from omegaconf import DictConfig
+
+from .cli.hydra_app import one_line_errors, plain, run_dir
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="config")
+@one_line_errors("pignn.train")
+def main(cfg: DictConfig) -> float:
+    from .training.run import train
+
+    metrics = train(plain(cfg), run_dir())
+    print(f"test accuracy@0.5r {metrics.get('accuracy', float('nan')):.4f}, "
+          f"compliance {metrics.get('compliance', float('nan')):.4f}; run folder {run_dir()}")
+    return metrics.get("accuracy", 0.0)  # for sweepers that optimise
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""The loss terms of DESIGN §5, in torch, per scene of a PyG batch.
+
+Each term is dimensionless so that the λ weights in ``conf/loss`` mean the
+same thing whatever the units:
+
+- pred: |v̂ − v|² / v_scale² + |p̂ − p|² / r², per body;
+- energy: |E(v̂) − E(v)| / E_scale per scene (E_scale: the window's initial energy);
+- momentum: |P̂ − P| / Σ m|v| per scene (zero by construction with the impulse decoder);
+- collision: Σ over contact edges of ((r_i + r_j − d_ij)⁺ / min r)², plus wall excursions.
+"""
+from __future__ import annotations
+
+import torch
+from torch_geometric.utils import scatter
+
+VELOCITY_SCALE = 1.0  # m/s: speeds in the default data are 0.5–3 m/s
+TERMS = ("pred", "energy", "momentum", "collision")
+
+
+def kinetic_energy(vel, mass, batch, num_graphs):
+    """E per scene (B,) from vel (N, 2), mass (N,), batch (N,)."""
+    return scatter(0.5 * mass * (vel * vel).sum(-1), batch, dim=0, dim_size=num_graphs, reduce="sum")
+
+
+def momentum(vel, mass, batch, num_graphs):
+    """P per scene (B, 2)."""
+    return scatter(mass[:, None] * vel, batch, dim=0, dim_size=num_graphs, reduce="sum")
+
+
+def pair_penetration(pos, radius, edge_index):
+    """(r_i + r_j − d_ij)⁺ / min(r_i, r_j) per edge (E,)."""
+    if edge_index.numel() == 0:
+        return pos.new_zeros(0)
+    i, j = edge_index
+    d = (pos[j] - pos[i]).norm(dim=-1)
+    return torch.relu(radius[i] + radius[j] - d) / torch.minimum(radius[i], radius[j])
+
+
+def wall_penetration(pos, radius, box, batch):
+    """Deepest excursion past a wall per body, divided by its radius (N,); 0 in free space."""
+    if box is None:
+        return pos.new_zeros(len(pos))
+    b = box[batch]  # (N, 4), NaN rows for free-space scenes
+    lo = b[:, :2] + radius[:, None] - pos
+    hi = pos - (b[:, 2:] - radius[:, None])
+    depth = torch.relu(torch.maximum(lo, hi)).amax(-1) / radius
+    return torch.nan_to_num(depth, nan=0.0)
+
+
+def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_graphs,
+               edge_index, box, energy_scale, momentum_scale) -> dict:
+    """Every loss term for one predicted frame, each a scalar tensor."""
+    pred = ((pred_vel - true_vel) ** 2).sum(-1) / VELOCITY_SCALE**2 \
+        + ((pred_pos - true_pos) ** 2).sum(-1) / radius**2
+    d_energy = (kinetic_energy(pred_vel, mass, batch, num_graphs)
+                - kinetic_energy(true_vel, mass, batch, num_graphs)).abs() / energy_scale
+    d_mom = (momentum(pred_vel, mass, batch, num_graphs)
+             - momentum(true_vel, mass, batch, num_graphs)).norm(dim=-1) / momentum_scale
+    pen = pair_penetration(pred_pos, radius, edge_index)
+    collision = (pen**2).sum() / num_graphs + (wall_penetration(pred_pos, radius, box, batch) ** 2).sum() / num_graphs
+    return {"pred": pred.mean(), "energy": d_energy.mean(), "momentum": d_mom.mean(), "collision": collision}

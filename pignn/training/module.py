@@ -1,0 +1,150 @@
+"""The LightningModule: one ``_step`` for train/val/test, rollout metrics each validation epoch."""
+from __future__ import annotations
+
+import logging
+import math
+
+import lightning as L
+import torch
+from torch_geometric.data import Batch
+
+from ..model.simulator import LearnedSimulator, State
+from . import losses
+
+log = logging.getLogger(__name__)
+
+
+def build_simulator(cfg: dict) -> LearnedSimulator:
+    m, g = cfg["model"], cfg["graph"]
+    return LearnedSimulator(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
+                            decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
+                            radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
+                            dt=cfg["data"]["dt"])
+
+
+def state_of(batch, frame: int = 0) -> State:
+    """The State of a PyG batch of windows or rollouts at ``frame``."""
+    box = batch.box if torch.isfinite(batch.box).any() else None
+    return State(pos=batch.pos[:, frame], vel=batch.vel[:, frame], mass=batch.mass, radius=batch.radius,
+                 restitution=batch.restitution, batch=batch.batch, box=box)
+
+
+class PIGNNModule(L.LightningModule):
+    """``cfg`` is the whole run config as plain containers (DESIGN §10: no DictConfig in checkpoints)."""
+
+    def __init__(self, cfg: dict):
+        super().__init__()
+        self.save_hyperparameters({"cfg": cfg})
+        self.cfg = cfg
+        self.sim = build_simulator(cfg)
+        self.weights = {"pred": 1.0, "energy": cfg["loss"]["energy"], "momentum": cfg["loss"]["momentum"],
+                        "collision": cfg["loss"]["collision"]}
+        self.noise = float(cfg["loss"].get("noise", 0.0))
+        self.test_metrics: dict = {}
+        self.history: dict = {}
+
+    # --- the shared step ------------------------------------------------------------
+    def _step(self, batch, stage: str):
+        state = state_of(batch, 0)
+        if stage == "train" and self.noise > 0:
+            state.pos = state.pos + self.noise * torch.randn_like(state.pos)
+        e_scale = losses.kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
+        p_scale = torch.zeros(batch.num_graphs, dtype=state.vel.dtype, device=state.vel.device).index_add_(
+            0, state.batch, state.mass * state.vel.norm(dim=-1)).clamp_min(1e-12)
+        totals = dict.fromkeys(losses.TERMS, 0.0)
+        frames = batch.pos.shape[1] - 1
+        for k in range(1, frames + 1):
+            out = self.sim(state)
+            terms = losses.step_terms(out.pos, out.vel, batch.pos[:, k], batch.vel[:, k], state.mass,
+                                      state.radius, state.batch, batch.num_graphs, out.edge_index,
+                                      state.box, e_scale, p_scale)
+            for name, value in terms.items():
+                totals[name] = totals[name] + value / frames
+            state = State(pos=out.pos, vel=out.vel, mass=state.mass, radius=state.radius,
+                          restitution=state.restitution, batch=state.batch, box=state.box)
+        loss = sum(self.weights[name] * value for name, value in totals.items())
+        for name, value in totals.items():
+            value = torch.as_tensor(value, dtype=torch.float64)
+            if stage == "train" and not torch.isfinite(value):
+                raise FloatingPointError(f"step {self.global_step}: loss term '{name}' is {value.item()}; "
+                                         "lower optim.lr or check the data")
+            self.log(f"{stage}/loss_{name}", value.float(), batch_size=batch.num_graphs,
+                     on_step=stage == "train", on_epoch=True)
+        self.log(f"{stage}/loss", loss.float(), batch_size=batch.num_graphs, prog_bar=True,
+                 on_step=stage == "train", on_epoch=True)
+        return loss.float()
+
+    def training_step(self, batch, batch_idx):
+        return self._step(batch, "train")
+
+    def validation_step(self, batch, batch_idx):
+        return self._step(batch, "val")
+
+    def test_step(self, batch, batch_idx):
+        return self._step(batch, "test")
+
+    def on_after_backward(self):
+        for name, p in self.named_parameters():
+            if p.grad is not None and not torch.isfinite(p.grad).all():
+                raise FloatingPointError(f"step {self.global_step}: gradient of '{name}' is not finite")
+
+    # --- rollout metrics (DESIGN §6) ---------------------------------------------------
+    def rollout_metrics(self, scenes: list, chunk: int = 256) -> dict:
+        from ..eval.metrics import RolloutMetrics
+
+        metric = RolloutMetrics()
+        for lo in range(0, len(scenes), chunk):
+            batch = Batch.from_data_list(scenes[lo:lo + chunk]).to(self.device)
+            pos, vel, _ = self.sim.rollout(state_of(batch, 0), batch.pos.shape[1] - 1)
+            box = batch.box if torch.isfinite(batch.box).any() else None
+            metric.update(pos, vel, batch.pos.transpose(0, 1), batch.vel.transpose(0, 1), batch.mass,
+                          batch.radius, batch.batch, box, batch.restitution[batch.ptr[:-1]])
+        return {k: float(v) for k, v in metric.compute().items()}
+
+    def on_validation_epoch_end(self):
+        if self.trainer.sanity_checking:
+            return
+        dm = self.trainer.datamodule
+        scenes = dm.scenes("val", int(self.cfg["eval"]["rollout_scenes"]))
+        metrics = self.rollout_metrics(scenes)
+        for key in ("accuracy", "accuracy@0.1", "accuracy@0.25", "compliance", "energy_error", "momentum_error",
+                    "penetration_max", "energy_rate", "momentum_rate", "valid_time"):
+            if key in metrics:
+                value = metrics[key]
+                if not math.isfinite(value):  # a NaN must never become the "best" checkpoint
+                    log.warning("val/%s is %s; logged as -1", key, value)
+                    value = -1.0
+                self.log(f"val/{key}", value, batch_size=len(scenes), prog_bar=key == "accuracy")
+        self._log_figure(scenes[int(self.cfg["eval"]["figure_scene"]) % len(scenes)])
+
+    def _log_figure(self, data):
+        experiment = getattr(self.logger, "experiment", None)
+        if experiment is None or not hasattr(experiment, "add_figure"):
+            return
+        from ..eval.figures import trajectory_figure
+        from ..model.api import data_to_scene
+
+        scene = data_to_scene(data)
+        batch = Batch.from_data_list([data]).to(self.device)
+        pos, vel, _ = self.sim.rollout(state_of(batch, 0), batch.pos.shape[1] - 1)
+        from ..physics.scene import Trajectory
+
+        truth = Trajectory(data.pos.transpose(0, 1).numpy(), data.vel.transpose(0, 1).numpy(), scene.dt)
+        pred = Trajectory(pos.cpu().numpy(), vel.cpu().numpy(), scene.dt)
+        experiment.add_figure("val/trajectories", trajectory_figure(scene, truth, pred), self.current_epoch)
+
+    def on_test_epoch_end(self):
+        self.test_metrics = self.rollout_metrics(self.trainer.datamodule.scenes("test"))
+        for key, value in self.test_metrics.items():
+            if math.isfinite(value):
+                self.log(f"test/{key}", value, batch_size=max(1, int(self.test_metrics.get("n_scenes", 1))))
+
+    # --- optimisation -----------------------------------------------------------------
+    def configure_optimizers(self):
+        o = self.cfg["optim"]
+        opt = torch.optim.AdamW(self.parameters(), lr=o["lr"], weight_decay=o["weight_decay"])
+        if o.get("scheduler", "cosine") == "none":
+            return opt
+        epochs = max(1, int(self.cfg["trainer"].get("max_epochs") or 1))
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=o["lr"] * 0.02)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

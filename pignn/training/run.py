@@ -1,0 +1,114 @@
+"""One training run, start to end: data, fit, test, metrics.json, report.md."""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.loggers import TensorBoardLogger
+from torch_geometric.loader import DataLoader
+
+from ..data.datamodule import RolloutDataModule
+from ..data.dataset import dataset_summary
+from .config import validate_config
+from .module import PIGNNModule, state_of
+
+log = logging.getLogger(__name__)
+NORMALISER_BATCHES = 20  # training batches used for the feature statistics
+
+
+def route_lightning_logs() -> None:
+    """Under Hydra, Lightning's own console handlers print each line twice and skip the run's
+    log file: drop them and let the records propagate to Hydra's handlers."""
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric", "pytorch_lightning"):
+        logger = logging.getLogger(name)
+        logger.handlers.clear()
+        logger.propagate = True
+
+
+def fit_normaliser(module: PIGNNModule, dm: RolloutDataModule) -> None:
+    loader = DataLoader(dm.windows("train"), batch_size=int(dm.cfg["batch_size"]), shuffle=False)
+    states = (state_of(b, 0) for _, b in zip(range(NORMALISER_BATCHES), loader))
+    module.sim.fit_normaliser(states)
+
+
+def train(cfg: dict, run_dir: Path) -> dict:
+    """Fit, test and report; returns the test metrics (DESIGN §6 names)."""
+    validate_config(cfg)
+    route_lightning_logs()
+    run_dir = Path(run_dir)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg["threads"]))
+    ckpt_dir = run_dir / "checkpoints"
+    resume = cfg.get("ckpt_path")
+    if resume is None and (ckpt_dir / "last.ckpt").exists():
+        raise ValueError(f"{ckpt_dir / 'last.ckpt'} exists: resume with ckpt_path={ckpt_dir / 'last.ckpt'} "
+                         "or choose another hydra.run.dir")
+    if resume is not None and not Path(resume).is_file():
+        raise ValueError(f"config: ckpt_path names no file: {resume}")
+    L.seed_everything(cfg["seed"], workers=True)
+    t0 = time.perf_counter()
+    dm = RolloutDataModule(cfg["data"], margin=cfg["graph"]["contact_margin"], seed=cfg["seed"])
+    dm.prepare_data()
+    dm.setup()
+    data_seconds = time.perf_counter() - t0
+    module = PIGNNModule(cfg)
+    if resume is None:
+        fit_normaliser(module, dm)
+    logger = TensorBoardLogger(str(run_dir), name="tensorboard", version="", default_hp_metric=False)
+    checkpoint = ModelCheckpoint(dirpath=str(ckpt_dir), filename="best-{epoch:03d}", monitor="val/accuracy",
+                                 mode="max", save_last=True, save_top_k=1)
+    callbacks = [checkpoint, LearningRateMonitor(logging_interval="epoch"),
+                 EarlyStopping(monitor="val/accuracy", mode="max", patience=int(cfg.get("patience", 10)),
+                               check_finite=False)]
+    trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir), logger=logger, callbacks=callbacks)
+    t1 = time.perf_counter()
+    trainer.fit(module, datamodule=dm, ckpt_path=resume)
+    fit_seconds = time.perf_counter() - t1
+    best = checkpoint.best_model_path or None
+    trainer.test(module, datamodule=dm, ckpt_path=best if best and os.path.exists(best) else None, verbose=False)
+    metrics = dict(module.test_metrics)
+    windows = len(dm.windows("train")) * trainer.current_epoch
+    metrics.update({"fit_seconds": round(fit_seconds, 1), "data_seconds": round(data_seconds, 1),
+                    "epochs": trainer.current_epoch,
+                    "train_windows_per_s": round(windows / max(fit_seconds, 1e-9), 1),
+                    "parameters": sum(p.numel() for p in module.sim.parameters())})
+    _write_outputs(run_dir, cfg, metrics, dm, module, logger, best)
+    return metrics
+
+
+def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best):
+    from ..eval.report import write_metrics_json
+
+    write_metrics_json(run_dir, metrics)
+    try:
+        logger.log_hyperparams(_flat_hparams(cfg), {f"hparam/{k}": v for k, v in metrics.items()
+                                                    if k in ("accuracy", "compliance", "energy_rate",
+                                                             "momentum_rate", "energy_error")})
+    except Exception as err:  # the HParams tab is a convenience; never lose the run over it
+        log.warning("could not log hparams: %s", err)
+    try:
+        from ..eval.run_report import training_report
+
+        training_report(run_dir, cfg, metrics, dm, module, best, dataset_summary(dm.folder))
+    except ImportError:
+        log.warning("report module missing; wrote metrics.json only")
+    log.info("test metrics: %s", json.dumps({k: metrics[k] for k in ("accuracy", "compliance") if k in metrics}))
+
+
+def _flat_hparams(cfg: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in cfg.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat_hparams(v, key + "."))
+        elif isinstance(v, (int, float, str, bool)):
+            out[key] = v
+        elif v is not None:
+            out[key] = str(v)
+    return out
