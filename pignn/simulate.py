@@ -30,7 +30,6 @@ SPEC = {"scene": Path, "engine": choice(*ENGINES), "out": Path,
         "steps": positive_int, "substeps": positive_int}
 REQUIRED = {"scene", "engine", "out"}
 PROGRESS_MIN_SCENES = 20  # below this a bar is noise
-CHUNK = 16  # scenes per engine call: big enough for a batched engine, small enough for a live bar
 
 
 @cli_main(prog="pignn.simulate")
@@ -69,13 +68,15 @@ def _checked_inputs(args: dict) -> tuple[list[Scene], Path]:
 def _rollout(scenes: list[Scene], engine: str, steps: int | None, options: dict) -> list[Trajectory]:
     from tqdm import tqdm
 
+    from pignn.physics.exact import EventLimitError
+
     quiet = len(scenes) < PROGRESS_MIN_SCENES or not sys.stderr.isatty()
     trajectories: list[Trajectory] = []
-    with tqdm(total=len(scenes), unit="scene", file=sys.stderr, disable=quiet) as bar:
-        for i in range(0, len(scenes), CHUNK):
-            chunk = scenes[i:i + CHUNK]
-            trajectories += simulate(chunk, steps, engine, **options)
-            bar.update(len(chunk))
+    for s in tqdm(scenes, unit="scene", file=sys.stderr, disable=quiet):
+        try:
+            trajectories.append(simulate(s, steps, engine, **options))
+        except EventLimitError as err:  # a valid scene the exact engine cannot finish (inelastic collapse)
+            raise ValueError(f"{s.source}: {err}") from None
     return trajectories
 
 

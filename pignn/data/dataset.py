@@ -116,6 +116,22 @@ def scenes_as_data(a: dict):
                    collisions=int(a["collisions"][s]), num_nodes=n)
 
 
+def data_to_scene(d, dt: float = 0.1, source: str = "dataset"):
+    """The Scene at frame 0 of a dataset item, and its truth as a Trajectory."""
+    from ..physics.scene import Scene
+
+    box = d.box.numpy()[0]
+    return Scene(d.pos[:, 0].numpy(), d.vel[:, 0].numpy(), d.mass.numpy(), d.radius.numpy(),
+                 restitution=float(d.restitution[0]), box=None if not np.isfinite(box).all() else tuple(box),
+                 steps=d.pos.shape[1] - 1, dt=dt, source=source)
+
+
+def data_to_truth(d, dt: float):
+    from ..physics.scene import Trajectory
+
+    return Trajectory(d.pos.transpose(0, 1).numpy(), d.vel.transpose(0, 1).numpy(), dt)
+
+
 # --- the cache ---------------------------------------------------------------------
 
 def _sha256(path: Path) -> str:

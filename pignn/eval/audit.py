@@ -93,6 +93,7 @@ def _audit_block(cfg, cond, n, scenes, runners, frames, bar):
     trajs, times = {}, {}
     for name in [ref_name] + [k for k in runners if k != ref_name]:  # reference first: others need it
         trajs[name], times[name] = [], []
+        runners[name](scenes[0], 1)  # warm-up (imports, caches), kept out of the timing
         for scene in scenes:
             t0 = time.perf_counter()
             trajs[name].append(runners[name](scene, steps))
@@ -164,8 +165,9 @@ def summary(rows: list, reference: str, frames: list) -> str:
     if "naive" in engines and "corrected-1" in engines:
         a, b = mean("naive", "energy_drift"), mean("corrected-1", "energy_drift")
         parts.append(f"The corrected settings alone (same 1 step per frame) take the mean energy drift from "
-                     f"{_fmt(a)} (naive) to {_fmt(b)} ({_ratio(a, b)}), and the deepest penetration from "
-                     f"{_fmt(max_of(rows, 'naive'))} to {_fmt(max_of(rows, 'corrected-1'))} radii.")
+                     f"{_fmt(a)} (naive) to {_fmt(b)} ({_ratio(a, b)} smaller).")
+    pens = ", ".join(f"{_fmt(max_of(rows, e))} ({e})" for e in engines if e != reference)
+    parts.append(f"The deepest penetration (in radii) is set mostly by the step size: {pens}.")
     subs = [e for e in engines if e.startswith("corrected-")]
     if k is not None and len(subs) > 1:
         errs = ", ".join(f"{_fmt(mean(e, 'position_error', k))} m ({e.split('-')[1]} substeps, "
@@ -188,7 +190,7 @@ def max_of(rows, engine) -> float:
 def _ratio(a, b) -> str:
     if not (np.isfinite(a) and np.isfinite(b)):
         return "n/a"
-    return f"{a / b:.3g}× smaller" if b > 0 else "to 0"
+    return f"{a / b:.3g}×" if b > 0 else "infinitely"
 
 
 def _write(result: dict, out_dir: Path, frames: list) -> None:

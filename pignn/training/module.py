@@ -55,7 +55,7 @@ class PIGNNModule(L.LightningModule):
         frames = batch.pos.shape[1] - 1
         for k in range(1, frames + 1):
             out = self.sim(state)
-            terms = losses.step_terms(out.pos, out.vel, batch.pos[:, k], batch.vel[:, k], state.mass,
+            terms = losses.step_terms(out.pos_raw, out.vel, batch.pos[:, k], batch.vel[:, k], state.mass,
                                       state.radius, state.batch, batch.num_graphs, out.edge_index,
                                       state.box, e_scale, p_scale)
             for name, value in terms.items():
@@ -87,6 +87,12 @@ class PIGNNModule(L.LightningModule):
         for name, p in self.named_parameters():
             if p.grad is not None and not torch.isfinite(p.grad).all():
                 raise FloatingPointError(f"step {self.global_step}: gradient of '{name}' is not finite")
+
+    def on_train_epoch_end(self):
+        for key, value in self.trainer.callback_metrics.items():
+            if key.startswith(("train/loss", "val/loss")) and not key.endswith("_step"):
+                name = key.removesuffix("_epoch")
+                self.history.setdefault(name, []).append((self.current_epoch, float(value)))
 
     # --- rollout metrics (DESIGN §6) ---------------------------------------------------
     def rollout_metrics(self, scenes: list, chunk: int = 256) -> dict:
@@ -121,10 +127,10 @@ class PIGNNModule(L.LightningModule):
         experiment = getattr(self.logger, "experiment", None)
         if experiment is None or not hasattr(experiment, "add_figure"):
             return
+        from ..data.dataset import data_to_scene
         from ..eval.figures import trajectory_figure
-        from ..model.api import data_to_scene
 
-        scene = data_to_scene(data)
+        scene = data_to_scene(data, self.sim.dt)
         batch = Batch.from_data_list([data]).to(self.device)
         pos, vel, _ = self.sim.rollout(state_of(batch, 0), batch.pos.shape[1] - 1)
         from ..physics.scene import Trajectory

@@ -1,0 +1,107 @@
+"""The report at the end of a training run: figures, baselines on the same test scenes, report.md.
+
+Shared by ``pignn.train`` (after testing) and ``pignn.evaluate`` (for any checkpoint).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+from .figures import (accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram,
+                      loss_curves_plot, parameter_counts_plot, rollout_gif, trajectory_plot)
+from .metrics import aggregate
+from .report import markdown_table, write_report
+
+log = logging.getLogger(__name__)
+FIGURE_SCENES = 3  # test scenes drawn as trajectory plots
+BASELINE_COLUMNS = ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene")
+
+
+def rollout_model(simulator, scenes):
+    """Trajectories of a LearnedSimulator for a list of Scenes (batched), and seconds taken."""
+    from ..model.api import PretrainedModel
+
+    t0 = time.perf_counter()
+    preds = PretrainedModel.from_simulator(simulator).rollout(scenes)
+    return preds, time.perf_counter() - t0
+
+
+def baseline_rows(scenes, truths, model_preds, model_seconds) -> list[dict]:
+    """The model beside constant velocity and the 1-substep pymunk engine, on the same scenes."""
+    from ..physics.engines import simulate
+    from .baselines import constant_velocity_batch
+
+    rows = []
+
+    def add(name, preds, seconds):
+        m = aggregate(scenes, truths, preds)
+        rows.append({"method": name, **{k: m.get(k) for k in BASELINE_COLUMNS[1:-1]},
+                     "ms_per_scene": 1e3 * seconds / len(scenes)})
+
+    add("PI-GNN (this run)", model_preds, model_seconds)
+    t0 = time.perf_counter()
+    add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    add("pymunk corrected, 1 substep", simulate(scenes, None, "pymunk", substeps=1), time.perf_counter() - t0)
+    return rows
+
+
+def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) -> Path:
+    from ..data.dataset import data_to_scene, data_to_truth
+
+    run_dir = Path(run_dir)
+    fig_dir = run_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    dt = float(cfg["data"]["dt"])
+    data = dm.scenes("test")
+    scenes = [data_to_scene(d, dt, source=f"test[{k}]") for k, d in enumerate(data)]
+    truths = [data_to_truth(d, dt) for d in data]
+    preds, seconds = rollout_model(module.sim, scenes)
+    figures = {}
+    for k in range(min(FIGURE_SCENES, len(scenes))):
+        figures[f"Test scene {k} ({scenes[k].n} bodies): truth solid, prediction dashed"] = trajectory_plot(
+            scenes[k], truths[k], preds[k], fig_dir / f"trajectories_{k}.png")
+    figures["Rollout of test scene 0 (animated)"] = rollout_gif(scenes[0], truths[0], preds[0],
+                                                               fig_dir / "rollout_0.gif")
+    figures["Energy and momentum error over the rollout"] = conservation_plot(scenes, truths, preds,
+                                                                            fig_dir / "conservation.png")
+    figures["Error growth over frames"] = error_growth_plot(scenes, truths, preds, fig_dir / "error_growth.png")
+    figures["Distribution of the final error"] = error_histogram(scenes, truths, preds, fig_dir / "error_hist.png")
+    figures["Accuracy by body count"] = accuracy_by_bodies_plot(metrics, fig_dir / "accuracy_by_bodies.png")
+    history = getattr(module, "history", None)
+    if history:
+        figures["Loss components during training"] = loss_curves_plot(history, fig_dir / "losses.png")
+    figures["Parameters per component"] = parameter_counts_plot(module.sim, fig_dir / "parameters.png")
+    rows = baseline_rows(scenes, truths, preds, seconds)
+    sections = {
+        "Against baselines (same test scenes)": markdown_table(rows, BASELINE_COLUMNS),
+        "Run": markdown_table([{"key": k, "value": metrics.get(k)} for k in
+                               ("epochs", "fit_seconds", "data_seconds", "train_windows_per_s", "parameters")],
+                              ("key", "value"))
+        + f"\n\nBest checkpoint: `{best_ckpt}`.\n\nDataset: `{data_summary.get('folder')}` "
+          f"({data_summary.get('bytes', 0) / 1e6:.1f} MB on disk, generated in {data_summary.get('seconds')} s).",
+        "Configuration": "```yaml\n" + _yaml(cfg) + "```",
+    }
+    _log_to_tensorboard(module, figures)
+    return write_report(run_dir, metrics, figures, f"pignn run: {cfg.get('name', 'main')}", sections)
+
+
+def _yaml(cfg) -> str:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_yaml(OmegaConf.create(cfg))
+
+
+def _log_to_tensorboard(module, figures):
+    logger = getattr(module, "logger", None)
+    experiment = getattr(logger, "experiment", None)
+    if experiment is None or not hasattr(experiment, "add_image"):
+        return
+    import numpy as np
+    from PIL import Image
+
+    for caption, path in figures.items():
+        if str(path).endswith(".png"):
+            img = np.asarray(Image.open(path).convert("RGB"))
+            experiment.add_image(f"report/{Path(path).stem}", img, dataformats="HWC")

@@ -1,0 +1,82 @@
+"""The user-facing side of the learned simulator: scenes in, trajectories out.
+
+    model = PretrainedModel.from_simulator(sim)
+    traj = model.rollout(scene)                 # Trajectory
+    trajs = model.rollout(scenes, steps=50)     # list of Trajectory, one batched rollout
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from ..physics.scene import Scene, Trajectory
+from .simulator import LearnedSimulator, State
+
+ROLLOUT_CHUNK = 4096  # scenes per batched rollout; bounds memory for long .jsonl inputs
+
+
+def state_from_scenes(scenes: Sequence[Scene], device="cpu") -> State:
+    """Stack scenes into one batched :class:`State` (float64; box rows NaN for free space)."""
+    scenes = list(scenes)
+    if not scenes:
+        raise ValueError("state_from_scenes: no scenes given")
+    counts = [s.n for s in scenes]
+    cat = lambda arrs: torch.as_tensor(np.concatenate(arrs), dtype=torch.float64, device=device)
+    box = None
+    if any(s.box is not None for s in scenes):
+        box = torch.tensor([s.box if s.box is not None else (np.nan,) * 4 for s in scenes],
+                           dtype=torch.float64, device=device)
+    return State(pos=cat([s.positions for s in scenes]), vel=cat([s.velocities for s in scenes]),
+                 mass=cat([s.masses for s in scenes]), radius=cat([s.radii for s in scenes]),
+                 restitution=cat([np.full(s.n, s.restitution) for s in scenes]),
+                 batch=torch.repeat_interleave(torch.arange(len(scenes), device=device),
+                                               torch.tensor(counts, device=device)),
+                 box=box)
+
+
+class PretrainedModel:
+    """A trained :class:`LearnedSimulator` behind the Python API of DESIGN §7."""
+
+    def __init__(self, simulator: LearnedSimulator, device="cpu"):
+        self.simulator = simulator.to(device).eval()
+        self.device = device
+
+    @classmethod
+    def from_simulator(cls, simulator: LearnedSimulator, device="cpu") -> "PretrainedModel":
+        return cls(simulator, device)
+
+    @property
+    def dt(self) -> float:
+        return self.simulator.dt
+
+    def rollout(self, scene: Scene | Sequence[Scene], steps: int | None = None
+                ) -> Trajectory | list[Trajectory]:
+        """Roll one scene (→ Trajectory) or a list (→ list, batched) for ``steps`` frames
+        (default: each scene's own ``steps``). ``Trajectory.diverged`` marks scenes the model
+        stopped trusting. Raises ValueError for a scene whose dt differs from the model's."""
+        if isinstance(scene, Scene):
+            return self.rollout([scene], steps)[0]
+        scenes = list(scene)
+        if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0):
+            raise ValueError(f"steps must be a positive integer, got {steps!r}")
+        for s in scenes:
+            if abs(s.dt - self.dt) > 1e-12:
+                raise ValueError(f"{s.source}: field 'dt' is {s.dt:g} s but the model was trained "
+                                 f"with dt = {self.dt:g} s")
+        out: list[Trajectory] = []
+        for k in range(0, len(scenes), ROLLOUT_CHUNK):
+            out.extend(self._rollout_chunk(scenes[k:k + ROLLOUT_CHUNK], steps))
+        return out
+
+    @torch.no_grad()
+    def _rollout_chunk(self, scenes: list[Scene], steps: int | None) -> list[Trajectory]:
+        want = [s.steps if steps is None else steps for s in scenes]
+        state = state_from_scenes(scenes, self.device)
+        pos, vel, diverged = self.simulator.rollout(state, max(want))
+        pos, vel = pos.cpu().numpy(), vel.cpu().numpy()
+        bounds = np.concatenate([[0], np.cumsum([s.n for s in scenes])])
+        return [Trajectory(pos[: t + 1, a:b].copy(), vel[: t + 1, a:b].copy(), dt=self.dt,
+                           diverged=bool(d))
+                for t, a, b, d in zip(want, bounds[:-1], bounds[1:], diverged.tolist())]

@@ -1,0 +1,71 @@
+"""Decoders: embeddings → velocity change Δv and position correction per body (float64).
+
+``impulse`` (default, physics-structured): each undirected pair (i, j) emits
+    J_ij = m_r · s · (a n + b tan),   C_ij = −t* J_ij + m_r · s · dt · (c n + d tan)
+with (a, b, c, d) = MLP(h_i + h_j, e_ij + e_ji) — symmetric in (i, j), so the
+physical impulse does not depend on which body is called i — and s the fitted
+velocity scale. Body j takes +J/m_j, body i takes −J/m_i (a wall ghost has
+1/m = 0 and takes nothing), so Σ m Δv = 0 to round-off whatever the weights.
+C is the position correction for a contact mid-frame: with one contact at t*,
+p(dt) = p + v' dt − t* Δv exactly, which is the −t* J prior; (c, d) learn the
+rest (several contacts in one frame, t* off). It is applied as ±C/m like J, so
+the centre of mass moves exactly as ballistic: Σ m Δp = 0.
+
+``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
+global frame. With invariant features this is NOT rotation-equivariant (a rotated
+scene gives the same, unrotated Δv) and it does not conserve momentum: it is the
+ablation baseline, kept as the paper defines it.
+"""
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from ..graphs.features import PairFrame
+from .layers import mlp
+
+
+class ImpulseDecoder(nn.Module):
+    """h (N', H), e (2P, H) in the builders' layout, pairs (2, P) → Δv (N', 2), Δp (N', 2), J (P, 2)."""
+
+    def __init__(self, hidden: int):
+        super().__init__()
+        self.mlp = mlp(2 * hidden, hidden, 4)
+
+    def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
+                vel_scale: Tensor, dt: float) -> tuple[Tensor, Tensor, Tensor]:
+        i, j = pairs
+        p = pairs.shape[1]
+        out = self.mlp(torch.cat([h[i] + h[j], e[:p] + e[p:]], dim=-1)).double()
+        inv_i, inv_j = inv_mass[i], inv_mass[j]
+        scale = (vel_scale / (inv_i + inv_j))[:, None]  # m_r · s
+        n, tan = frame.n, frame.tan
+        impulse = scale * (out[:, :1] * n + out[:, 1:2] * tan)
+        corr = -frame.t_star[:, None] * impulse + scale * dt * (out[:, 2:3] * n + out[:, 3:4] * tan)
+        dv = _apply(impulse, i, j, inv_i, inv_j, len(h))
+        dp = _apply(corr, i, j, inv_i, inv_j, len(h))
+        return dv, dp, impulse
+
+
+def _apply(vec: Tensor, i: Tensor, j: Tensor, inv_i: Tensor, inv_j: Tensor, n: int) -> Tensor:
+    """+vec/m_j on j and −vec/m_i on i, summed per node; (n, 2)."""
+    out = vec.new_zeros(n, 2)
+    out.index_add_(0, j, vec * inv_j[:, None])
+    out.index_add_(0, i, -vec * inv_i[:, None])
+    return out
+
+
+class NodeDecoder(nn.Module):
+    """h (N', H) → Δv (N', 2), Δp (N', 2) in the global frame (the paper's decoder)."""
+
+    def __init__(self, hidden: int):
+        super().__init__()
+        self.mlp = mlp(hidden, hidden, 4)
+
+    def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
+                vel_scale: Tensor, dt: float) -> tuple[Tensor, Tensor, None]:
+        out = self.mlp(h).double()
+        return vel_scale * out[:, :2], vel_scale * dt * out[:, 2:], None
+
+
+DECODERS = {"impulse": ImpulseDecoder, "node": NodeDecoder}

@@ -1,0 +1,254 @@
+"""The learned simulator: graph → features → network → decoder → integrated state.
+
+One frame (``forward``)::
+
+    edges   = builder(state)               pairs that can interact (contact: within dt)
+    ghosts  = wall images of bodies that can reach a wall within dt (+ margin)
+    h, e    = network(features)            only on bodies with an edge: a free body costs nothing
+    Δv, Δp  = decoder(h, e, pair frame)    float64
+    v'      = v + Δv
+    p'      = p + v' dt + Δp               Δp: mid-frame contact correction (see decoders)
+    p', v'  = keep_in_box(p', v')          safety net: no body ends outside its box
+
+A body with no edge and no wall contact moves ballistically, exactly:
+Δv = 0, p' = p + v dt. A frame with no edge at all runs no network.
+State is integrated in float64; the network runs in float32.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, replace
+from typing import Iterable
+
+import torch
+from torch import Tensor, nn
+
+from ..graphs.builders import KINDS, build_graph, wall_contacts
+from ..graphs.features import (EDGE_DIM, FEATURE_KINDS, NODE_DIM, edge_features, make_ghosts,
+                               node_features, pair_frame)
+from ..graphs.normalise import Normaliser, RunningMoments
+from .decoders import DECODERS, ImpulseDecoder
+from .network import EncodeProcess
+
+DIVERGE_FACTOR = 100.0  # a scene whose speed exceeds this × its initial max speed has diverged
+
+
+@dataclass
+class State:
+    """A batch of scenes at one frame. pos, vel (N, 2) float64; mass, radius, restitution (N,)
+    float64 (restitution: the scene's e per body); batch (N,) long; box (B, 4) float64 with
+    NaN rows for free-space scenes, or None when no scene has a box."""
+
+    pos: Tensor
+    vel: Tensor
+    mass: Tensor
+    radius: Tensor
+    restitution: Tensor
+    batch: Tensor
+    box: Tensor | None = None
+
+    @property
+    def num_scenes(self) -> int:
+        return len(self.box) if self.box is not None else int(self.batch.max()) + 1 if len(self.batch) else 0
+
+    def to(self, device) -> "State":
+        return State(*(None if t is None else t.to(device) for t in
+                       (self.pos, self.vel, self.mass, self.radius, self.restitution, self.batch, self.box)))
+
+
+@dataclass
+class StepOutput:
+    """One predicted frame. pos, vel, dv (N, 2) float64; pos_raw (N, 2): pos before the box
+    safety net (use it in losses: the net has no gradient where it clamps);
+    edge_index (2, E) body–body edges (builders' layout), num_edges = E;
+    pairs (2, P) the undirected body–body pairs and impulse (P, 2) the impulse on pairs[1]
+    (−impulse on pairs[0]; None for the node decoder); wall_body, wall_side (K,) the wall
+    contacts and wall_impulse (K, 2) the impulse each wall gives its body."""
+
+    pos: Tensor
+    vel: Tensor
+    dv: Tensor
+    edge_index: Tensor
+    num_edges: int
+    pos_raw: Tensor
+    pairs: Tensor
+    impulse: Tensor | None
+    wall_body: Tensor
+    wall_side: Tensor
+    wall_impulse: Tensor | None
+
+    @property
+    def num_wall_contacts(self) -> int:
+        return len(self.wall_body)
+
+
+@dataclass
+class _Graph:
+    """Bodies plus ghosts ("ext" nodes), pairs over them, features of the active nodes."""
+
+    edge_index: Tensor  # (2, E) body–body
+    pairs: Tensor  # (2, P) over ext nodes: body pairs, then (body, ghost) pairs
+    num_body_pairs: int
+    wall_body: Tensor
+    wall_side: Tensor
+    active: Tensor  # (N',) ext indices of nodes with an edge, sorted
+    local_pairs: Tensor  # (2, P) into active
+    frame: object
+    inv_mass: Tensor  # (N',) of active nodes
+    node_x: Tensor  # (N', F_node) float64
+    edge_x: Tensor  # (2P, F_edge) float64
+
+
+class LearnedSimulator(nn.Module):
+    """Learned one-frame simulator of colliding disks (DESIGN §3–4); see the module docstring."""
+
+    def __init__(self, hidden=128, layers=3, heads=8, attention=True, decoder="impulse",
+                 graph_kind="contact", features="invariant", radius_cutoff=2.0, contact_margin=0.1,
+                 dt=0.1):
+        super().__init__()
+        if graph_kind not in KINDS:
+            raise ValueError(f"graph.kind must be one of {', '.join(KINDS)}, got {graph_kind!r}")
+        if features not in FEATURE_KINDS:
+            raise ValueError(f"features must be one of {', '.join(FEATURE_KINDS)}, got {features!r}")
+        if decoder not in DECODERS:
+            raise ValueError(f"model.decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
+        self.config = dict(hidden=hidden, layers=layers, heads=heads, attention=attention,
+                           decoder=decoder, graph_kind=graph_kind, features=features,
+                           radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt)
+        self.graph_kind, self.features, self.dt = graph_kind, features, float(dt)
+        self.radius_cutoff, self.contact_margin = float(radius_cutoff), float(contact_margin)
+        self.normaliser = Normaliser(NODE_DIM[features], EDGE_DIM[features])
+        self.network = EncodeProcess(NODE_DIM[features], EDGE_DIM[features], hidden, layers, heads,
+                                     attention)
+        self.decoder = DECODERS[decoder](hidden)
+
+    # --- graph and features (no weights involved) ---------------------------------------
+    def _graph(self, s: State) -> _Graph:
+        n = len(s.pos)
+        ei = build_graph(self.graph_kind, s.pos, s.vel, s.radius, s.batch, self.dt,
+                         self.radius_cutoff, self.contact_margin)
+        body_pairs = ei[:, : ei.shape[1] // 2]
+        wb, ws = wall_contacts(s.pos, s.vel, s.radius, s.batch, s.box, self.dt, self.contact_margin)
+        g = make_ghosts(s.pos, s.vel, s.batch, s.box, wb, ws)
+        ghost_ids = n + torch.arange(len(wb), device=s.pos.device)
+        pairs = torch.cat([body_pairs, torch.stack([wb, ghost_ids])], dim=1)
+        active = torch.unique(pairs.flatten())
+        local = torch.full((n + len(wb),), -1, dtype=torch.long, device=s.pos.device)
+        local[active] = torch.arange(len(active), device=s.pos.device)
+        # ext node arrays restricted to the active nodes
+        pos = torch.cat([s.pos, g.pos])[active]
+        vel = torch.cat([s.vel, g.vel])[active]
+        ext = torch.cat([torch.arange(n, device=s.pos.device), wb])[active]  # the body behind each
+        is_ghost = (active >= n).double()
+        mass, radius, e = s.mass[ext].double(), s.radius[ext].double(), s.restitution[ext].double()
+        inv_mass = torch.where(is_ghost > 0, torch.zeros_like(mass), 1.0 / mass)
+        lp = local[pairs]
+        frame = pair_frame(pos, vel, radius, lp[0], lp[1], self.dt)
+        is_wall = torch.cat([torch.zeros(body_pairs.shape[1]), torch.ones(len(wb))]).to(pos)
+        node_x = node_features(self.features, pos, vel, mass, radius, e, is_ghost)
+        edge_x = edge_features(self.features, frame, pos, lp[0], lp[1], inv_mass, e[lp[0]], is_wall,
+                               self.dt)
+        return _Graph(ei, pairs, body_pairs.shape[1], wb, ws, active, lp, frame, inv_mass, node_x,
+                      edge_x)
+
+    # --- one frame ------------------------------------------------------------------------
+    def forward(self, state: State) -> StepOutput:
+        """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights."""
+        g = self._graph(state)
+        n = len(state.pos)
+        dv = state.vel.new_zeros(n, 2, dtype=torch.float64)
+        dp = torch.zeros_like(dv)
+        impulse = wall_impulse = None
+        if g.pairs.shape[1]:
+            x, ea = self.normaliser.node(g.node_x), self.normaliser.edge(g.edge_x)
+            edge_index = torch.cat([g.local_pairs, g.local_pairs.flip(0)], dim=1)
+            h, e = self.network(x, edge_index, ea)
+            dv_l, dp_l, imp = self.decoder(h, e, g.local_pairs, g.frame, g.inv_mass,
+                                           self.normaliser.vel_scale, self.dt)
+            real = g.active < n
+            dv = dv.index_put((g.active[real],), dv_l[real])
+            dp = dp.index_put((g.active[real],), dp_l[real])
+            if imp is not None:
+                impulse, wall_impulse = imp[: g.num_body_pairs], -imp[g.num_body_pairs:]
+        elif isinstance(self.decoder, ImpulseDecoder):
+            impulse = wall_impulse = dv.new_zeros(0, 2)
+        vel = state.vel.double() + dv
+        pos_raw = state.pos.double() + vel * self.dt + dp
+        pos, vel = keep_in_box(pos_raw, vel, state)
+        return StepOutput(pos, vel, dv, g.edge_index, int(g.edge_index.shape[1]), pos_raw,
+                          g.pairs[:, : g.num_body_pairs], impulse, g.wall_body, g.wall_side,
+                          wall_impulse)
+
+    # --- normalisation ----------------------------------------------------------------------
+    @torch.no_grad()
+    def fit_normaliser(self, states: Iterable[State]) -> None:
+        """Feature mean/std (over the edges and active nodes the network sees) and the RMS
+        body speed, from the training split; stored in buffers (state_dict, checkpoints)."""
+        node = RunningMoments(self.normaliser.node_mean.numel())
+        edge = RunningMoments(self.normaliser.edge_mean.numel())
+        speed_sq, bodies = 0.0, 0
+        for s in states:
+            g = self._graph(s)
+            node.add(g.node_x)
+            edge.add(g.edge_x)
+            speed_sq += float((s.vel.double() ** 2).sum())
+            bodies += len(s.vel)
+        self.normaliser.set(node, edge, speed_sq, bodies)
+
+    # --- autoregressive rollout ---------------------------------------------------------------
+    def rollout(self, state: State, steps: int) -> tuple[Tensor, Tensor, Tensor]:
+        """positions (T+1, N, 2), velocities (T+1, N, 2) float64, diverged (B,) bool; frame 0 = input.
+
+        A scene whose state turns non-finite or whose speed exceeds DIVERGE_FACTOR × its
+        initial max speed (at least × the fitted velocity scale) is marked diverged and held
+        at its last good state; one warning names how many scenes diverged.
+        """
+        with torch.set_grad_enabled(self.training and torch.is_grad_enabled()):
+            b = state.num_scenes
+            speed0 = state.vel.double().norm(dim=1)
+            vmax = torch.zeros(b, dtype=torch.float64, device=speed0.device)
+            vmax = vmax.scatter_reduce(0, state.batch, speed0, "amax")
+            limit = DIVERGE_FACTOR * torch.maximum(vmax, self.normaliser.vel_scale.to(vmax))
+            diverged = torch.zeros(b, dtype=torch.bool, device=speed0.device)
+            cur = replace(state, pos=state.pos.double(), vel=state.vel.double())
+            ps, vs = [cur.pos], [cur.vel]
+            for _ in range(steps):
+                out = self(cur)
+                ok = torch.isfinite(out.pos).all(1) & torch.isfinite(out.vel).all(1)
+                ok &= out.vel.norm(dim=1) <= limit[state.batch]  # NaN compares False
+                bad = torch.zeros(b, dtype=torch.bool, device=ok.device).index_put(
+                    (state.batch[~ok],), torch.tensor(True, device=ok.device))
+                diverged |= bad
+                hold = diverged[state.batch][:, None]
+                cur = replace(cur, pos=torch.where(hold, cur.pos, out.pos),
+                              vel=torch.where(hold, cur.vel, out.vel))
+                ps.append(cur.pos)
+                vs.append(cur.vel)
+            if diverged.any():
+                warnings.warn(f"learned rollout: {int(diverged.sum())} of {b} scenes diverged "
+                              f"(non-finite or > {DIVERGE_FACTOR:g}x initial speed); held at their "
+                              "last good state", RuntimeWarning, stacklevel=2)
+            return torch.stack(ps), torch.stack(vs), diverged
+
+
+def keep_in_box(pos: Tensor, vel: Tensor, state: State) -> tuple[Tensor, Tensor]:
+    """Safety net: a body past a wall is reflected back inside (by e × its excursion, then
+    clamped to the box) and its outward normal velocity reversed and scaled by e.
+
+    The wall ghosts should make this a no-op for a trained model; it guarantees that no
+    body ends outside the box whatever the network predicts. Free-space scenes (NaN box
+    rows) and ``box=None`` are untouched.
+    """
+    if state.box is None:
+        return pos, vel
+    bb = state.box[state.batch].to(pos)
+    r, e = state.radius.to(pos)[:, None], state.restitution.to(pos)[:, None]
+    lo, hi = bb[:, :2] + r, bb[:, 2:] - r
+    below, above = pos < lo, pos > hi  # NaN bounds compare False
+    pos = torch.where(below, lo + e * (lo - pos), pos)
+    pos = torch.where(above, hi - e * (pos - hi), pos)
+    boxed = torch.isfinite(bb[:, :2])
+    pos = torch.where(boxed, torch.minimum(torch.maximum(pos, lo), hi), pos)
+    vel = torch.where(below & (vel < 0), -e * vel, vel)
+    vel = torch.where(above & (vel > 0), -e * vel, vel)
+    return pos, vel

@@ -1,0 +1,94 @@
+"""Every figure writes a non-empty image; the report and metrics.json read back."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from matplotlib.figure import Figure
+
+from pignn.eval import figures as F
+from pignn.eval.baselines import constant_velocity
+from pignn.eval.metrics import aggregate
+from pignn.eval.report import markdown_table, write_metrics_json, write_report
+from pignn.physics.scene import Scene, Trajectory
+
+
+@pytest.fixture(scope="module")
+def rollouts():
+    rng = np.random.default_rng(1)
+    scenes, truths, preds = [], [], []
+    for s in range(4):
+        n = 2 + s % 3
+        scene = Scene(np.c_[3.0 * np.arange(n), np.zeros(n)], rng.normal(size=(n, 2)), rng.uniform(0.5, 5, n),
+                      rng.uniform(0.2, 1.0, n), box=(-3.0, -4.0, 3.0 * n + 3.0, 4.0) if s == 1 else None, steps=12)
+        truth = constant_velocity(scene)
+        drift = np.cumsum(rng.normal(scale=0.03, size=truth.positions.shape), axis=0)
+        drift[0] = 0
+        scenes.append(scene)
+        truths.append(truth)
+        preds.append(Trajectory(truth.positions + drift, truth.velocities * 1.005))
+    return scenes, truths, preds
+
+
+def nonempty_png(path):
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 2000
+    return path
+
+
+def test_scene_figures(tmp_path, rollouts):
+    scenes, truths, preds = rollouts
+    nonempty_png(F.trajectory_plot(scenes[1], truths[1], preds[1], tmp_path / "traj.png"))
+    assert isinstance(F.trajectory_figure(scenes[0], truths[0], preds[0]), Figure)
+    nonempty_png(F.conservation_plot(scenes, truths, preds, tmp_path / "cons.png"))
+    nonempty_png(F.conservation_plot(scenes[0], truths[0], preds[0], tmp_path / "cons1.png"))
+    nonempty_png(F.error_growth_plot(scenes, truths, preds, tmp_path / "growth.png"))
+    nonempty_png(F.error_histogram(scenes, truths, preds, tmp_path / "hist.png"))
+
+
+def test_summary_figures(tmp_path, rollouts):
+    metrics = aggregate(*rollouts)
+    nonempty_png(F.accuracy_by_bodies_plot(metrics, tmp_path / "acc.png", reference={2: 0.823, 4: 0.645}))
+    history = {"pred": [(i, 1.0 / (i + 1)) for i in range(20)], "energy": [(i, 0.1 * 0.9 ** i) for i in range(20)]}
+    nonempty_png(F.loss_curves_plot(history, tmp_path / "loss.png"))
+    net = torch.nn.Sequential(torch.nn.Linear(4, 32), torch.nn.ReLU(), torch.nn.Linear(32, 2))
+    nonempty_png(F.parameter_counts_plot(net, tmp_path / "params.png"))
+    rows = [{"name": "exact", "frames_per_s": 2e4, "accuracy": 1.0},
+            {"name": "gnn", "frames_per_s": 3e5, "accuracy": 0.8},
+            {"name": "constant velocity", "frames_per_s": 1e7, "accuracy": 0.3}]
+    nonempty_png(F.pareto_plot(rows, tmp_path / "pareto.png"))
+
+
+def test_rollout_gif(tmp_path, rollouts):
+    from PIL import Image
+
+    scenes, truths, preds = rollouts
+    pred = Trajectory(preds[0].positions.copy(), preds[0].velocities)
+    pred.positions[-2:] = np.nan  # a diverged tail must not break the animation
+    path = F.rollout_gif(scenes[0], truths[0], pred, tmp_path / "roll.gif", max_frames=8)
+    with Image.open(path) as im:
+        assert im.format == "GIF" and im.n_frames == 8 and max(im.size) < 600
+
+
+def test_report_and_metrics_json(tmp_path, rollouts):
+    metrics = aggregate(*rollouts)
+    metrics["energy_error_max_box"] = float("inf")
+    fig = F.error_histogram(*rollouts, tmp_path / "figures" / "hist.png")
+    report = write_report(tmp_path, metrics, {"Final error": fig}, "Test run", {"Notes": "hello"})
+    text = report.read_text()
+    assert text.startswith("# Test run")
+    assert "](figures/hist.png)" in text and "## Notes" in text and "## Definitions" in text
+    for name in ("accuracy", "accuracy@0.1", "compliance", "energy_rate", "momentum_rate", "valid_time"):
+        assert f" {name} |" in text
+    assert "| 2 bodies |" in text and "| 4 bodies |" in text and "| box |" in text
+    path = write_metrics_json(tmp_path, metrics)
+    back = json.loads(path.read_text())
+    assert back["accuracy"] == metrics["accuracy"] and back["energy_error_max_box"] is None
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_markdown_table():
+    table = markdown_table([{"a": 1, "b": 0.123456}, {"a": 2}], ["a", ("b", "B value")])
+    assert table.splitlines() == ["| a | B value |", "|---|---|", "| 1 | 0.1235 |", "| 2 | — |"]

@@ -1,0 +1,69 @@
+"""Every experiment composes and changes what it claims; bad values fail at start-up naming the key."""
+import pytest
+
+from pignn.training.config import validate_config
+
+from tests.conftest import CONF, compose
+
+
+def test_default_config_is_valid_and_holds_the_contract_keys():
+    cfg = compose()
+    validate_config(cfg)
+    for key in ("engine", "n_train", "n_val", "n_test", "n_bodies", "box"):
+        assert key in cfg["data"]
+    assert cfg["graph"]["kind"] == "contact"
+    assert (cfg["model"]["hidden"], cfg["model"]["layers"], cfg["model"]["heads"]) == (128, 3, 8)
+    assert cfg["model"]["attention"] is True and cfg["model"]["decoder"] == "impulse"
+    assert cfg["data"]["engine"] == "pymunk"
+    assert "experiment" not in cfg  # what makes +experiment= work
+
+
+EXPERIMENTS = {
+    "ablation_noattn": lambda c: c["model"]["attention"] is False,
+    "ablation_nophys": lambda c: c["loss"]["energy"] == c["loss"]["momentum"] == c["loss"]["collision"] == 0,
+    "ablation_fullgraph": lambda c: c["graph"]["kind"] == "full",
+    "ablation_nodedecoder": lambda c: c["model"]["decoder"] == "node",
+    "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
+    "generalize": lambda c: c["data"]["n_bodies"] == [2, 3] and max(c["data"]["test_n_bodies"]) >= 20,
+}
+
+
+def test_every_experiment_file_is_covered():
+    assert {p.stem for p in (CONF / "experiment").glob("*.yaml")} == set(EXPERIMENTS)
+
+
+@pytest.mark.parametrize("name", sorted(EXPERIMENTS))
+def test_experiment_changes_what_it_claims(name):
+    assert (CONF / "experiment" / f"{name}.yaml").read_text().startswith("# @package _global_")
+    base, cfg = compose(), compose([f"+experiment={name}"])
+    validate_config(cfg)
+    assert EXPERIMENTS[name](cfg)
+    assert not EXPERIMENTS[name](base)
+
+
+@pytest.mark.parametrize("override, key", [
+    ("data.dt=-0.1", "data.dt"),
+    ("data.dt=0", "data.dt"),
+    ("data.restitution=[-0.5,1.0]", "data.restitution"),
+    ("data.restitution=[0.5,1.5]", "data.restitution"),
+    ("data.n_train=0", "data.n_train"),
+    ("data.n_bodies=[]", "data.n_bodies"),
+    ("data.engine=bullet", "data.engine"),
+    ("graph.kind=knn", "graph.kind"),
+    ("model.decoder=edge", "model.decoder"),
+    ("model.hidden=100", "model.hidden"),
+    ("model.attention=maybe", "model.attention"),
+    ("loss.energy=-1", "loss.energy"),
+    ("optim.lr=0", "optim.lr"),
+    ("data.box=[0,0,-1,5]", "data.box"),
+])
+def test_bad_value_names_its_key(override, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        validate_config(compose([override]))
+
+
+def test_unknown_key_is_refused_by_hydra():
+    from hydra.errors import ConfigCompositionException
+
+    with pytest.raises(ConfigCompositionException, match="n_trian"):
+        compose(["data.n_trian=5"])
