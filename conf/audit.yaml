@@ -1,8 +1,8 @@
-# Simulator audit (DESIGN §2): python -m pignn.audit [n_scenes=20] [n_bodies=[5,10]] [steps=50]
+# Simulator audit (DESIGN §2): python -m pignn.audit [n_scenes=100] [n_bodies=[5,20]] [steps=50]
 # Naive pymunk vs corrected pymunk vs the exact engine, on the same seeded scenes.
 seed: 0
-n_scenes: 20             # scenes per condition and body count
-n_bodies: [5]            # one row block per body count
+n_scenes: 100            # scenes per condition and body count
+n_bodies: [5, 20]        # one row block per body count
 steps: 50                # frames of dt = 0.1 s
 error_frames: [10, 25, 50]   # frames at which the position error vs the reference is reported
 reference: exact         # the engine every other one is compared against
@@ -23,7 +23,7 @@ engines:                 # name -> engine (pymunk | exact), pymunk preset and su
 
 bugs:                    # the individual "simulator bugs" of DESIGN §2, each on tiny hand-built scenes
   enabled: true
-  trials: 200            # random trials for the friction, tunnelling and wall-leak rates
+  trials: 400            # random trials for the friction, tunnelling and wall-leak rates
 
 progress: true           # tqdm bars
 

@@ -26,6 +26,7 @@ from ..physics.pymunk_engine import PRESETS, rollout as pymunk_rollout
 from ..physics.scene import Scene, atomic_write_text
 
 ELASTIC_TOL = 1e-12  # restitution this close to 1 counts as elastic
+ERR_FLOOR = 1e-9  # m; position errors below this are drawn at the floor of the log plot
 
 
 def run_audit(cfg: dict, out_dir) -> dict:
@@ -201,6 +202,9 @@ def _write(result: dict, out_dir: Path, frames: list) -> None:
           f"`{cfg['reference']}`. Definitions: `pignn/eval/audit.py`.", "",
           result["markdown_table"], "", "## What each fix buys", "", result["summary"], ""]
     if result["bugs"]:
+        md += ["Per bug (naive → corrected, physics in brackets): " + "; ".join(
+            f"{b['bug']}: {_fmt(b['naive'])} → {_fmt(b['corrected'])} ({_fmt(b['physical'])})"
+            for b in result["bugs"]) + ".", ""]
         md += ["## Simulator bugs (DESIGN §2): bug → measured effect", "", bugs_markdown(result["bugs"]), ""]
     md += ["![audit](audit.png)", ""]
     atomic_write_text(out_dir / "audit.md", "\n".join(md))
@@ -221,8 +225,9 @@ def plot(result: dict, path: Path) -> None:
     for key, err in curves.items():
         cond, n, engine = key.split("/")
         if (cond, int(n[2:])) == first and engine != ref:
-            ax0.semilogy(np.arange(len(err)), np.maximum(err, 1e-12), label=engine)
-    ax0.set(xlabel="frame", ylabel=f"mean position error vs {ref} (m)", title=f"{first[0]}, N={first[1]}")
+            ax0.semilogy(np.arange(1, len(err)), np.maximum(err[1:], ERR_FLOOR), label=engine)
+    ax0.set(xlabel="frame", ylabel=f"mean position error vs {ref} (m, floored at {ERR_FLOOR:g})",
+            title=f"{first[0]}, N={first[1]} (mean over scenes)")
     ax0.legend()
     conds = list(dict.fromkeys((r["condition"], r["n_bodies"]) for r in rows))
     engines = list(dict.fromkeys(r["engine"] for r in rows))

@@ -53,6 +53,24 @@ def _draw_box(ax, box) -> None:
 
 
 # --- one scene ------------------------------------------------------------------
+def _view(P, Ph, r, box, reach: float = 1.0):
+    """Axis limits (lo, hi) covering the truth, the box and the prediction where it stays within
+    ``reach`` times the truth's extent beyond it; ``clipped`` when a runaway prediction is cut off."""
+    pad = float(r.max())
+    lo, hi = P.reshape(-1, 2).min(0) - pad, P.reshape(-1, 2).max(0) + pad
+    if box is not None:
+        lo, hi = np.minimum(lo, box[:2]), np.maximum(hi, box[2:])
+    span = np.maximum(hi - lo, 1.0)
+    pts = Ph.reshape(-1, 2)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    clipped = len(pts) < len(Ph.reshape(-1, 2))
+    if len(pts):
+        plo, phi = pts.min(0) - pad, pts.max(0) + pad
+        clipped |= bool((plo < lo - reach * span).any() or (phi > hi + reach * span).any())
+        lo, hi = np.maximum(np.minimum(lo, plo), lo - reach * span), np.minimum(np.maximum(hi, phi), hi + reach * span)
+    return lo, hi, clipped
+
+
 def trajectory_figure(scene, truth, pred, title: str | None = None) -> Figure:
     """Predicted (dashed) vs true (solid) paths, disks to scale at the start (filled) and end.
 
@@ -71,10 +89,13 @@ def trajectory_figure(scene, truth, pred, title: str | None = None) -> Figure:
     _draw_box(ax, scene.box)
     ax.plot([], [], "-", color="0.2", label="truth")
     ax.plot([], [], "--", color="0.2", label="prediction")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.autoscale_view()
+    lo, hi, clipped = _view(P, Ph, r, scene.box)
+    center, half = (lo + hi) / 2, (hi - lo).max() / 2  # a square view keeps the aspect equal
+    ax.set(xlim=(center[0] - half, center[0] + half), ylim=(center[1] - half, center[1] + half))
+    ax.set_aspect("equal", adjustable="box")
+    note = " (prediction leaves the view)" if clipped else ""
     ax.set(xlabel="x (m)", ylabel="y (m)",
-           title=title or f"{scene.n} bodies, e = {scene.restitution:g}, T = {len(P) - 1} frames")
+           title=title or f"{scene.n} bodies, e = {scene.restitution:g}, T = {len(P) - 1} frames{note}")
     ax.legend(loc="best", fontsize=8, title="filled: start, rings: end", title_fontsize=8)
     ax.grid(alpha=0.3)
     return fig
@@ -96,12 +117,7 @@ def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: in
 
     P, Ph, r = np.asarray(truth.positions), np.asarray(pred.positions), scene.radii
     frames = np.unique(np.linspace(0, len(P) - 1, min(max_frames, len(P))).round().astype(int))
-    finite = np.concatenate([P.reshape(-1, 2), Ph[np.isfinite(Ph).all(-1)].reshape(-1, 2)])
-    pad = r.max()
-    lo, hi = finite.min(0) - pad, finite.max(0) + pad
-    if scene.box is not None:
-        lo, hi = np.minimum(lo, scene.box[:2]), np.maximum(hi, scene.box[2:])
-    hi = np.minimum(hi, lo + 50.0)  # a runaway prediction must not make a huge GIF
+    lo, hi, _ = _view(P, Ph, r, scene.box, reach=0.25)  # a runaway prediction must not make a huge GIF
     size = np.maximum((hi - lo) * px_per_m, 60.0)
     fig = Figure(figsize=tuple(size / 50.0), dpi=50)
     FigureCanvasAgg(fig)

@@ -21,9 +21,16 @@ Cost, with k neighbours per body:
   was built schedules a rebuild event (closed-form, like a wall), so no contact
   is ever missed. Per event: O(k) arithmetic plus two O(N) vector passes
   (argmin and partner check) that numpy runs at ~1 ns per body; per rebuild:
-  O(N log N). Memory O(N k). For moderate densities the total cost per frame
-  grows about linearly in N (collisions per frame ∝ N), dominated by Python
-  overhead per event (~50 µs).
+  O(N log N), about once per frame at these speeds. Memory O(N k).
+
+Measured here (2 shared CPU cores, elastic free-space sampler scenes, 50 frames):
+~80–150 µs of Python/numpy overhead per event whatever N, so the cost per frame
+is about (events per frame) × 100 µs: ~10–30 µs/frame for 5 disks, ~50–150 for
+20, ~0.4–1.3 ms for 100, ~6–20 ms for 1,000 (≈ 47 contacts per frame) and
+~75 ms for 10,000; at fixed density it grows about linearly in N. Perfectly
+inelastic crowded boxes are the expensive case: a light disk pinned between a
+wall and a heavy one takes hundreds of ever-smaller impulses to come to rest
+(1e4–1e5 events for 40 disks, seconds per scene).
 
 Robustness (tolerances below, all named with units):
 
@@ -104,8 +111,9 @@ def exit_times(offset: np.ndarray, vel: np.ndarray, half_skin: float) -> np.ndar
 class ExactSolver:
     """Event-driven hard disks; advance with :meth:`advance_to`, read :meth:`state`.
 
-    positions, velocities (N, 2); masses, radii (N,); restitution e in [0, 1];
-    box (xmin, ymin, xmax, ymax) or None. Counters: ``pair_events``,
+    positions (N, 2) m, velocities (N, 2) m/s, masses (N,) kg, radii (N,) m,
+    restitution e in [0, 1], box (xmin, ymin, xmax, ymax) m or None.
+    ``neighbour_list`` forces the k-d tree path on or off (default: N > DENSE_MAX). Counters: ``pair_events``,
     ``wall_events``, ``rebuilds`` (neighbour-list builds, large N only).
     """
 
@@ -124,7 +132,7 @@ class ExactSolver:
         self.partner = np.full(n, NO_EVENT, dtype=np.int64)
         self.pair_events = self.wall_events = self.rebuilds = 0
         self.use_tree = n > DENSE_MAX if neighbour_list is None else bool(neighbour_list)
-        self.half_skin = 0.5 * SKIN_DIAMETERS * 2.0 * float(self.radii.mean())
+        self.half_skin = SKIN_DIAMETERS * float(self.radii.mean())  # m; skin = SKIN_DIAMETERS mean diameters
         self._build_neighbours()
 
     @property

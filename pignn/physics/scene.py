@@ -66,7 +66,7 @@ def _rows_as_array(value, name: str, shape_tail: tuple, where: str) -> np.ndarra
     return np.array(rows, dtype=np.float64).reshape((len(rows),) + shape_tail)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scene:
     """N disks in the plane.
 

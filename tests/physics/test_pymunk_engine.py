@@ -153,10 +153,19 @@ def test_settings_are_checked():
     assert settings_for("naive", iterations=50).friction == PRESETS["naive"].friction
 
 
-@pytest.mark.slow
 def test_corrected_matches_exact_many_scenes_box():
     exact = _exact()
     scenes = sample_scenes(SamplerConfig(n_bodies=(5,), box=(-6, -6, 6, 6), steps=10), 20, 7)
     truths = [exact.rollout(s, 10) for s in scenes]
     err, drift = _errors("corrected", scenes, truths, substeps=100)
     assert err < POS_TOL_100 and drift < ENERGY_TOL
+
+
+@pytest.mark.slow
+def test_many_disks_stay_in_box_and_keep_energy():
+    scene = sample_scenes(SamplerConfig(n_bodies=(100,), box=(-25, -25, 25, 25), steps=50), 1, 2)[0]
+    traj = rollout(scene, 50)
+    energy = q.kinetic_energy(traj.velocities, scene.masses)
+    assert abs(energy[-1] / energy[0] - 1) < ENERGY_TOL
+    assert q.wall_penetration(traj.positions, scene.radii, scene.box).max() < 0.25
+    assert q.penetration(traj.positions, scene.radii).max() < 0.25

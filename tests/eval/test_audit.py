@@ -1,0 +1,62 @@
+"""The simulator audit: files, one row per condition x engine, and corrected pymunk beating naive."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _tiny_config() -> dict:
+    cfg = yaml.safe_load((REPO / "conf" / "audit.yaml").read_text())
+    cfg.pop("hydra")
+    cfg.update(n_scenes=2, n_bodies=[5], steps=10, progress=False)
+    cfg["bugs"]["trials"] = 8
+    return cfg
+
+
+def test_audit_writes_tables_and_corrected_beats_naive(tmp_path):
+    pytest.importorskip("pignn.physics.exact")
+    from pignn.eval.audit import run_audit
+
+    cfg = _tiny_config()
+    result = run_audit(cfg, tmp_path)
+    for name in ("audit.md", "audit.json", "audit.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    md = (tmp_path / "audit.md").read_text()
+    data = json.loads((tmp_path / "audit.json").read_text())
+    pairs = {(r["condition"], r["engine"]) for r in data["rows"]}
+    assert pairs == {(c, e) for c in cfg["conditions"] for e in cfg["engines"]}
+    for cond in cfg["conditions"]:
+        for engine in cfg["engines"]:
+            assert f"| {cond} | 5 | {engine} |" in md
+    rows = {(r["condition"], r["engine"]): r for r in result["rows"]}
+    for cond in cfg["conditions"]:
+        err = {e: rows[cond, e]["position_error"]["10"] for e in ("naive", "corrected-100", "exact")}
+        assert err["exact"] == 0
+        assert err["corrected-100"] < err["naive"]
+    assert rows["free-elastic", "corrected-100"]["energy_drift"] < 1e-9
+    assert rows["box-elastic", "corrected-1"]["momentum_drift"] is None  # walls take momentum
+    bugs = {b["bug"]: b for b in data["bugs"]}
+    assert bugs["elasticities multiply (pair)"]["naive"] == pytest.approx(0.25, abs=0.02)
+    assert bugs["elasticities multiply (pair)"]["corrected"] == pytest.approx(0.5, abs=0.02)
+    assert "What each fix buys" in md and "bug → measured effect" in md
+
+
+def test_audit_cli(tmp_path):
+    pytest.importorskip("pignn.physics.exact")
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "pignn.audit", "n_scenes=2", "n_bodies=[5]", "steps=10", "bugs.trials=4",
+                           "progress=false", f"hydra.run.dir={out}"],
+                          cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "| free-elastic | 5 | naive |" in proc.stdout
+    for name in ("audit.md", "audit.json", "audit.png"):
+        assert (out / name).exists()
