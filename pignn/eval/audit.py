@@ -103,7 +103,7 @@ def _audit_block(cfg, cond, n, scenes, runners, frames, bar):
     for name in runners:
         per = [scene_metrics(s, t, r) for s, t, r in zip(scenes, trajs[name], trajs[ref_name])]
         err = np.mean([p["position_error"] for p in per], axis=0)  # (steps+1,)
-        row = {"condition": cond, "n_bodies": n, "engine": name,
+        row = {"condition": cond, "n_bodies": n, "engine": name, "restitution": scenes[0].restitution,
                "energy_drift": float(np.mean([p["energy_drift"] for p in per])),
                "momentum_drift": None if scenes[0].box is not None else
                float(np.mean([p["momentum_drift"] for p in per])),
@@ -155,8 +155,9 @@ def markdown_table(rows: list, frames: list) -> str:
 
 def summary(rows: list, reference: str, frames: list) -> str:
     """'What each fix buys', computed from the rows (means over every condition and body count)."""
-    def mean(engine, key, frame=None):
-        vals = [r[key] if frame is None else r[key][str(frame)] for r in rows if r["engine"] == engine]
+    def mean(engine, key, frame=None, elastic=None):
+        vals = [r[key] if frame is None else r[key][str(frame)] for r in rows if r["engine"] == engine
+                and (elastic is None or elastic == (abs(r["restitution"] - 1.0) < ELASTIC_TOL))]
         vals = [v for v in vals if v is not None]
         return float(np.mean(vals)) if vals else float("nan")
 
@@ -164,9 +165,12 @@ def summary(rows: list, reference: str, frames: list) -> str:
     k = frames[0] if frames else None
     parts = []
     if "naive" in engines and "corrected-1" in engines:
-        a, b = mean("naive", "energy_drift"), mean("corrected-1", "energy_drift")
-        parts.append(f"The corrected settings alone (same 1 step per frame) take the mean energy drift from "
-                     f"{_fmt(a)} (naive) to {_fmt(b)} ({_ratio(a, b)} smaller).")
+        a, b = mean("naive", "energy_drift", elastic=True), mean("corrected-1", "energy_drift", elastic=True)
+        c, d = mean("naive", "energy_drift", elastic=False), mean("corrected-1", "energy_drift", elastic=False)
+        parts.append(f"The corrected settings alone (same 1 step per frame) take the mean elastic energy drift "
+                     f"from {_fmt(a)} (naive) to {_fmt(b)} ({_ratio(a, b)} smaller), and the inelastic energy "
+                     f"error vs {reference} from {_fmt(c)} to {_fmt(d)} ({_ratio(c, d)} smaller; what is left "
+                     f"is contacts resolved up to a step late, which substeps shrink).")
     pens = ", ".join(f"{_fmt(max_of(rows, e))} ({e})" for e in engines if e != reference)
     parts.append(f"The deepest penetration (in radii) is set mostly by the step size: {pens}.")
     subs = [e for e in engines if e.startswith("corrected-")]
@@ -199,7 +203,10 @@ def _write(result: dict, out_dir: Path, frames: list) -> None:
     md = ["# Simulator audit", "",
           f"{cfg['n_scenes']} seeded scenes (seed {cfg['seed']}) per condition and body count, "
           f"{cfg['steps']} frames of 0.1 s, every engine on the same scenes, compared against "
-          f"`{cfg['reference']}`. Definitions: `pignn/eval/audit.py`.", "",
+          f"`{cfg['reference']}`. Per scene, then the mean over scenes: energy drift max_k |E(k) − E(0)| / E(0) "
+          f"(elastic) or max_k |E(k) − E_ref(k)| / E(0) (inelastic); momentum drift max_k |P(k) − P(0)| / "
+          f"Σ m|v(0)| (free space only); position error = mean over bodies of |p(k) − p_ref(k)|. Penetration "
+          f"is the maximum over scenes and frames (pairs and walls, in radii). See `pignn/eval/audit.py`.", "",
           result["markdown_table"], "", "## What each fix buys", "", result["summary"], ""]
     if result["bugs"]:
         md += ["Per bug (naive → corrected, physics in brackets): " + "; ".join(
@@ -236,9 +243,11 @@ def plot(result: dict, path: Path) -> None:
         vals = [next(r["energy_drift"] for r in rows if (r["condition"], r["n_bodies"]) == c and r["engine"] == engine)
                 for c in conds]
         ax1.bar(np.arange(len(conds)) + j * width, np.maximum(vals, 1e-16), width, label=engine, log=True)
-    ax1.set_xticks(np.arange(len(conds)) + 0.4 - width / 2, [f"{c}\nN={n}" for c, n in conds], fontsize=8)
-    ax1.set(ylabel="energy drift (floored at 1e-16)", title="energy drift")
-    ax1.legend(fontsize=8)
+    ax1.set_xticks(np.arange(len(conds)) + 0.4 - width / 2, [f"{c}\nN={n}" for c, n in conds], fontsize=7,
+                   rotation=30)
+    ax1.set_ylim(top=100.0)  # room for the legend above the bars
+    ax1.set(ylabel="energy drift (floored at 1e-16)", title="energy drift (elastic: vs E(0); inelastic: vs reference)")
+    ax1.legend(fontsize=7, ncol=len(engines), loc="upper center")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -299,13 +308,17 @@ def _tunnelling(settings, rng, trials):
 
 
 def _wall_leak(settings, rng, trials):
-    """Share of small fast disks (r = 0.2 m, 3 m/s) whose centre ends up outside a 4 m box after 2 s."""
+    """Share of small fast disks (r = 0.2 m, 3 m/s) found wholly outside a 4 m box after 2 s.
+
+    "Wholly outside" (centre past the wall by more than r) does not count the up to
+    v·dt − r = 0.1 m a disk may overlap a thick wall for one step before it bounces.
+    """
     leaked = 0
     for _ in range(trials):
         a = rng.uniform(0, 2 * np.pi)
         s = Scene([rng.uniform(-1.7, 1.7, size=2)], [[3 * np.cos(a), 3 * np.sin(a)]], [1], [0.2],
                   box=(-2, -2, 2, 2))
-        leaked += bool((np.abs(pymunk_rollout(s, 20, preset=settings).positions[-1]) > 2.0).any())
+        leaked += bool((np.abs(pymunk_rollout(s, 20, preset=settings).positions[-1]) > 2.0 + 0.2).any())
     return leaked / trials
 
 
@@ -328,7 +341,7 @@ BUGS = [  # (bug, measured as, physical value, corrected fields it depends on, m
     ("elasticities multiply (wall)", "effective e of a wall hit, e = 0.5", 0.5, ("elasticity",), _effective_e_wall),
     ("friction drains energy", "energy lost per oblique elastic hit", 0.0, ("friction", "rotation"), _friction_loss),
     ("tunnelling", "share of r = 0.2 m, ±3 m/s hits missed", 0.0, ("substeps",), _tunnelling),
-    ("thin walls leak", "share of r = 0.2 m, 3 m/s disks leaving the box", 0.0, ("walls", "substeps"), _wall_leak),
+    ("thin walls leak", "share of r = 0.2 m, 3 m/s disks wholly outside the box", 0.0, ("walls", "substeps"), _wall_leak),
     ("collision slop", "overlap / r left after a plastic hit", 0.0, ("collision_slop",), _slop),
     ("too few iterations", "energy lost, light disk squeezed by two 10x heavier", 0.0, ("iterations",), _squeeze),
 ]

@@ -67,7 +67,8 @@ def _view(P, Ph, r, box, reach: float = 1.0):
     if len(pts):
         plo, phi = pts.min(0) - pad, pts.max(0) + pad
         clipped |= bool((plo < lo - reach * span).any() or (phi > hi + reach * span).any())
-        lo, hi = np.maximum(np.minimum(lo, plo), lo - reach * span), np.minimum(np.maximum(hi, phi), hi + reach * span)
+        lo = np.maximum(np.minimum(lo, plo), lo - reach * span)
+        hi = np.minimum(np.maximum(hi, phi), hi + reach * span)
     return lo, hi, clipped
 
 
@@ -252,7 +253,7 @@ def accuracy_by_bodies_plot(metrics: Mapping[str, float], path,
     return _save(fig, path)
 
 
-def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path) -> Path:
+def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path, xlabel: str = "step") -> Path:
     """Each loss component against the training step; history: name -> [(step, value), ...]."""
     fig = _figure(6.4, 4.0)
     ax = fig.add_subplot()
@@ -264,7 +265,7 @@ def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path)
             positive &= bool((pts[:, 1] > 0).all())
     if positive and history:
         ax.set_yscale("log")
-    ax.set(xlabel="step", ylabel="loss", title="Loss components during training")
+    ax.set(xlabel=xlabel, ylabel="loss", title="Loss components during training")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return _save(fig, path)

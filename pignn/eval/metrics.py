@@ -194,7 +194,7 @@ def _np(x) -> np.ndarray:
 
 def _boxes(box, n_scenes: int) -> list:
     """One box (tuple) or None per scene, from None, one shared box, a (B, 4) array
-    with NaN rows for free scenes, or a list of boxes/None."""
+    with non-finite (NaN or inf) rows for free scenes, or a list of boxes/None."""
     if box is None:
         return [None] * n_scenes
     if isinstance(box, (list, tuple)) and not all(np.ndim(b) == 0 and b is not None for b in box):
@@ -207,7 +207,7 @@ def _boxes(box, n_scenes: int) -> list:
     out = []
     for b in entries:
         b = None if b is None else tuple(float(v) for v in _np(b).ravel())
-        out.append(None if b is None or any(np.isnan(b)) else b)
+        out.append(None if b is None or not np.isfinite(b).all() else b)
     return out
 
 
@@ -248,9 +248,11 @@ class RolloutMetrics(Metric):
 
         pred_pos, pred_vel, true_pos, true_vel (T+1, N, 2), frame 0 the input state;
         mass, radius (N,); batch (N,) scene index 0..B-1 (None: one scene); box None,
-        one (xmin, ymin, xmax, ymax) for all, (B, 4) with NaN rows for free scenes, or a
+        one (xmin, ymin, xmax, ymax) for all, (B, 4) with NaN/inf rows for free scenes, or a
         list of boxes/None; restitution a float or (B,); diverged None, a bool or (B,).
-        Torch tensors or numpy arrays.
+        Torch tensors or numpy arrays, on any device. Give float64 to match :func:`aggregate`
+        bit for bit; float32 inputs give the same metrics to float32 precision. ``e == 1``
+        exactly counts as elastic. Log with ``self.log_dict(metric.compute())``.
         """
         arrays = [_np(a) for a in (pred_pos, pred_vel, true_pos, true_vel, mass, radius)]
         n_total = len(arrays[4])

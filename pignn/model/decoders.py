@@ -32,11 +32,16 @@ class ImpulseDecoder(nn.Module):
         super().__init__()
         self.mlp = mlp(2 * hidden, hidden, 4)
 
+    def coefficients(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame) -> Tensor:
+        """(a, b, c, d) per undirected pair, (P, 4) float64; symmetric in (i, j)."""
+        i, j = pairs
+        p = pairs.shape[1]
+        return self.mlp(torch.cat([h[i] + h[j], e[:p] + e[p:]], dim=-1)).double()
+
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
                 vel_scale: Tensor, dt: float) -> tuple[Tensor, Tensor, Tensor]:
         i, j = pairs
-        p = pairs.shape[1]
-        out = self.mlp(torch.cat([h[i] + h[j], e[:p] + e[p:]], dim=-1)).double()
+        out = self.coefficients(h, e, pairs, frame)
         inv_i, inv_j = inv_mass[i], inv_mass[j]
         scale = (vel_scale / (inv_i + inv_j))[:, None]  # m_r · s
         n, tan = frame.n, frame.tan

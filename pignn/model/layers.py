@@ -23,21 +23,46 @@ def mlp(inp: int, hidden: int, out: int, norm: bool = False) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+class PairMLP(nn.Module):
+    """MLP([e, a, b]) for edge rows e (E, H) and node rows a, b gathered per edge.
+
+    The first Linear is split, W [e, a, b] = W_e e + (W_a h)[src] + (W_b h)[dst], so the
+    node parts are computed once per node instead of once per edge (the same function,
+    ~3× fewer FLOPs on dense graphs).
+    """
+
+    def __init__(self, hidden: int, out: int, norm: bool = False):
+        super().__init__()
+        self.lin_e = nn.Linear(hidden, hidden)
+        self.lin_a = nn.Linear(hidden, hidden, bias=False)
+        self.lin_b = nn.Linear(hidden, hidden, bias=False)
+        tail = [nn.SiLU(), nn.Linear(hidden, out)] + ([nn.LayerNorm(out)] if norm else [])
+        self.tail = nn.Sequential(*tail)
+
+    def node_parts(self, h: Tensor) -> tuple[Tensor, Tensor]:
+        return self.lin_a(h), self.lin_b(h)
+
+    def forward(self, e: Tensor, a: Tensor, b: Tensor) -> Tensor:
+        """e (E, H); a, b (E, H): node_parts already gathered per edge."""
+        return self.tail(self.lin_e(e) + a + b)
+
+
 class PlainConv(MessagePassing):
-    """m_ij = MLP([h_i, h_j, e_ij]);  out_i = Σ_j m_ij  (j → i along edge_index).
+    """m_ij = MLP([e_ij, h_i, h_j]);  out_i = Σ_j m_ij  (j → i along edge_index).
 
     h (N, H), edge_index (2, E) source→target, e (E, H). Returns (N, H).
     """
 
     def __init__(self, hidden: int):
         super().__init__(aggr="add")
-        self.msg = mlp(3 * hidden, hidden, hidden)
+        self.msg = PairMLP(hidden, hidden)
 
     def forward(self, h: Tensor, edge_index: Tensor, e: Tensor) -> Tensor:
-        return self.propagate(edge_index, h=h, e=e)
+        a, b = self.msg.node_parts(h)
+        return self.propagate(edge_index, a=a, b=b, e=e)
 
-    def message(self, h_i: Tensor, h_j: Tensor, e: Tensor) -> Tensor:
-        return self.msg(torch.cat([h_i, h_j, e], dim=-1))
+    def message(self, a_i: Tensor, b_j: Tensor, e: Tensor) -> Tensor:
+        return self.msg(e, a_i, b_j)
 
 
 class ProcessorLayer(nn.Module):
@@ -50,13 +75,14 @@ class ProcessorLayer(nn.Module):
         super().__init__()
         if attention and hidden % heads:
             raise ValueError(f"model.hidden ({hidden}) must be a multiple of model.heads ({heads})")
-        self.edge = mlp(3 * hidden, hidden, hidden, norm=True)
+        self.edge = PairMLP(hidden, hidden, norm=True)
         self.conv = (TransformerConv(hidden, hidden // heads, heads=heads, edge_dim=hidden)
                      if attention else PlainConv(hidden))
         self.node = mlp(2 * hidden, hidden, hidden, norm=True)
 
     def forward(self, h: Tensor, edge_index: Tensor, e: Tensor) -> tuple[Tensor, Tensor]:
         src, dst = edge_index
-        e = e + self.edge(torch.cat([e, h[src], h[dst]], dim=-1))
+        a, b = self.edge.node_parts(h)
+        e = e + self.edge(e, a[src], b[dst])
         h = h + self.node(torch.cat([h, self.conv(h, edge_index, e)], dim=-1))
         return h, e

@@ -56,7 +56,7 @@ from .scene import Scene, Trajectory
 APPROACH_TOL = 1e-10  # m/s; slower normal approach (pairs or walls) is treated as no approach
 DENSE_MAX = 256  # bodies; above this, candidate partners come from a k-d tree neighbour list
 # (measured crossover here: ~400 bodies at moderate density, 2 CPU cores)
-SKIN_DIAMETERS = 1.0  # neighbour-list skin, in mean disk diameters (m per m)
+SKIN_DIAMETERS = 2.0  # neighbour-list skin, in mean disk diameters (m per m); ~1 rebuild per 2–4 frames
 DEFAULT_MAX_EVENTS_PER_FRAME = 500_000  # events; a frame needing more raises EventLimitError
 
 NO_EVENT = -6  # partner codes: >= 0 is a body, -1..-4 the walls xmin, ymin, xmax, ymax

@@ -10,6 +10,7 @@ measures what each difference costs.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -96,7 +97,7 @@ def settings_for(preset: str | PymunkSettings = "corrected", substeps: int | Non
 
 
 def build_space(scene: Scene, settings: PymunkSettings) -> tuple[pymunk.Space, list[pymunk.Body], list]:
-    """A Space holding the scene's disks (and walls); returns (space, bodies, contact counter)."""
+    """A Space holding the scene's disks (and walls); returns (space, bodies, [pair, wall] contact counts)."""
     space = pymunk.Space()
     space.gravity = (0.0, 0.0)
     space.damping = 1.0  # 1 = no velocity damping
@@ -120,12 +121,13 @@ def build_space(scene: Scene, settings: PymunkSettings) -> tuple[pymunk.Space, l
         for wall in _walls(space.static_body, scene.box, settings):
             wall.elasticity, wall.friction, wall.collision_type = shape_e, settings.friction, WALL
             space.add(wall)
-    contacts = [0]
+    contacts = [0, 0]  # disk-disk, disk-wall contacts that began
 
-    def _count(arbiter, space, data):
-        contacts[0] += 1
+    def _count(arbiter, space, index):
+        contacts[index] += 1
 
-    space.on_collision(DISK, DISK, begin=_count)
+    space.on_collision(DISK, DISK, begin=_count, data=0)
+    space.on_collision(DISK, WALL, begin=_count, data=1)
     return space, bodies, contacts
 
 
@@ -146,8 +148,9 @@ def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings
 
     ``preset``: "corrected" (default) or "naive" or a :class:`PymunkSettings`;
     ``substeps`` and ``overrides`` (any settings field) change it. Returns a
-    Trajectory with positions/velocities (steps+1, N, 2) float64 and the number of
-    disk-disk contacts that began.
+    Trajectory with positions/velocities (steps+1, N, 2) float64, ``collisions`` (disk-disk
+    contacts that began), and, like the exact engine's, ``wall_collisions``; ``us_per_frame``
+    is the wall time of the stepping loop per frame (µs).
     """
     settings = settings_for(preset, substeps, **overrides)
     steps = scene.steps if steps is None else int(steps)
@@ -156,9 +159,14 @@ def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings
     pos = np.empty((steps + 1, scene.n, 2))
     vel = np.empty((steps + 1, scene.n, 2))
     pos[0], vel[0] = scene.positions, scene.velocities
+    start = time.perf_counter()
     for k in range(1, steps + 1):
         for _ in range(settings.substeps):
             space.step(h)
         pos[k] = [tuple(b.position) for b in bodies]
         vel[k] = [tuple(b.velocity) for b in bodies]
-    return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0])
+    elapsed = time.perf_counter() - start
+    traj = Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0])
+    traj.wall_collisions = contacts[1]
+    traj.us_per_frame = elapsed / steps * 1e6
+    return traj

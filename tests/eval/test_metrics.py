@@ -130,7 +130,8 @@ def random_set(seed=0, n_scenes=9, steps=8):
         noise[0] = 0
         scenes.append(scene)
         truths.append(truth)
-        preds.append(Trajectory(truth.positions + noise, truth.velocities * rng.uniform(0.98, 1.02, (steps + 1, n, 1))))
+        scale = rng.uniform(0.98, 1.02, (steps + 1, n, 1))
+        preds.append(Trajectory(truth.positions + noise, truth.velocities * scale))
     return scenes, truths, preds
 
 
@@ -147,7 +148,7 @@ def test_rollout_metrics_equals_aggregate_on_random_data(as_torch):
     for part in (slice(0, 4), slice(4, 9)):  # two validation batches
         sc, tr, pr = scenes[part], truths[part], preds[part]
         batch = np.repeat(np.arange(len(sc)), [s.n for s in sc])
-        box = np.array([s.box if s.box is not None else [np.nan] * 4 for s in sc])
+        box = np.array([s.box if s.box is not None else [np.nan if as_torch else np.inf] * 4 for s in sc])
         metric.update(conv(flat(pr, sc, "positions")), conv(flat(pr, sc, "velocities")),
                       conv(flat(tr, sc, "positions")), conv(flat(tr, sc, "velocities")),
                       conv(np.concatenate([s.masses for s in sc])), conv(np.concatenate([s.radii for s in sc])),

@@ -144,7 +144,8 @@ def test_walls_get_ghost_contacts_and_bodies_stay_in_the_box(small_kwargs):
     assert out.num_wall_contacts > 0 and out.wall_impulse.shape == (out.num_wall_contacts, 2)
     pos, _, _ = sim.rollout(state, 20)
     r = state.radius
-    lo, hi = torch.tensor(box[:2]).double() + r[:, None], torch.tensor(box[2:]).double() - r[:, None]
+    b64 = torch.tensor(box, dtype=torch.float64)
+    lo, hi = b64[:2] + r[:, None], b64[2:] - r[:, None]
     assert ((pos >= lo - 1e-12) & (pos <= hi + 1e-12)).all()
 
 

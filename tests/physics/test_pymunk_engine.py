@@ -80,7 +80,10 @@ def test_head_on_restitution(preset, expected):
 @pytest.mark.parametrize("preset, expected", [("corrected", 0.5), ("naive", 0.25)])
 def test_wall_restitution(preset, expected):
     scene = Scene([[0, 0]], [[1, 0]], [1], [0.5], restitution=0.5, box=(-3, -3, 3, 3))
-    assert abs(rollout(scene, 40, preset).velocities[-1, 0, 0]) == pytest.approx(expected, abs=E_TOL)
+    traj = rollout(scene, 40, preset)
+    assert abs(traj.velocities[-1, 0, 0]) == pytest.approx(expected, abs=E_TOL)
+    assert traj.wall_collisions == 1 and traj.collisions == 0
+    assert traj.us_per_frame > 0
 
 
 def test_oblique_elastic_hit_keeps_energy_and_does_not_spin():
