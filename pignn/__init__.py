@@ -13,6 +13,6 @@ __all__ = ["Scene", "Trajectory", "simulate", "load_model", "__version__"]
 
 def load_model(path=None, device="cpu"):
     """The shipped pretrained model, or the checkpoint at ``path`` (a ``.ckpt`` file)."""
-    from .model.api import load_model as _load
+    from .model.checkpoint import load_model as _load
 
     return _load(path, device=device)

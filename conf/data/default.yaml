@@ -3,7 +3,7 @@ name: default
 root: data               # datasets live in <root>/<name>-<config-hash>/
 seed: 0                  # the dataset's own seed (fixed across model seeds, so a sweep shares one cache)
 engine: pymunk           # pymunk (corrected settings) | exact
-substeps: 10             # pymunk substeps per frame (ignored by exact)
+substeps: 100            # pymunk substeps per frame (ignored by exact); 100 puts the truth within ~2 cm of exact at frame 50 (audit)
 n_train: 4000
 n_val: 200
 n_test: 500

@@ -8,18 +8,14 @@ import lightning as L
 import torch
 from torch_geometric.data import Batch
 
-from ..model.simulator import LearnedSimulator, State
+from ..model.checkpoint import simulator_from_config
+from ..model.simulator import State
 from . import losses
 
 log = logging.getLogger(__name__)
 
 
-def build_simulator(cfg: dict) -> LearnedSimulator:
-    m, g = cfg["model"], cfg["graph"]
-    return LearnedSimulator(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
-                            decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
-                            radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
-                            dt=cfg["data"]["dt"])
+build_simulator = simulator_from_config
 
 
 def state_of(batch, frame: int = 0) -> State:

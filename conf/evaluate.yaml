@@ -1,0 +1,16 @@
+# python -m pignn.evaluate checkpoint=PATH      (or sweep=MULTIRUN_DIR)
+checkpoint: null        # null: the checkpoint shipped with pignn
+sweep: null             # a multirun folder: collect its jobs into one table and chart
+test_split: true        # also score the checkpoint's own test split (regenerated if missing)
+n_scenes: 200           # scenes per suite
+seed: 0
+suites:                 # scene distributions against the exact engine; keys override the checkpoint's data
+  bodies_8_10_20: {n_bodies: [8, 10, 20]}
+  inelastic: {restitution: [0.5, 0.9]}
+  box: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5]}
+
+hydra:
+  run:
+    dir: outputs/evaluate/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

@@ -1,0 +1,162 @@
+"""Evaluate a checkpoint on its test split and on harder suites; collect a sweep into one table.
+
+Suites (``conf/evaluate.yaml``) are scene distributions the model did not train on — more
+bodies, inelastic, boxed — rolled out with the exact engine as truth. Box suites also get the
+chaos floor: the exact engine started 1e-6 m off, scored like a prediction (valid_time).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..physics.engines import simulate
+from ..physics.sampler import SamplerConfig, sample_scenes
+from .metrics import aggregate
+from .report import markdown_table, write_metrics_json, write_report
+
+log = logging.getLogger(__name__)
+CHAOS_OFFSET = 1e-6  # m: the perturbation that defines the chaos floor
+SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "compliance", "energy_rate", "momentum_error_max",
+                 "penetration_max", "valid_time", "chaos_floor_valid_time", "n_diverged")
+
+
+def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int) -> list:
+    d = model_cfg["data"]
+    cfg = SamplerConfig(n_bodies=tuple(suite.get("n_bodies", d["n_bodies"])), mass=tuple(d["mass"]),
+                        radius=tuple(d["radius"]), speed=tuple(d["speed"]),
+                        restitution=tuple(suite.get("restitution", d["restitution"])),
+                        box=None if suite.get("box", d["box"]) is None else tuple(suite.get("box", d["box"])),
+                        steps=int(suite.get("steps", d["steps"])), dt=d["dt"])
+    return sample_scenes(cfg, n_scenes, [seed, 7])
+
+
+def chaos_floor(scenes, truths) -> float:
+    """valid_time of the exact engine started CHAOS_OFFSET m off: the best any model can do."""
+    rng = np.random.default_rng(0)
+    nudged = []
+    for s in scenes:
+        for _ in range(20):  # a nudge that makes disks overlap is re-drawn
+            try:
+                nudged.append(s.with_state(s.positions + rng.normal(0, CHAOS_OFFSET, s.positions.shape),
+                                           s.velocities))
+                break
+            except ValueError:
+                continue
+        else:
+            nudged.append(s)
+    return aggregate(scenes, truths, simulate(nudged, None, "exact"))["valid_time"]
+
+
+def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: int) -> tuple[dict, list]:
+    metrics, rows = {}, []
+    for name, suite in suites.items():
+        t0 = time.perf_counter()
+        scenes = suite_scenes(model_cfg, suite or {}, n_scenes, seed)
+        truths = simulate(scenes, None, "exact")
+        preds = model.rollout(scenes)
+        m = aggregate(scenes, truths, preds)
+        if any(s.box is not None for s in scenes):
+            m["chaos_floor_valid_time"] = chaos_floor(scenes, truths)
+        metrics.update({f"{name}/{k}": v for k, v in m.items()})
+        rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]}})
+        log.info("suite %s: accuracy %.4f (%.1f s)", name, m["accuracy"], time.perf_counter() - t0)
+    return metrics, rows
+
+
+def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
+                        test_split: bool = True) -> dict:
+    from ..model.checkpoint import load_model
+
+    model = load_model(checkpoint)
+    cfg = model.config
+    metrics, figures, sections = {}, {}, {}
+    if test_split:
+        metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections))
+    suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed)
+    metrics.update(suite_metrics)
+    sections["Suites (exact engine as truth)"] = markdown_table(rows, SUITE_COLUMNS)
+    metrics["checkpoint"] = str(model.path)
+    write_metrics_json(run_dir, metrics)
+    write_report(run_dir, metrics, figures, f"pignn evaluation: {Path(model.path).name}", sections)
+    return metrics
+
+
+def _test_split_metrics(model, cfg, run_dir, figures, sections) -> dict:
+    """The checkpoint's own test split (regenerated from its config if the cache is gone)."""
+    from ..data.dataset import RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
+    from .figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
+    from .run_report import baseline_rows
+
+    folder = ensure_dataset(cfg["data"])
+    data = list(RolloutDataset(folder, "test"))
+    dt = float(cfg["data"]["dt"])
+    scenes = [data_to_scene(d, dt, source=f"test[{k}]") for k, d in enumerate(data)]
+    truths = [data_to_truth(d, dt) for d in data]
+    t0 = time.perf_counter()
+    preds = model.rollout(scenes)
+    seconds = time.perf_counter() - t0
+    m = aggregate(scenes, truths, preds)
+    fig = Path(run_dir) / "figures"
+    fig.mkdir(parents=True, exist_ok=True)
+    figures["Accuracy by body count"] = accuracy_by_bodies_plot(m, fig / "accuracy_by_bodies.png")
+    figures["Energy and momentum error"] = conservation_plot(scenes, truths, preds, fig / "conservation.png")
+    figures["Error growth"] = error_growth_plot(scenes, truths, preds, fig / "error_growth.png")
+    figures["Final error distribution"] = error_histogram(scenes, truths, preds, fig / "error_hist.png")
+    sections["Against baselines (test split)"] = markdown_table(
+        baseline_rows(scenes, truths, preds, seconds),
+        ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene"))
+    return m
+
+
+# --- sweeps ------------------------------------------------------------------------------
+
+SWEEP_METRICS = ("accuracy", "compliance", "energy_rate", "momentum_error", "accuracy_5body")
+
+
+def collect_sweep(sweep_dir: Path, run_dir: Path) -> list[dict]:
+    """One row per variant of a multirun folder (jobs that differ only in seed are pooled)."""
+    import yaml
+
+    groups: dict[str, list[dict]] = {}
+    for metrics_path in sorted(Path(sweep_dir).glob("*/metrics.json")):
+        job = metrics_path.parent
+        overrides_file = job / ".hydra" / "overrides.yaml"
+        overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.exists() else [job.name]
+        variant = ", ".join(o for o in overrides if not o.startswith(("seed=", "hydra"))) or "default"
+        groups.setdefault(variant, []).append(json.loads(metrics_path.read_text()))
+    if not groups:
+        raise ValueError(f"sweep={sweep_dir}: holds no job folder with a metrics.json")
+    rows = []
+    for variant, runs in groups.items():
+        row = {"variant": variant, "seeds": len(runs)}
+        for key in SWEEP_METRICS:
+            values = [r[key] for r in runs if isinstance(r.get(key), (int, float))]
+            if values:
+                mean, spread = float(np.mean(values)), float(np.std(values))
+                row[key] = f"{mean:.4f} ± {spread:.4f}" if len(values) > 1 else f"{mean:.4f}"
+                row[f"_{key}"] = (mean, spread)
+        rows.append(row)
+    _sweep_chart(rows, Path(run_dir) / "sweep.png")
+    table = markdown_table(rows, ("variant", "seeds") + SWEEP_METRICS)
+    (Path(run_dir) / "sweep.md").write_text(f"# Sweep {sweep_dir}\n\n{table}\n\n![accuracy](sweep.png)\n")
+    return rows
+
+
+def _sweep_chart(rows, path):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 0.5 + 0.45 * len(rows)))
+    ax = fig.add_subplot()
+    names = [r["variant"] for r in rows]
+    means = [r.get("_accuracy", (math.nan, 0))[0] for r in rows]
+    spreads = [r.get("_accuracy", (math.nan, 0))[1] for r in rows]
+    ax.barh(names, means, xerr=spreads, color="#4c72b0")
+    ax.set_xlabel("test accuracy@0.5r (mean ± std over seeds)")
+    ax.set_xlim(0, 1)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)

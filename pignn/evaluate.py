@@ -1,0 +1,24 @@
+"""python -m pignn.evaluate checkpoint=PATH | sweep=MULTIRUN_DIR: metrics, figures, report."""
+import hydra
+from omegaconf import DictConfig
+
+from .cli.hydra_app import one_line_errors, plain, run_dir
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="evaluate")
+@one_line_errors("pignn.evaluate")
+def main(cfg: DictConfig) -> None:
+    from .eval.evaluate import collect_sweep, evaluate_checkpoint
+
+    cfg = plain(cfg)
+    if cfg["sweep"]:
+        rows = collect_sweep(cfg["sweep"], run_dir())
+        print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
+        return
+    metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
+                                  int(cfg["seed"]), bool(cfg["test_split"]))
+    print(f"pignn.evaluate: accuracy {metrics.get('accuracy', float('nan')):.4f}; report {run_dir() / 'report.md'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""Checkpoints in, PretrainedModel out — without Lightning (the model room does not need it).
+
+A Lightning checkpoint of ``PIGNNModule`` holds ``hyper_parameters['cfg']`` (the run config as
+plain containers) and ``state_dict`` with the simulator's weights under ``sim.``. The shipped
+checkpoint (``pignn/pretrained/pignn.ckpt``) is the same layout, stripped of optimiser state.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from .api import PretrainedModel
+from .simulator import LearnedSimulator
+
+SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
+
+
+def simulator_from_config(cfg: dict) -> LearnedSimulator:
+    """The LearnedSimulator a run config describes (keys of conf/model, conf/graph, data.dt)."""
+    m, g = cfg["model"], cfg["graph"]
+    return LearnedSimulator(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
+                            decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
+                            radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
+                            dt=cfg["data"]["dt"])
+
+
+def read_checkpoint(path) -> tuple[dict, dict]:
+    """(run config, simulator state_dict) of a checkpoint; ValueError if it is not one of ours."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such checkpoint")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncated file, not a torch file, foreign pickle
+        raise ValueError(f"{path}: not a readable checkpoint ({type(err).__name__})") from None
+    cfg = (ckpt.get("hyper_parameters") or {}).get("cfg") if isinstance(ckpt, dict) else None
+    if not isinstance(cfg, dict) or "state_dict" not in ckpt:
+        raise ValueError(f"{path}: not a pignn checkpoint (no hyper_parameters.cfg / state_dict)")
+    state = {k.removeprefix("sim."): v for k, v in ckpt["state_dict"].items() if k.startswith("sim.")}
+    return cfg, state
+
+
+def load_model(path=None, device="cpu") -> PretrainedModel:
+    """The shipped pretrained model, or the checkpoint at ``path``."""
+    if path is None:
+        if not SHIPPED.is_file():
+            raise ValueError(f"no shipped checkpoint at {SHIPPED}; pass a path")
+        path = SHIPPED
+    cfg, state = read_checkpoint(path)
+    sim = simulator_from_config(cfg)
+    sim.load_state_dict(state)
+    model = PretrainedModel.from_simulator(sim, device=device)
+    model.config = cfg
+    model.path = str(path)
+    return model
+
+
+def export_checkpoint(src, dst) -> Path:
+    """Strip a training checkpoint to what inference needs (config + simulator weights)."""
+    cfg, state = read_checkpoint(src)
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_suffix(".tmp")
+    torch.save({"hyper_parameters": {"cfg": cfg}, "state_dict": {f"sim.{k}": v for k, v in state.items()}}, tmp)
+    tmp.replace(dst)
+    return dst
