@@ -13,6 +13,20 @@ from .windows import WindowDataset, select_windows
 log = logging.getLogger(__name__)
 
 
+class EpochShuffle(torch.utils.data.RandomSampler):
+    """A RandomSampler whose generator is reseeded from (seed, epoch) when Lightning calls
+    ``set_epoch`` before each epoch. A run resumed from a checkpoint (ckpt_path=) then sees the
+    same order as an uninterrupted one; a generator made once per fit would restart at epoch
+    0's order. Under DDP Lightning swaps it for a DistributedSampler, which does the same."""
+
+    def __init__(self, data_source, seed: int):
+        self.seed = int(seed)
+        super().__init__(data_source, generator=torch.Generator().manual_seed(self.seed))
+
+    def set_epoch(self, epoch: int) -> None:
+        self.generator.manual_seed(self.seed * 100_003 + int(epoch))
+
+
 class RolloutDataModule(L.LightningDataModule):
     """``data_cfg`` is ``cfg.data`` (a dict); ``margin`` is the contact graph's margin (m).
 
@@ -57,9 +71,10 @@ class RolloutDataModule(L.LightningDataModule):
         return self._windows[split]
 
     def _loader(self, split, shuffle):
-        gen = torch.Generator().manual_seed(self.seed)
-        return DataLoader(self.windows(split), batch_size=int(self.cfg["batch_size"]), shuffle=shuffle,
-                          num_workers=int(self.cfg.get("num_workers", 0)), generator=gen)
+        windows = self.windows(split)
+        sampler = EpochShuffle(windows, self.seed) if shuffle else None
+        return DataLoader(windows, batch_size=int(self.cfg["batch_size"]), sampler=sampler,
+                          num_workers=int(self.cfg.get("num_workers", 0)))
 
     def train_dataloader(self):
         return self._loader("train", shuffle=True)

@@ -16,6 +16,13 @@ Candidate pairs come from one of two searches, chosen by size:
   by a spacing larger than the search radius so that no scene can reach another;
   used when a scene is large (> ``DENSE_MAX_BODIES``) so nothing is N×N.
 Either search is followed by the exact float64 test of the builder.
+
+Measured on sampler scenes along exact trajectories (2–5 bodies, free space): the
+full graph has 2.9 directed edges per body-frame, the contact graph ~0.04. The
+swept test misses 0.25–0.7 % of the bodies whose velocity changes in a frame (hit
+by a body that was itself hit earlier in that frame); the optional chain pass of
+:func:`contact_graph` finds them all at ~1.6–1.9× the edges, but cost one-step
+accuracy in a short training comparison, so it is off by default.
 """
 from __future__ import annotations
 
@@ -105,43 +112,82 @@ def full_graph(batch: Tensor) -> Tensor:
 def radius_graph(pos: Tensor, batch: Tensor, cutoff: float) -> Tensor:
     """Pairs whose centres are closer than ``cutoff`` (m): (2, E)."""
     pairs = candidate_pairs(pos, batch, cutoff)
-    d = (pos[pairs[1]] - pos[pairs[0]]).double().norm(dim=1)
+    d = safe_norm((pos[pairs[1]] - pos[pairs[0]]).double())
     return as_directed(pairs[:, d < cutoff])
 
 
+def safe_norm(x: Tensor) -> Tensor:
+    """|x| over the last axis, with a zero (not NaN) gradient at x = 0."""
+    sq = (x * x).sum(-1)
+    pos = sq > 0
+    return torch.where(pos, torch.where(pos, sq, torch.ones_like(sq)).sqrt(), torch.zeros_like(sq))
+
+
 def closest_approach(dp: Tensor, dv: Tensor, dt: float) -> tuple[Tensor, Tensor]:
-    """min over t in [0, dt] of |dp + dv t|, and the t that attains it; each (P,)."""
+    """min over t in [0, dt] of |dp + dv t|, and the t that attains it; each (P,).
+
+    Every division and root is guarded on both branches of ``torch.where`` so that
+    gradients through the state (multi-step training) are never NaN.
+    """
     dv2 = (dv * dv).sum(-1)
-    t = torch.where(dv2 > 0, -(dp * dv).sum(-1) / dv2.clamp_min(1e-300), torch.zeros_like(dv2))
+    moving = dv2 > 0
+    t = torch.where(moving, -(dp * dv).sum(-1) / torch.where(moving, dv2, torch.ones_like(dv2)),
+                    torch.zeros_like(dv2))
     t = t.clamp(0.0, dt)
-    return (dp + dv * t[:, None]).norm(dim=-1), t
+    return safe_norm(dp + dv * t[:, None]), t
 
 
 def contact_graph(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, dt: float,
-                  margin: float) -> Tensor:
-    """Pairs that can touch within the next ``dt`` along current velocities: (2, E).
+                  margin: float, chain: bool = False, extra_kick: Tensor | None = None) -> Tensor:
+    """Pairs that can touch within the next ``dt``: (2, E).
 
-    Swept-disk test: min over t in [0, dt] of |dp + dv t| <= r_i + r_j + margin.
+    Swept-disk test along current velocities: min over t in [0, dt] of |dp + dv t|
+    <= r_i + r_j + margin. With ``chain``, a second pass adds the pairs a body can reach
+    after being hit earlier in the same frame (one level of chain collisions): one hit
+    changes v_i by at most (1 + e) m_k/(m_i + m_k) |dv| <= 2|dv|, so a body hit in the
+    first pass moves at most at u_i = |v_i| + kick_i, kick_i = 2 max|dv| over its edges
+    (+ ``extra_kick (N,)``, e.g. 2|v_i| for a body that can hit a wall), and the pair
+    (i, j) is kept if either body has a kick and |dp| <= R + margin + (u_i + u_j) dt.
     A body with nothing within reach has no edge.
     """
     if len(pos) < 2:
         return torch.zeros(2, 0, dtype=torch.long, device=pos.device)
-    # |dp| <= min_t |dp + dv t| + |dv| dt and |dv| <= 2 max|v|: a safe k-d tree radius
-    reach = float(2 * radius.max() + margin + 2 * vel.double().norm(dim=1).max() * dt)
+    p, v, r = pos.double(), vel.double(), radius.double()
+    vmax = float(safe_norm(v).max())
+    # |dp| <= min_t |dp + dv t| + |dv| dt, |dv| <= 2 max|v|, u <= 7 max|v|: a safe search radius
+    reach = float(2 * r.max() + margin + (14 if chain else 2) * vmax * dt)
     pairs = candidate_pairs(pos, batch, reach)
     i, j = pairs
-    dmin, _ = closest_approach((pos[j] - pos[i]).double(), (vel[j] - vel[i]).double(), dt)
-    keep = dmin <= (radius[i] + radius[j]).double() + margin
+    dv = v[j] - v[i]
+    dmin, _ = closest_approach(p[j] - p[i], dv, dt)
+    keep = dmin <= r[i] + r[j] + margin
+    if chain:
+        kick = 2 * pair_speed(pairs[:, keep], v)
+        if extra_kick is not None:
+            kick = kick + extra_kick.to(kick)
+        u = safe_norm(v) + kick
+        second = ((kick[i] > 0) | (kick[j] > 0)) & ~keep
+        reached = safe_norm(p[j] - p[i]) <= r[i] + r[j] + margin + (u[i] + u[j]) * dt
+        keep = keep | (second & reached)
     return as_directed(pairs[:, keep])
 
 
+def pair_speed(pairs: Tensor, vel: Tensor) -> Tensor:
+    """Per body, the largest relative speed |v_j − v_i| over its pairs (0 without one); (N,)."""
+    i, j = pairs
+    speed = safe_norm((vel[j] - vel[i]).double())
+    out = torch.zeros(len(vel), dtype=torch.float64, device=vel.device)
+    return out.scatter_reduce(0, i, speed, "amax").scatter_reduce(0, j, speed, "amax")
+
+
 def wall_contacts(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, box: Tensor | None,
-                  dt: float, margin: float) -> tuple[Tensor, Tensor]:
+                  dt: float, margin: float, extra_speed: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """Bodies that can reach a wall of their scene's box within ``dt`` (+ ``margin``).
 
     box (B, 4) (xmin, ymin, xmax, ymax), NaN rows for free space. Returns
     ``body (K,)`` and ``side (K,)`` in 0..3 = xmin, ymin, xmax, ymax, sorted by (body, side).
-    The test: gap to the wall minus the approach speed times dt <= margin.
+    The test: gap to the wall minus the approach speed times dt <= margin; ``extra_speed (N,)``
+    adds to the approach speed (a body that a pair can kick this frame: see contact_graph).
     """
     empty = torch.zeros(0, dtype=torch.long, device=pos.device)
     if box is None or len(pos) == 0:
@@ -150,18 +196,20 @@ def wall_contacts(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, box: 
     p, v, r = pos.double(), vel.double(), radius.double()[:, None]
     gap = torch.cat([p - bb[:, :2] - r, bb[:, 2:] - p - r], dim=1)  # (N, 4)
     toward = torch.cat([-v, v], dim=1).clamp_min(0.0)  # speed toward each wall
+    if extra_speed is not None:
+        toward = toward + extra_speed.to(toward)[:, None]
     reach = (gap - toward * dt) <= margin  # NaN (free space) compares False
     body, side = reach.nonzero(as_tuple=True)
     return body, side
 
 
 def build_graph(kind: str, pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, dt: float,
-                cutoff: float = 2.0, margin: float = 0.1) -> Tensor:
+                cutoff: float = 2.0, margin: float = 0.1, chain: bool = False) -> Tensor:
     """Dispatch on ``kind`` in ``KINDS``; all tensors (N, ...) of one batch of scenes."""
     if kind == "full":
         return full_graph(batch)
     if kind == "radius":
         return radius_graph(pos, batch, cutoff)
     if kind == "contact":
-        return contact_graph(pos, vel, radius, batch, dt, margin)
+        return contact_graph(pos, vel, radius, batch, dt, margin, chain)
     raise ValueError(f"graph.kind must be one of {', '.join(KINDS)}, got {kind!r}")

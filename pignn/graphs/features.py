@@ -6,7 +6,10 @@ infinite mass — joined to it by one pair of edges. The body–ghost pair then
 goes through exactly the same pair frame, features and impulse head as a
 body–body pair: the contact happens when the centre is r from the wall, i.e.
 when the body and its ghost (distance 2 × centre-to-wall) touch. The ghost
-takes no impulse (1/m = 0), so walls change momentum and pairs do not.
+takes no impulse (1/m = 0), so walls change momentum and pairs do not. The
+ghost mirrors the body, so a wall pair's dv·n is twice the approach speed: the
+analytic wall impulse is half the pair formula's, which the is_wall feature lets
+the network learn (tests/model/test_oracle.py checks both against the exact engine).
 
 Pair frame of an undirected pair (i, j), dp = p_j − p_i, dv = v_j − v_i,
 R = r_i + r_j:
@@ -23,7 +26,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .builders import closest_approach
+from .builders import closest_approach, safe_norm
 
 EPS_LEN = 1e-12  # m; guards unit() when two centres coincide
 FEATURE_KINDS = ("invariant", "paper")
@@ -78,9 +81,11 @@ def first_contact_time(dp: Tensor, dv: Tensor, R: Tensor) -> Tensor:
     b = 2 * (dp * dv).sum(-1)
     c = (dp * dp).sum(-1) - R * R
     disc = b * b - 4 * a * c
-    root = 2 * c / (-b + disc.clamp_min(0).sqrt()).clamp_min(1e-300)
-    hits = (disc >= 0) & (b < 0) & (a > 0)
-    t = torch.where(hits, root, torch.full_like(a, float("inf")))
+    hits = (disc >= 0) & (b < 0) & (a > 0) & (c > 0)
+    one = torch.ones_like(a)
+    root = torch.where(disc > 0, torch.where(disc > 0, disc, one).sqrt(), torch.zeros_like(a))
+    denom = torch.where(hits, -b + root, one)  # > 0 where it hits; guarded elsewhere (NaN-free grads)
+    t = torch.where(hits, 2 * c / denom, torch.full_like(a, float("inf")))
     return torch.where(c <= 0, torch.zeros_like(t), t)
 
 
@@ -92,13 +97,13 @@ def pair_frame(pos: Tensor, vel: Tensor, radius: Tensor, i: Tensor, j: Tensor, d
     t_hit = first_contact_time(dp, dv, R)
     t_star = torch.where(t_hit <= dt, t_hit, t_ca)
     at = dp + dv * t_star[:, None]
-    dist = at.norm(dim=-1)
+    dist = safe_norm(at)
     n = at / dist.clamp_min(EPS_LEN)[:, None]
     tan = torch.stack([-n[:, 1], n[:, 0]], dim=1)
-    now = dp.norm(dim=-1)
+    now = safe_norm(dp)
     closing = -(dp * dv).sum(-1) / now.clamp_min(EPS_LEN)
     return PairFrame(n, tan, t_star, dist - R, now - R, (dv * n).sum(-1), (dv * tan).sum(-1),
-                     closing, dv.norm(dim=-1), R)
+                     closing, safe_norm(dv), R)
 
 
 def edge_features(kind: str, frame: PairFrame, pos: Tensor, i: Tensor, j: Tensor, inv_mass: Tensor,
@@ -113,7 +118,7 @@ def edge_features(kind: str, frame: PairFrame, pos: Tensor, i: Tensor, j: Tensor
         d_ij = (pos[i] - pos[j]).double()  # source i seen from target j
         d_ji = -d_ij
         def one(d):
-            return torch.stack([d.norm(dim=-1), torch.atan2(d[:, 1], d[:, 0]), is_wall, e], dim=1)
+            return torch.stack([safe_norm(d), torch.atan2(d[:, 1], d[:, 0]), is_wall, e], dim=1)
         return torch.cat([one(d_ij), one(d_ji)])
     inv_i, inv_j = inv_mass[i], inv_mass[j]
     m_r = 1.0 / (inv_i + inv_j)
@@ -132,4 +137,4 @@ def node_features(kind: str, pos: Tensor, vel: Tensor, mass: Tensor, radius: Ten
     if kind == "paper":
         return torch.cat([pos.double(), vel.double(),
                           torch.stack([mass, radius, is_ghost], dim=1).double()], dim=1)
-    return torch.stack([vel.double().norm(dim=1), mass, radius, e, is_ghost], dim=1).double()
+    return torch.stack([safe_norm(vel.double()), mass, radius, e, is_ghost], dim=1).double()

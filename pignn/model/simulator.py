@@ -13,6 +13,13 @@ One frame (``forward``)::
 A body with no edge and no wall contact moves ballistically, exactly:
 Δv = 0, p' = p + v dt. A frame with no edge at all runs no network.
 State is integrated in float64; the network runs in float32.
+
+Collisions between frames: a contact at t* inside the frame gives the exact
+p(dt) = p + v' dt − t* Δv; the impulse decoder builds that −t*·J term in (with t*
+from the pair frame) and learns the rest, with the same ±1/m structure as the
+impulse, so the centre of mass stays exactly ballistic. Chains inside one frame
+(A hits B, B then hits C or a wall) are covered only with ``contact_chain=True``
+(the contact graph's second pass); without it such a hit is resolved a frame late.
 """
 from __future__ import annotations
 
@@ -23,7 +30,7 @@ from typing import Iterable
 import torch
 from torch import Tensor, nn
 
-from ..graphs.builders import KINDS, build_graph, wall_contacts
+from ..graphs.builders import KINDS, build_graph, contact_graph, pair_speed, safe_norm, wall_contacts
 from ..graphs.features import (EDGE_DIM, FEATURE_KINDS, NODE_DIM, edge_features, make_ghosts,
                                node_features, pair_frame)
 from ..graphs.normalise import Normaliser, RunningMoments
@@ -31,6 +38,7 @@ from .decoders import DECODERS, ImpulseDecoder
 from .network import EncodeProcess
 
 DIVERGE_FACTOR = 100.0  # a scene whose speed exceeds this × its initial max speed has diverged
+CONTACT_CHAIN = False  # the contact graph's chain pass (builders.contact_graph): off, it cost one-step accuracy
 
 
 @dataclass
@@ -104,7 +112,7 @@ class LearnedSimulator(nn.Module):
 
     def __init__(self, hidden=128, layers=3, heads=8, attention=True, decoder="impulse",
                  graph_kind="contact", features="invariant", radius_cutoff=2.0, contact_margin=0.1,
-                 dt=0.1):
+                 dt=0.1, contact_chain=CONTACT_CHAIN):
         super().__init__()
         if graph_kind not in KINDS:
             raise ValueError(f"graph.kind must be one of {', '.join(KINDS)}, got {graph_kind!r}")
@@ -114,21 +122,41 @@ class LearnedSimulator(nn.Module):
             raise ValueError(f"model.decoder must be one of {', '.join(DECODERS)}, got {decoder!r}")
         self.config = dict(hidden=hidden, layers=layers, heads=heads, attention=attention,
                            decoder=decoder, graph_kind=graph_kind, features=features,
-                           radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt)
+                           radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt,
+                           contact_chain=contact_chain)
         self.graph_kind, self.features, self.dt = graph_kind, features, float(dt)
         self.radius_cutoff, self.contact_margin = float(radius_cutoff), float(contact_margin)
+        self.contact_chain = bool(contact_chain)
         self.normaliser = Normaliser(NODE_DIM[features], EDGE_DIM[features])
         self.network = EncodeProcess(NODE_DIM[features], EDGE_DIM[features], hidden, layers, heads,
                                      attention)
         self.decoder = DECODERS[decoder](hidden)
 
     # --- graph and features (no weights involved) ---------------------------------------
+    @torch.no_grad()  # integer outputs: the float tests inside need no autograd graph
+    def _edges(self, s: State) -> tuple[Tensor, Tensor, Tensor]:
+        """Body–body edge_index (2, E) and wall contacts (body, side), each (K,).
+
+        For the contact graph, chain collisions in one frame are covered both ways: a body
+        that can hit a wall may be kicked into a pair (``extra_kick``), and a body a pair
+        can kick may reach a wall (``extra_speed``); see builders.contact_graph.
+        """
+        args = (s.pos, s.vel, s.radius, s.batch)
+        wall = lambda extra=None: wall_contacts(*args, s.box, self.dt, self.contact_margin, extra)
+        if self.graph_kind != "contact" or not self.contact_chain:
+            ei = build_graph(self.graph_kind, *args, self.dt, self.radius_cutoff, self.contact_margin,
+                             chain=False)
+            return (ei, *wall())
+        wb, _ = wall()
+        wall_kick = torch.zeros(len(s.pos), dtype=torch.float64, device=s.pos.device)
+        wall_kick[wb] = 2 * safe_norm(s.vel[wb].double())  # a wall changes v by <= (1 + e)|v|
+        ei = contact_graph(*args, self.dt, self.contact_margin, chain=True, extra_kick=wall_kick)
+        return (ei, *wall(2 * pair_speed(ei[:, : ei.shape[1] // 2], s.vel)))
+
     def _graph(self, s: State) -> _Graph:
         n = len(s.pos)
-        ei = build_graph(self.graph_kind, s.pos, s.vel, s.radius, s.batch, self.dt,
-                         self.radius_cutoff, self.contact_margin)
+        ei, wb, ws = self._edges(s)
         body_pairs = ei[:, : ei.shape[1] // 2]
-        wb, ws = wall_contacts(s.pos, s.vel, s.radius, s.batch, s.box, self.dt, self.contact_margin)
         g = make_ghosts(s.pos, s.vel, s.batch, s.box, wb, ws)
         ghost_ids = n + torch.arange(len(wb), device=s.pos.device)
         pairs = torch.cat([body_pairs, torch.stack([wb, ghost_ids])], dim=1)

@@ -53,14 +53,15 @@ def _galperin(ratio: float, steps: int) -> Scene:
 
 def mass_ratio_1e3() -> Scene:
     """Mass ratio 1:1,000, light disk trapped between a heavy disk and a wall: exactly
-    floor(π √1000) = 99 contacts (pair + wall), then both move off, the light one slower;
-    the light disk never passes the heavy one or the wall."""
-    return _galperin(1e3, 60)
+    floor(π √1000) = 99 contacts (pair + wall), the last at frame 75, then both move off, the
+    light one slower; the light disk never passes the heavy one or the wall."""
+    return _galperin(1e3, 100)
 
 
 def mass_ratio_1e4() -> Scene:
-    """Mass ratio 1:10,000: exactly 314 contacts (pair + wall), as for 1:1,000."""
-    return _galperin(1e4, 60)
+    """Mass ratio 1:10,000: exactly 314 contacts (pair + wall), the last at frame 124; the light
+    disk reaches 100 m/s, 1 m per 0.01 s substep."""
+    return _galperin(1e4, 150)
 
 
 def grazing_hit() -> Scene:
@@ -88,7 +89,9 @@ def fast_small_in_box() -> Scene:
 
 def squeezed_simultaneous() -> Scene:
     """A light disk (0.01 kg) hit from both sides at the same instant by 1 kg disks at ±1 m/s:
-    momentum stays 0, the outcome is mirror-symmetric, both heavy disks bounce back."""
+    momentum stays 0, energy is kept, both heavy disks bounce back. Contacts taken one at a
+    time (the hard-disk limit) are not mirror-symmetric: the outcome is the limit of the left
+    contact coming first, which squeezed_near_simultaneous approaches continuously."""
     return _line([-2.0, 0.0, 2.0], [1.0, 0.0, -1.0], [1.0, 0.01, 1.0])
 
 
@@ -121,6 +124,13 @@ def tiny_and_huge() -> Scene:
     pos = [[0.0, 0.0], [-4.0, 0.0], [0.0, -4.0], [5.0, 3.0], [5.0, 1.0]]
     vel = [[0.0, 0.0], [3.0, 0.0], [0.5, 2.5], [0.0, 0.0], [0.0, 2.0]]
     return Scene(pos, vel, [50.0, 0.01, 0.01, 1.0, 0.01], [2.0, 0.01, 0.01, 0.5, 0.01])
+
+
+def far_apart() -> Scene:
+    """Three disks tens of metres apart, moving apart: no contact can happen, so no impulse;
+    every disk moves ballistically."""
+    return Scene([[-20.0, 0.0], [20.0, 0.0], [0.0, 25.0]], [[-1.0, 0.5], [1.0, 0.2], [0.3, 2.0]],
+                 [1.0, 2.0, 3.0], [0.5, 0.7, 0.3])
 
 
 def lone_disk() -> Scene:
@@ -177,7 +187,7 @@ def long_rollout_free() -> Scene:
 HARD_CASES: dict[str, Callable[[], Scene]] = {f.__name__: f for f in (
     head_on_equal, head_on_unequal, mass_ratio_1e3, mass_ratio_1e4, grazing_hit, near_miss,
     fast_small_disks, fast_small_in_box, squeezed_simultaneous, squeezed_near_simultaneous,
-    newtons_cradle, touching_at_rest, touching_comoving, tiny_and_huge, lone_disk, lone_disk_box,
+    newtons_cradle, touching_at_rest, touching_comoving, tiny_and_huge, far_apart, lone_disk, lone_disk_box,
     inelastic_chain, inelastic_pinned, inelastic_box, dense_box, long_rollout, long_rollout_free)}
 
 
@@ -198,6 +208,7 @@ EXPECTED: dict[str, dict] = {
     "newtons_cradle": {"final_vx": [0.0, 0.0, 0.0, 0.0, 1.0]},
     "touching_at_rest": {"collisions": 0},
     "touching_comoving": {"collisions": 0},
+    "far_apart": {"collisions": 0},
     "lone_disk": {"collisions": 0},
     "inelastic_chain": {"final_vx": [0.7, 0.7, 0.7]},  # (2 + 0 + 0.1) / 3
 }

@@ -9,6 +9,7 @@ ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
 DECODERS = ("impulse", "node")
 FEATURES = ("invariant", "paper")
+SCHEDULERS = ("cosine", "none")
 
 
 def _fail(key, message, value):
@@ -91,3 +92,15 @@ def validate_config(cfg: dict) -> None:
     for term in ("energy", "momentum", "collision", "noise"):
         _number(cfg, f"loss.{term}", low=0)
     _number(cfg, "optim.lr", low=0, strict_low=True)
+    _number(cfg, "optim.weight_decay", low=0)
+    _choice(cfg["optim"].get("scheduler", "cosine"), "optim.scheduler", SCHEDULERS)
+    _number(cfg, "data.workers", low=1, integer=True)
+    _number(cfg, "data.num_workers", low=0, integer=True)
+    _number(cfg, "eval.rollout_scenes", low=1, integer=True)
+    if cfg.get("threads") is not None:
+        _number(cfg, "threads", low=1, integer=True)
+    t = cfg["trainer"]
+    if t.get("max_epochs") is not None and t["max_epochs"] != -1:
+        _number(cfg, "trainer.max_epochs", low=1, integer=True)
+    if t.get("gradient_clip_val") is not None:
+        _number(cfg, "trainer.gradient_clip_val", low=0)

@@ -36,6 +36,7 @@ class PIGNNModule(L.LightningModule):
         self.weights = {"pred": 1.0, "energy": cfg["loss"]["energy"], "momentum": cfg["loss"]["momentum"],
                         "collision": cfg["loss"]["collision"]}
         self.noise = float(cfg["loss"].get("noise", 0.0))
+        self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
         self.history: dict = {}
 
@@ -43,7 +44,8 @@ class PIGNNModule(L.LightningModule):
     def _step(self, batch, stage: str):
         state = state_of(batch, 0)
         if stage == "train" and self.noise > 0:
-            state.pos = state.pos + self.noise * torch.randn_like(state.pos)
+            noise = torch.randn(state.pos.shape, generator=self._noise_gen, dtype=state.pos.dtype)
+            state.pos = state.pos + self.noise * noise.to(state.pos.device)
         e_scale = losses.kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
         p_scale = torch.zeros(batch.num_graphs, dtype=state.vel.dtype, device=state.vel.device).index_add_(
             0, state.batch, state.mass * state.vel.norm(dim=-1)).clamp_min(1e-12)
@@ -65,9 +67,9 @@ class PIGNNModule(L.LightningModule):
                 raise FloatingPointError(f"step {self.global_step}: loss term '{name}' is {value.item()}; "
                                          "lower optim.lr or check the data")
             self.log(f"{stage}/loss_{name}", value.float(), batch_size=batch.num_graphs,
-                     on_step=stage == "train", on_epoch=True)
+                     on_step=stage == "train", on_epoch=True, sync_dist=True)
         self.log(f"{stage}/loss", loss.float(), batch_size=batch.num_graphs, prog_bar=True,
-                 on_step=stage == "train", on_epoch=True)
+                 on_step=stage == "train", on_epoch=True, sync_dist=True)
         return loss.float()
 
     def training_step(self, batch, batch_idx):
@@ -78,6 +80,28 @@ class PIGNNModule(L.LightningModule):
 
     def test_step(self, batch, batch_idx):
         return self._step(batch, "test")
+
+    def on_train_start(self):
+        # after a checkpoint is restored, before any epoch hook (LearningRateMonitor logs the
+        # re-planned lr, not the one saved by a run with another trainer.max_epochs)
+        self._plan_lr()
+
+    def on_train_epoch_start(self):
+        """Everything random or scheduled in an epoch is a function of (seed, epoch) and the
+        config, not of the run's history: a run resumed with ckpt_path= (also with a larger
+        trainer.max_epochs) trains exactly as an uninterrupted one."""
+        self._noise_gen = torch.Generator().manual_seed(int(self.cfg["seed"]) * 100_003 + self.current_epoch)
+        self._plan_lr()
+
+    def _plan_lr(self):
+        """Cosine lr in closed form at the current epoch, for the configured max_epochs. A restored
+        CosineAnnealingLR keeps the T_max and lr of the run that wrote the checkpoint."""
+        sched = self.lr_schedulers()
+        if isinstance(sched, torch.optim.lr_scheduler.CosineAnnealingLR):
+            sched.T_max = max(1, int(self.cfg["trainer"].get("max_epochs") or 1))
+            cosine = (1 + math.cos(math.pi * min(self.current_epoch, sched.T_max) / sched.T_max)) / 2
+            for group, base in zip(sched.optimizer.param_groups, sched.base_lrs):
+                group["lr"] = sched.eta_min + (base - sched.eta_min) * cosine
 
     def on_after_backward(self):
         for name, p in self.named_parameters():
@@ -94,7 +118,9 @@ class PIGNNModule(L.LightningModule):
     def rollout_metrics(self, scenes: list, chunk: int = 256) -> dict:
         from ..eval.metrics import RolloutMetrics
 
-        metric = RolloutMetrics()
+        # Every DDP rank rolls out the same scenes: keep torchmetrics from gathering the copies
+        # (which would double n_scenes); the result is then identical on every rank.
+        metric = RolloutMetrics(sync_on_compute=False)
         for lo in range(0, len(scenes), chunk):
             batch = Batch.from_data_list(scenes[lo:lo + chunk]).to(self.device)
             pos, vel, _ = self.sim.rollout(state_of(batch, 0), batch.pos.shape[1] - 1)
@@ -104,6 +130,9 @@ class PIGNNModule(L.LightningModule):
         return {k: float(v) for k, v in metric.compute().items()}
 
     def on_validation_epoch_end(self):
+        # Under DDP every rank rolls out the same scenes with the same (synchronised) weights, so
+        # the numbers agree on all ranks and ModelCheckpoint/EarlyStopping see val/accuracy everywhere;
+        # sync_dist=True then averages identical values (a no-op, but it keeps every rank in step).
         if self.trainer.sanity_checking:
             return
         dm = self.trainer.datamodule
@@ -116,10 +145,12 @@ class PIGNNModule(L.LightningModule):
                 if not math.isfinite(value):  # a NaN must never become the "best" checkpoint
                     log.warning("val/%s is %s; logged as -1", key, value)
                     value = -1.0
-                self.log(f"val/{key}", value, batch_size=len(scenes), prog_bar=key == "accuracy")
+                self.log(f"val/{key}", value, batch_size=len(scenes), prog_bar=key == "accuracy", sync_dist=True)
         self._log_figure(scenes[int(self.cfg["eval"]["figure_scene"]) % len(scenes)])
 
     def _log_figure(self, data):
+        if self.trainer.global_rank != 0:  # only rank 0 writes TensorBoard; skip the extra rollout
+            return
         experiment = getattr(self.logger, "experiment", None)
         if experiment is None or not hasattr(experiment, "add_figure"):
             return
@@ -136,10 +167,12 @@ class PIGNNModule(L.LightningModule):
         experiment.add_figure("val/trajectories", trajectory_figure(scene, truth, pred), self.current_epoch)
 
     def on_test_epoch_end(self):
+        # All test scenes on every rank (see on_validation_epoch_end): the same dict everywhere.
         self.test_metrics = self.rollout_metrics(self.trainer.datamodule.scenes("test"))
         for key, value in self.test_metrics.items():
             if math.isfinite(value):
-                self.log(f"test/{key}", value, batch_size=max(1, int(self.test_metrics.get("n_scenes", 1))))
+                self.log(f"test/{key}", value, batch_size=max(1, int(self.test_metrics.get("n_scenes", 1))),
+                         sync_dist=True)
 
     # --- optimisation -----------------------------------------------------------------
     def configure_optimizers(self):

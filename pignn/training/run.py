@@ -40,6 +40,11 @@ def fit_normaliser(module: PIGNNModule, dm: RolloutDataModule) -> None:
 def train(cfg: dict, run_dir: Path) -> dict:
     """Fit, test and report; returns the test metrics (DESIGN §6 names)."""
     validate_config(cfg)
+    strategy = str(cfg["trainer"].get("strategy", "auto"))
+    if any(word in strategy for word in ("spawn", "fork", "notebook")):
+        # fit/test would run in child processes: the test metrics, epoch count and best checkpoint
+        # would not come back to this one, and metrics.json would be wrong (docs/scale_out.md)
+        raise ValueError(f"config: trainer.strategy={strategy} is not supported; use trainer.strategy=ddp")
     route_lightning_logs()
     run_dir = Path(run_dir)
     if cfg.get("threads"):
@@ -67,19 +72,38 @@ def train(cfg: dict, run_dir: Path) -> dict:
                  EarlyStopping(monitor="val/accuracy", mode="max", patience=int(cfg.get("patience", 10)),
                                check_finite=False)]
     trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir), logger=logger, callbacks=callbacks)
+    _refuse_ddp_in_multirun(trainer)
     t1 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=resume)
     fit_seconds = time.perf_counter() - t1
     best = checkpoint.best_model_path or None
-    trainer.test(module, datamodule=dm, ckpt_path=best if best and os.path.exists(best) else None, verbose=False)
+    # Rank 0 decides, so every DDP rank tests the same weights (the run folder must be shared).
+    use_best = trainer.strategy.broadcast(bool(best and os.path.exists(best)))
+    trainer.test(module, datamodule=dm, ckpt_path=best if use_best else None, verbose=False)
     metrics = dict(module.test_metrics)
     windows = len(dm.windows("train")) * trainer.current_epoch
     metrics.update({"fit_seconds": round(fit_seconds, 1), "data_seconds": round(data_seconds, 1),
                     "epochs": trainer.current_epoch,
                     "train_windows_per_s": round(windows / max(fit_seconds, 1e-9), 1),
                     "parameters": sum(p.numel() for p in module.sim.parameters())})
-    _write_outputs(run_dir, cfg, metrics, dm, module, logger, best)
+    if trainer.is_global_zero:  # under DDP only rank 0 writes metrics.json and report.md
+        _write_outputs(run_dir, cfg, metrics, dm, module, logger, best)
     return metrics
+
+
+def _refuse_ddp_in_multirun(trainer) -> None:
+    """DESIGN §10: under ``-m``, Lightning's ddp launcher re-runs the command line in each extra rank,
+    so every rank re-launches the whole sweep. Fine when Slurm/torchrun start the ranks themselves."""
+    env = getattr(trainer.strategy, "cluster_environment", None)
+    if trainer.num_devices * trainer.num_nodes <= 1 or env is None or env.creates_processes_externally:
+        return
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        raise ValueError("config: a multirun (-m) sweep cannot start DDP ranks in-process (each rank would "
+                         "re-launch the sweep): use trainer.devices=1 per job, or hydra/launcher=slurm_gpu "
+                         "with tasks_per_node = trainer.devices (docs/scale_out.md)")
 
 
 def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best):

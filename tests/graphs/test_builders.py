@@ -77,7 +77,7 @@ def test_contact_graph_matches_swept_disk_brute_force(seed, dense, monkeypatch):
     if not dense:
         monkeypatch.setattr(builders, "DENSE_MAX_BODIES", 0)
     pos, vel, rad, batch = random_batch(seed, spread=6.0)
-    ei = contact_graph(pos, vel, rad, batch, DT, MARGIN)
+    ei = contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False)
     check_layout(ei)
     want = brute(pos, vel, rad, batch, lambda p, v, r, i, j:
                  swept_min(p[j] - p[i], v[j] - v[i], DT) <= r[i] + r[j] + MARGIN)
@@ -88,10 +88,46 @@ def test_contact_graph_matches_swept_disk_brute_force(seed, dense, monkeypatch):
 def test_contact_graph_large_scenes_use_the_tree_and_agree():
     pos, vel, rad, batch = random_batch(7, sizes=(150, 120), spread=12.0)
     assert max(torch.bincount(batch)) > builders.DENSE_MAX_BODIES
-    ei = contact_graph(pos, vel, rad, batch, DT, MARGIN)
+    ei = contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False)
     want = brute(pos, vel, rad, batch, lambda p, v, r, i, j:
                  swept_min(p[j] - p[i], v[j] - v[i], DT) <= r[i] + r[j] + MARGIN)
     assert edge_set(ei) == want
+
+
+def chain_brute(pos, vel, rad, batch, extra=None):
+    """The two-pass rule of contact_graph(chain=True), pair by pair in float64."""
+    first = brute(pos, vel, rad, batch, lambda p, v, r, i, j:
+                  swept_min(p[j] - p[i], v[j] - v[i], DT) <= r[i] + r[j] + MARGIN)
+    v = vel.numpy()
+    kick = np.zeros(len(v)) if extra is None else extra.numpy().copy()
+    for i, j in first:
+        kick[i] = max(kick[i], 2 * np.linalg.norm(v[j] - v[i]) + (0 if extra is None else extra[i].item()))
+    u = np.linalg.norm(v, axis=1) + kick
+    return first | brute(pos, vel, rad, batch, lambda p, v_, r, i, j: (kick[i] > 0 or kick[j] > 0)
+                         and np.linalg.norm(p[j] - p[i]) <= r[i] + r[j] + MARGIN + (u[i] + u[j]) * DT)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("dense", [True, False])
+def test_contact_graph_chain_pass_matches_brute_force(seed, dense, monkeypatch):
+    if not dense:
+        monkeypatch.setattr(builders, "DENSE_MAX_BODIES", 0)
+    pos, vel, rad, batch = random_batch(seed, spread=6.0)
+    plain = edge_set(contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False))
+    ei = contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=True)
+    check_layout(ei)
+    want = chain_brute(pos, vel, rad, batch)
+    assert edge_set(ei) == want and plain <= want
+
+
+def test_chain_pass_catches_a_hit_passed_on_within_one_frame():
+    # 0 hits 1 at t = 0.025 s; 1 then runs into 2, which no current velocity brings near
+    pos = torch.tensor([[0.0, 0.0], [1.1, 0.0], [2.3, 0.0]], dtype=torch.float64)
+    vel = torch.tensor([[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]], dtype=torch.float64)
+    rad = torch.full((3,), 0.5, dtype=torch.float64)
+    batch = torch.zeros(3, dtype=torch.long)
+    assert edge_set(contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False)) == {(0, 1), (1, 0)}
+    assert {(1, 2), (2, 1)} <= edge_set(contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=True))
 
 
 def test_far_body_gets_no_edge_and_no_cross_scene_edge():

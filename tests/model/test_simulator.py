@@ -122,7 +122,8 @@ def test_rollout_marks_divergence_and_stays_finite(small_kwargs):
 
 @pytest.mark.parametrize("kw", [dict(attention=False), dict(decoder="node"),
                                 dict(features="paper"), dict(graph_kind="full"),
-                                dict(graph_kind="radius", radius_cutoff=1.5)])
+                                dict(graph_kind="radius", radius_cutoff=1.5),
+                                dict(contact_chain=True)])
 def test_variants_run_forward_backward_and_rollout(kw, small_kwargs):
     sim = LearnedSimulator(**{**small_kwargs, **kw})
     box = (-1, -1, 3, 3)
@@ -177,3 +178,32 @@ def test_fit_normaliser_buffers_survive_state_dict(small_kwargs):
     for name, buf in sim.normaliser.named_buffers():
         assert torch.equal(buf, getattr(fresh.normaliser, name)), name
     assert torch.equal(fresh.eval()(states[0]).pos, sim.eval()(states[0]).pos)
+
+
+@pytest.mark.parametrize("box", [None, (-0.6, -0.6, 2.6, 2.6)])
+def test_gradients_through_the_state_are_finite(box, small_kwargs):
+    """Multi-step training backpropagates through states: touching, resting, missing and
+    wall pairs must all give finite gradients (no NaN from the guarded roots)."""
+    touching = Scene([[0.0, 0.0], [1.0, 0.0], [2.05, 0.0], [0.0, 1.2]],
+                     [[0.0, 0.0], [0.0, 0.0], [-1.0, 0.0], [1.0, 0.0]], [1, 2, 3, 1], [0.5] * 4)
+    state = state_from_scenes([touching, cluster_scene(4, box=box)])
+    pos = state.pos.clone().requires_grad_(True)
+    vel = state.vel.clone().requires_grad_(True)
+    sim = LearnedSimulator(**small_kwargs)
+    s1 = sim(State(pos, vel, state.mass, state.radius, state.restitution, state.batch, state.box))
+    s2 = sim(State(s1.pos, s1.vel, state.mass, state.radius, state.restitution, state.batch, state.box))
+    (s2.pos_raw.square().sum() + s2.vel.square().sum()).backward()
+    assert torch.isfinite(pos.grad).all() and torch.isfinite(vel.grad).all()
+    assert all(torch.isfinite(p.grad).all() for p in sim.parameters() if p.grad is not None)
+
+
+def test_chain_pass_switch_adds_the_passed_on_hit(small_kwargs):
+    # 0 hits 1 mid-frame, 1 then reaches 2: only the chain pass links 1 and 2
+    scene = Scene([[0.0, 0.0], [1.1, 0.0], [2.3, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+                  [1, 1, 1], [0.5, 0.5, 0.5])
+    state = state_from_scenes([scene])
+    on = LearnedSimulator(contact_chain=True, **small_kwargs)(state)
+    off = LearnedSimulator(**small_kwargs)(state)  # the default: no chain pass
+    pairs = lambda out: set(map(tuple, out.edge_index.T.tolist()))
+    assert pairs(off) == {(0, 1), (1, 0)}
+    assert {(0, 1), (1, 2), (2, 1)} <= pairs(on)  # (0, 2) may come too: the bound is conservative

@@ -1,0 +1,59 @@
+# Speed against error (DESIGN §6 "speed"): python -m pignn.bench ['checkpoints=[A.ckpt,B.ckpt]'] [n_scenes=256]
+# Cost at scale (graph kinds vs body count and density): python -m pignn.bench suite=scale
+# Every method runs on the same seeded scenes; the truth is the exact engine.
+defaults:
+  - data: default        # the sampler ranges (mass, radius, speed) and dt of the bench scenes
+  - graph: contact       # graph and model of the untrained stand-in (no checkpoint found)
+  - model: default       # and of the scale suite's network
+  - _self_
+
+suite: speed             # speed | scale
+seed: 0
+threads: 1               # torch.set_num_threads: one CPU core, as the speed target says
+device: cpu              # cpu | cuda: where the GNN rows run
+gpu: auto                # auto: GNN rows on CUDA as well when a GPU is present; false: never
+
+checkpoints: []          # GNN variants, one row block each (a path whose name holds '=' needs quotes)
+shipped: true            # also pignn/pretrained/pignn.ckpt, when it exists
+n_scenes: 256            # bench scenes (truth and accuracy over all of them)
+n_bodies: [5]            # body counts of the bench scenes
+steps: 50                # frames of dt
+batch_sizes: [1, 64, 1024]   # GNN and constant-velocity batches (scenes replicated past n_scenes)
+latency_scenes: 16       # scenes rolled one at a time: the batch-1 rows and the latency
+timing_scenes: 64        # scenes of the sequential engine timings (accuracy uses all n_scenes)
+repeats: 5               # best of this many timed runs, after one warm-up (the machine may be shared)
+
+engines:                 # name -> engine (exact | pymunk), pymunk preset and substeps per frame
+  exact: {engine: exact}
+  pymunk-naive-1: {engine: pymunk, preset: naive, substeps: 1}
+  pymunk-naive-10: {engine: pymunk, preset: naive, substeps: 10}
+  pymunk-naive-100: {engine: pymunk, preset: naive, substeps: 100}
+  pymunk-corrected-1: {engine: pymunk, preset: corrected, substeps: 1}
+  pymunk-corrected-10: {engine: pymunk, preset: corrected, substeps: 10}
+  pymunk-corrected-100: {engine: pymunk, preset: corrected, substeps: 100}
+
+targets:
+  scene_seconds: 0.1     # one 5-body scene, 50 frames, one CPU core (50x real time)
+  speedup: 5.0           # batched CPU GNN throughput / corrected pymunk of the same accuracy
+
+scale:                   # suite=scale: one LearnedSimulator frame (no grad) per graph kind
+  kinds: [contact, radius, full]
+  n_bodies: [10, 30, 100, 300, 1000, 3000, 10000]   # one scene of N disks each
+  packing: 0.1           # area fraction of the N sweep (the training scenes sit near 0.05)
+  density_n: 1000        # bodies of the density sweep
+  packings: [0.02, 0.05, 0.1, 0.2, 0.3, 0.4]
+  density_kinds: [contact, radius]   # the full graph does not depend on density
+  small_scenes: 100      # the per-body reference: 100 scenes of small_n bodies in one batch
+  small_n: 10
+  target_n: 1000         # per-body cost here within target_ratio x the reference
+  target_ratio: 1.5
+  max_full_edges: 2.0e5  # skip the full graph above this many directed edges (N=1000 at d=128: ~35 s, ~5 GB)
+  radius: [0.3, 0.5]     # m; narrower than the sampler's so that 0.4 packing fits a jittered lattice
+  exact_steps: 5         # frames of the exact engine per size (ms per frame = wall / frames)
+  repeats: 5             # best of this many (and of at least 1 s of runs) after a warm-up
+
+hydra:
+  run:
+    dir: outputs/bench/${suite}_${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

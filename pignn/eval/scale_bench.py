@@ -1,0 +1,402 @@
+"""Cost at scale: "model only what a scene needs" measured for the contact, radius and full graphs.
+
+``run_scale_bench(cfg, out_dir)`` takes the plain dict of ``conf/bench.yaml`` (its ``scale``
+block, ``model``, ``graph``, ``data``, ``seed``, ``threads``) and writes ``scale.md``,
+``scale.json`` and ``scale.png``. What is measured, per graph kind and scene:
+
+- ``edges_per_body``: directed body–body edges of the builder / N (each pair counts twice);
+- ``ms_per_frame``: one ``LearnedSimulator`` forward (graph, features, network, decoder,
+  integration), no grad, best of ``repeats`` (and of at least ``MIN_TIMING_S`` of runs) after a
+  warm-up, in this process; ``graph_ms`` the builder alone;
+- ``peak_mb``: growth of resident memory during the first forward at this size, VmHWM − VmRSS
+  before it, in a forked child whose high-water mark is reset first (``/proc/self/clear_refs``)
+  after warm-up forwards on small scenes (code pages, lazy initialisation) and with glibc told
+  to return freed large blocks at once: the graph, features and activations as the OS sees
+  them, allocator overhead included; the weights and the input state, resident before, are not;
+- the exact engine: ms per frame over ``exact_steps`` frames (wall time incl. set-up) and its
+  memory growth the same way.
+
+Scenes are built at a fixed packing fraction φ = Σ π r² / area on a jittered square lattice
+(fast and overlap-free for 10,000 disks): each disk moves inside its cell by up to
+a/2 − r − gap/2, so neighbours come close but never overlap.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import pickle
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..physics.scene import Scene, atomic_write_text
+
+LATTICE_GAP = 0.01  # m; the least gap the jittered lattice leaves between neighbours
+EDGES_LINTHRESH = 0.01  # edges per body; the plot is linear below this (0 has no logarithm)
+MIN_TIMING_S = 1.0  # s; each measurement is repeated for this long at least (the machine may be shared)
+
+
+def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3, 0.5), mass=(0.5, 5.0),
+                  speed=(0.5, 3.0)) -> Scene:
+    """``n`` disks at area fraction ``packing`` on a jittered lattice, random headings; a Scene."""
+    r = rng.uniform(*radius, size=n)
+    kx = math.ceil(math.sqrt(n))
+    ky = math.ceil(n / kx)
+    a = math.sqrt(np.pi * float((r * r).sum()) / (packing * kx * ky))  # cell side, m
+    if a < 2 * r.max() + LATTICE_GAP:
+        raise ValueError(f"scale bench: packing {packing:g} is too dense for a lattice of disks up to "
+                         f"r = {r.max():.2f} m (cell {a:.2f} m); lower it or narrow scale.radius")
+    cells = np.stack(np.meshgrid(np.arange(kx), np.arange(ky)), -1).reshape(-1, 2)[:n]
+    jitter = (a / 2 - r - LATTICE_GAP / 2)[:, None]
+    pos = (cells + 0.5) * a + rng.uniform(-1.0, 1.0, size=(n, 2)) * jitter
+    angle = rng.uniform(0, 2 * np.pi, size=n)
+    vel = rng.uniform(*speed, size=n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
+    return Scene(pos, vel, rng.uniform(*mass, size=n), r, source=f"lattice N={n} packing={packing:g}")
+
+
+def _mem_mb(key: str) -> float:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith(key + ":"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def _reset_peak() -> float:
+    """Reset this process's VmHWM to its current RSS; returns that RSS (MB)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        pass  # then VmHWM keeps the fork-time high-water mark and the growth reads low (never high)
+    return _mem_mb("VmRSS")
+
+
+def in_child(fn):
+    """Run ``fn()`` in a forked child and return its (picklable) result; exceptions come back raised.
+
+    A fresh process per measurement keeps one measurement's allocations out of the next.
+    """
+    if not hasattr(os, "fork"):
+        return fn()
+    rd, wr = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child
+        os.close(rd)
+        try:
+            payload = pickle.dumps(("ok", fn()))
+        except BaseException as err:  # noqa: BLE001 - everything goes back to the parent
+            payload = pickle.dumps(("error", f"{type(err).__name__}: {err}"))
+        with os.fdopen(wr, "wb") as fh:
+            fh.write(payload)
+        os._exit(0)
+    os.close(wr)
+    with os.fdopen(rd, "rb") as fh:
+        data = fh.read()
+    os.waitpid(pid, 0)
+    if not data:
+        raise RuntimeError("scale bench: measurement process died (out of memory?)")
+    status, value = pickle.loads(data)
+    if status != "ok":
+        raise RuntimeError(f"scale bench: measurement failed: {value}")
+    return value
+
+
+def _release_freed_memory() -> None:
+    """Make glibc return every large block to the OS when it is freed (mmap above 128 KiB, a fixed
+    threshold): a later measurement cannot then hide in memory an earlier one left in the heap."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 128 * 1024)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
+def _best(fn, repeats: int, min_seconds: float = MIN_TIMING_S, max_repeats: int = 50) -> float:
+    """Best wall time (s) of at least ``repeats`` calls, more while they add up to < ``min_seconds``."""
+    best, total, k = math.inf, 0.0, 0
+    while k < repeats or (total < min_seconds and k < max_repeats):
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        best, total, k = min(best, dt), total + dt, k + 1
+    return best
+
+
+def _warm_scenes() -> list[list[Scene]]:
+    """Small batches that run every code path once (dense and k-d tree searches) before memory is read."""
+    rng = np.random.default_rng(0)
+    return [[lattice_scene(5, 0.1, rng) for _ in range(2)], [lattice_scene(300, 0.1, rng)]]
+
+
+def peak_memory(run, warm) -> float:
+    """Resident-memory growth (MB) of ``run()`` in a forked child, after ``warm()`` there.
+
+    The child tells glibc to hand freed large blocks straight back (which slows allocation,
+    so nothing is timed there); ``warm`` faults in code pages and lazy state first.
+    """
+    def work():
+        _release_freed_memory()
+        warm()
+        base = _reset_peak()
+        run()
+        return max(_mem_mb("VmHWM") - base, 0.0)
+
+    return in_child(work)
+
+
+def measure_gnn(sim, scenes: list, repeats: int) -> dict:
+    """One forward of ``sim`` on the batch of ``scenes``: edges, ms per frame (this process), peak memory."""
+    from ..graphs.builders import build_graph
+    from ..model.api import state_from_scenes
+
+    def forward(state):
+        with torch.no_grad():
+            return sim(state)
+
+    state = state_from_scenes(scenes)  # before the fork: resident, so not counted
+    peak = peak_memory(lambda: forward(state), lambda: [forward(state_from_scenes(w)) for w in _warm_scenes()])
+    out = forward(state)  # warm-up at this size
+    ms = _best(lambda: forward(state), repeats) * 1e3
+    edges = getattr(sim, "_edges", None)  # the simulator's own edge step (its builder options, walls)
+    graph = (lambda: edges(state)) if edges is not None else (
+        lambda: build_graph(sim.graph_kind, state.pos, state.vel, state.radius, state.batch, sim.dt,
+                            sim.radius_cutoff, sim.contact_margin))
+    graph_ms = _best(graph, repeats) * 1e3
+    n = len(state.pos)
+    return {"bodies": n, "edges": out.num_edges, "edges_per_body": out.num_edges / n, "ms_per_frame": ms,
+            "graph_ms": graph_ms, "us_per_body": ms * 1e3 / n, "peak_mb": peak}
+
+
+def measure_exact(scene: Scene, steps: int, repeats: int) -> dict:
+    """The exact engine for ``steps`` frames: ms per frame (set-up included), peak memory, contacts."""
+    from ..physics.exact import rollout
+
+    peak = peak_memory(lambda: rollout(scene, steps), lambda: [rollout(w[0], 1) for w in _warm_scenes()])
+    traj = rollout(scene, steps)
+    sec = _best(lambda: rollout(scene, steps), repeats)
+    return {"bodies": scene.n, "ms_per_frame": sec / steps * 1e3, "us_per_body": sec / steps * 1e6 / scene.n,
+            "peak_mb": peak, "contacts_per_frame": traj.collisions / steps}
+
+
+def _sim(cfg: dict, kind: str):
+    from ..model.checkpoint import simulator_from_config
+
+    torch.manual_seed(int(cfg["seed"]))
+    return simulator_from_config({**cfg, "graph": {**cfg["graph"], "kind": kind}}).eval()
+
+
+def _full_edges(n_per_scene: int, scenes: int = 1) -> int:
+    return scenes * n_per_scene * (n_per_scene - 1)
+
+
+def run_scale_bench(cfg: dict, out_dir) -> dict:
+    """The scale suite of ``cfg``; writes scale.md, scale.json, scale.png into ``out_dir``."""
+    sc = cfg["scale"]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    try:
+        result = _measure_all(cfg, sc)
+    finally:
+        torch.set_num_threads(threads)
+    result["markdown"] = markdown(result, sc)
+    _write(result, out_dir)
+    return result
+
+
+def _measure_all(cfg: dict, sc: dict) -> dict:
+    d = cfg.get("data", {})
+    ranges = dict(radius=tuple(sc.get("radius", (0.3, 0.5))), mass=tuple(d.get("mass", (0.5, 5.0))),
+                  speed=tuple(d.get("speed", (0.5, 3.0))))
+    seed, repeats, limit = int(cfg["seed"]), int(sc.get("repeats", 3)), float(sc["max_full_edges"])
+    kinds = list(sc["kinds"])
+    sims = {k: _sim(cfg, k) for k in dict.fromkeys(kinds + list(sc.get("density_kinds", [])))}
+    rows, skipped = [], []
+    phi = float(sc["packing"])
+    for n in sc["n_bodies"]:
+        scene = lattice_scene(int(n), phi, np.random.default_rng([seed, int(n)]), **ranges)
+        for kind in kinds:
+            if kind == "full" and _full_edges(int(n)) > limit:
+                skipped.append(f"full graph at N = {n}: {_full_edges(int(n)):.3g} edges > max_full_edges {limit:g}")
+                continue
+            rows.append({"sweep": "n", "kind": kind, "n": int(n), "packing": phi,
+                         **measure_gnn(sims[kind], [scene], repeats)})
+        rows.append({"sweep": "n", "kind": "exact", "n": int(n), "packing": phi,
+                     **measure_exact(scene, int(sc["exact_steps"]), repeats)})
+    small_n, small_b = int(sc["small_n"]), int(sc["small_scenes"])
+    small = [lattice_scene(small_n, phi, np.random.default_rng([seed, small_n, k]), **ranges) for k in range(small_b)]
+    refs = {}
+    for kind in kinds:
+        if kind == "full" and _full_edges(small_n, small_b) > limit:
+            continue
+        refs[kind] = {"sweep": "reference", "kind": kind, "n": small_n, "scenes": small_b, "packing": phi,
+                      **measure_gnn(sims[kind], small, repeats)}
+        rows.append(refs[kind])
+    dn = int(sc["density_n"])
+    for p in sc["packings"]:
+        scene = lattice_scene(dn, float(p), np.random.default_rng([seed, dn, int(round(float(p) * 1e4))]), **ranges)
+        for kind in sc.get("density_kinds", ["contact", "radius"]):
+            if kind == "full" and _full_edges(dn) > limit:
+                continue
+            rows.append({"sweep": "density", "kind": kind, "n": dn, "packing": float(p),
+                         **measure_gnn(sims[kind], [scene], repeats)})
+        rows.append({"sweep": "density", "kind": "exact", "n": dn, "packing": float(p),
+                     **measure_exact(scene, int(sc["exact_steps"]), repeats)})
+    targets = per_body_targets(rows, refs, int(sc["target_n"]), float(sc["target_ratio"]))
+    return {"config": cfg, "rows": rows, "targets": targets, "skipped": skipped,
+            "contact_chain": getattr(sims.get("contact"), "contact_chain", None),
+            "memory": "peak_mb: resident-memory growth (VmHWM − VmRSS before) of one forward in a forked child"}
+
+
+def per_body_targets(rows, refs, target_n: int, ratio: float) -> dict:
+    """Per-body cost at N = target_n over that of the batch of small scenes, per kind."""
+    out = {}
+    for kind, ref in refs.items():
+        big = next((r for r in rows if r["sweep"] == "n" and r["kind"] == kind and r["n"] == target_n), None)
+        if big is None:
+            out[kind] = {"ratio": None, "met": None, "note": f"not measured at N = {target_n}"}
+            continue
+        q = big["us_per_body"] / ref["us_per_body"]
+        out[kind] = {"ratio": q, "met": q <= ratio, "target": ratio, "us_per_body": big["us_per_body"],
+                     "reference_us_per_body": ref["us_per_body"]}
+    return out
+
+
+# --- files -----------------------------------------------------------------------------------
+def _f(x, digits=3) -> str:
+    if x is None:
+        return "—"
+    if x == 0:
+        return "0"
+    return f"{x:,.0f}" if abs(x) >= 1000 else f"{x:.{digits}g}"
+
+
+def _table(rows, first: str) -> str:
+    head = [first, "kind", "edges / body", "ms / frame", "graph ms", "µs / body", "peak MB", "contacts / frame"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        key = r["n"] if first == "N" else r["packing"]
+        lines.append(f"| {key} | {r['kind']} | {_f(r.get('edges_per_body'))} | {_f(r['ms_per_frame'])} | "
+                     f"{_f(r.get('graph_ms'))} | {_f(r['us_per_body'])} | {_f(r['peak_mb'])} | "
+                     f"{_f(r.get('contacts_per_frame'))} |")
+    return "\n".join(lines) + "\n"
+
+
+def markdown(result: dict, sc: dict) -> str:
+    rows = result["rows"]
+    parts = [f"### Against body count (packing {sc['packing']:g})\n", _table([r for r in rows if r["sweep"] == "n"], "N"),
+             f"### Against density (N = {sc['density_n']})\n",
+             _table([r for r in rows if r["sweep"] == "density"], "packing")]
+    ref = [r for r in rows if r["sweep"] == "reference"]
+    if ref:
+        parts += [f"### Reference: {sc['small_scenes']} scenes of {sc['small_n']} bodies in one batch\n",
+                  _table(ref, "N")]
+    return "\n".join(parts)
+
+
+def verdict(result: dict, sc: dict) -> str:
+    rows = result["rows"]
+    parts = []
+    for kind, t in result["targets"].items():
+        if t["ratio"] is None:
+            parts.append(f"{kind}: {t['note']}.")
+            continue
+        parts.append(f"{kind}: {t['us_per_body']:.3g} µs per body per frame at N = {sc['target_n']} against "
+                     f"{t['reference_us_per_body']:.3g} for {sc['small_scenes']} scenes of {sc['small_n']}: "
+                     f"{t['ratio']:.2f}×, target ≤ {t['target']:g}× {'met' if t['met'] else 'missed'}.")
+    for kind in dict.fromkeys(r["kind"] for r in rows if r["sweep"] == "n" and "edges_per_body" in r):
+        mine = sorted((r for r in rows if r["sweep"] == "n" and r["kind"] == kind), key=lambda r: r["n"])
+        if len(mine) > 1:
+            a, b = mine[0], mine[-1]
+            parts.append(f"{kind}: from N = {a['n']} to {b['n']}, edges per body {a['edges_per_body']:.3g} → "
+                         f"{b['edges_per_body']:.3g}, ms per frame {a['ms_per_frame']:.3g} → {b['ms_per_frame']:.3g}.")
+    exact = {r["n"]: r for r in rows if r["sweep"] == "n" and r["kind"] == "exact"}
+    for kind in ("contact",):
+        mine = {r["n"]: r for r in rows if r["sweep"] == "n" and r["kind"] == kind}
+        both = sorted(set(mine) & set(exact))
+        if both:
+            cheaper = [n for n in both if exact[n]["ms_per_frame"] < mine[n]["ms_per_frame"]]
+            where = ("every N measured" if len(cheaper) == len(both) else
+                     "no N measured" if not cheaper else "N = " + ", ".join(map(str, cheaper)))
+            q = [mine[n]["ms_per_frame"] / exact[n]["ms_per_frame"] for n in both]
+            parts.append(f"One exact-engine frame is cheaper than one {kind}-graph GNN frame at {where} "
+                         f"(the GNN frame costs {min(q):.2g}–{max(q):.2g}× the exact one over N = {both[0]} … "
+                         f"{both[-1]}).")
+    dens = [r for r in rows if r["sweep"] == "density"]
+    for kind in dict.fromkeys(r["kind"] for r in dens):
+        mine = sorted((r for r in dens if r["kind"] == kind), key=lambda r: r["packing"])
+        if len(mine) > 1:
+            a, b = mine[0], mine[-1]
+            edges = (f"edges per body {a['edges_per_body']:.3g} → {b['edges_per_body']:.3g}, "
+                     if "edges_per_body" in a else "")
+            parts.append(f"{kind}, φ {a['packing']:g} → {b['packing']:g} at N = {a['n']}: {edges}ms per frame "
+                         f"{a['ms_per_frame']:.3g} → {b['ms_per_frame']:.3g}.")
+    return " ".join(parts)
+
+
+def _write(result: dict, out_dir: Path) -> None:
+    from .report import _jsonable
+
+    sc = result["config"]["scale"]
+    result["verdict"] = verdict(result, sc)
+    scale_plot(result["rows"], out_dir / "scale.png", sc)
+    skipped = "\n".join(f"- {s}" for s in result["skipped"]) or "- nothing"
+    m = result["config"].get("model", {})
+    text = f"""# Cost at scale
+
+One frame of the LearnedSimulator (no grad; hidden {m.get('hidden')}, {m.get('layers')} layers,
+{m.get('heads')} heads, attention {m.get('attention')}, decoder {m.get('decoder')}, contact chain pass
+{result.get('contact_chain')}; random weights: one frame's cost does not depend on them), torch threads
+{result['config'].get('threads', 1)}, best of {sc["repeats"]} (and of ≥ {MIN_TIMING_S:g} s of runs), wall time.
+Scenes: jittered square lattice at packing fraction φ, radii {sc['radius']} m, random headings.
+Edges are directed (a pair counts twice). {result['memory']}. Exact engine: {sc['exact_steps']} frames,
+ms per frame = wall time / frames (set-up included).
+
+{result['markdown']}
+## Verdict
+
+{result['verdict']}
+
+## Skipped
+
+{skipped}
+
+![cost at scale](scale.png)
+"""
+    atomic_write_text(out_dir / "scale.md", text)
+    atomic_write_text(out_dir / "scale.json", json.dumps(_jsonable(result), indent=2) + "\n")
+
+
+def scale_plot(rows, path, sc: dict):
+    """ms per frame and edges per body against N (left) and against packing (right)."""
+    from .figures import _figure, _save
+
+    fig = _figure(10.0, 7.0)
+    axes = fig.subplots(2, 2)
+    for col, (sweep, x, xlabel) in enumerate((("n", "n", "bodies N"), ("density", "packing", "packing fraction φ"))):
+        mine = [r for r in rows if r["sweep"] == sweep]
+        for kind in dict.fromkeys(r["kind"] for r in mine):
+            pts = sorted((r for r in mine if r["kind"] == kind), key=lambda r: r[x])
+            xs = [r[x] for r in pts]
+            axes[0, col].plot(xs, [r["ms_per_frame"] for r in pts], "o-", label=kind)
+            if kind != "exact":
+                axes[1, col].plot(xs, [r["edges_per_body"] for r in pts], "o-", label=kind)
+        axes[0, col].set_yscale("log")
+        axes[1, col].set_yscale("symlog", linthresh=EDGES_LINTHRESH)  # a scene with no edge draws at 0
+        for ax, ylabel in ((axes[0, col], "ms per frame"), (axes[1, col], "edges per body (directed)")):
+            ax.set(xlabel=xlabel, ylabel=ylabel)
+            if sweep == "n":
+                ax.set_xscale("log")
+            ax.grid(alpha=0.3, which="both")
+            ax.legend(fontsize=8)
+    axes[0, 0].set_title(f"against N at φ = {sc['packing']:g}")
+    axes[0, 1].set_title(f"against density at N = {sc['density_n']}")
+    return _save(fig, path)

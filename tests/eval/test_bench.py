@@ -1,0 +1,101 @@
+"""The speed and scale benches end to end on a tiny configuration, with a tiny random simulator."""
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+
+def _bench_cfg(**changes) -> dict:
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from tests.conftest import CONF
+
+    overrides = ["model.hidden=16", "model.heads=2", "model.layers=1", "checkpoints=[]", "shipped=false"]
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        cfg = OmegaConf.to_container(hydra_compose("bench", overrides=overrides), resolve=True)
+    cfg.pop("hydra", None)
+    cfg.update(changes)
+    return cfg
+
+
+@pytest.fixture
+def tiny_variant():
+    from pignn.eval.bench import Variant
+    from pignn.model.simulator import LearnedSimulator
+
+    torch.manual_seed(0)
+    return Variant("gnn tiny", LearnedSimulator(hidden=16, heads=2, layers=1).eval(), trained=False)
+
+
+def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
+    from pignn.eval.bench import run_bench
+
+    cfg = _bench_cfg(n_scenes=4, steps=5, batch_sizes=[1, 4], latency_scenes=2, timing_scenes=4, repeats=1)
+    result = run_bench(cfg, tmp_path, variants=[tiny_variant])
+    for name in ("bench.md", "bench.json", "pareto.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    rows = json.loads((tmp_path / "bench.json").read_text())["rows"]
+    methods = {r["method"] for r in rows}
+    assert methods == set(cfg["engines"]) | {"constant velocity", "gnn tiny"}
+    assert {r["batch"] for r in rows if r["method"] == "gnn tiny"} == {1, 4}
+    by = {(r["method"], r["batch"]): r for r in rows}
+    assert by["exact", 1]["accuracy"] == 1.0
+    assert by["constant velocity", 1]["scene_frames_per_s"] > by["pymunk-corrected-100", 1]["scene_frames_per_s"]
+    assert all(r["scene_frames_per_s"] > 0 and 0 <= r["accuracy"] <= 1 for r in rows)
+    assert all((r["latency_ms"] is not None) == (r["batch"] == 1) for r in rows)
+    assert by["exact", 1]["ratio_vs"] is not None  # corrected pymunk at 100 substeps matches the truth here
+    md = (tmp_path / "bench.md").read_text()
+    assert "| exact | cpu | 1 |" in md and "## Verdict" in md
+    if not torch.cuda.is_available():
+        assert any("GPU" in note and "not measured" in note for note in result["not_measured"])
+    assert any("one scene, 50 frames" in k for k in result["targets"])
+
+
+def test_speed_bench_without_checkpoint_uses_untrained_model(tmp_path):
+    from pignn.eval.bench import load_variants
+
+    cfg = _bench_cfg(checkpoints=[str(tmp_path / "missing.ckpt")])
+    variants, notes = load_variants(cfg)
+    assert len(variants) == 1 and not variants[0].trained
+    assert any("missing.ckpt" in n for n in notes) and any("untrained" in n for n in notes)
+
+
+def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
+    from pignn.eval.scale_bench import run_scale_bench
+
+    cfg = _bench_cfg()
+    cfg["scale"].update(n_bodies=[10, 50], density_n=50, packings=[0.05, 0.3], small_scenes=4, small_n=10,
+                        target_n=50, repeats=1, exact_steps=2)
+    result = run_scale_bench(cfg, tmp_path)
+    for name in ("scale.md", "scale.json", "scale.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    n_rows = {(r["kind"], r["n"]): r for r in result["rows"] if r["sweep"] == "n"}
+    assert set(n_rows) == {(k, n) for k in ("contact", "radius", "full", "exact") for n in (10, 50)}
+    assert n_rows["full", 10]["edges_per_body"] == 9 and n_rows["full", 50]["edges_per_body"] == 49
+    assert n_rows["contact", 50]["edges_per_body"] <= 6  # bounded by the neighbours a disk can reach in dt
+    dense = {r["packing"]: r for r in result["rows"] if r["sweep"] == "density" and r["kind"] == "radius"}
+    assert dense[0.3]["edges_per_body"] > dense[0.05]["edges_per_body"]
+    assert all(r["ms_per_frame"] > 0 and r["peak_mb"] >= 0 for r in result["rows"])
+    assert set(result["targets"]) == {"contact", "radius", "full"}
+
+
+def test_lattice_scene_packing_and_no_overlap():
+    import numpy as np
+
+    from pignn.eval.scale_bench import lattice_scene
+
+    s = lattice_scene(400, 0.3, np.random.default_rng(1))  # Scene() refuses overlaps
+    lo, hi = s.positions.min(0), s.positions.max(0)
+    assert s.n == 400 and (hi - lo).min() > 0
+    with pytest.raises(ValueError, match="too dense"):
+        lattice_scene(100, 0.7, np.random.default_rng(1))
+
+
+def test_bench_config_composes():
+    cfg = _bench_cfg()
+    assert cfg["suite"] == "speed" and cfg["threads"] == 1 and cfg["batch_sizes"] == [1, 64, 1024]
+    assert {"model", "graph", "data"} <= set(cfg) and "exact" in cfg["engines"]
