@@ -10,7 +10,7 @@
   a warm-up. Sequential ones (the engines, and every batch-1 row): each scene rolled alone,
   best of ``repeats`` per scene, summed;
 - latency (batch-1 rows only): that sequential wall time per frame of one scene;
-- ratio: scene-frames/s over that of the cheapest corrected-pymunk row whose accuracy is at
+- ratio: scene-frames/s over that of the fastest corrected-pymunk row whose accuracy is at
   least this row's (— where none is that accurate).
 Wall times are end to end: scene → trajectory, graph building and array conversion included.
 """
@@ -266,7 +266,7 @@ def measure_gnn(v: Variant, device: str, scenes, truths, cfg: dict) -> list[dict
 
 
 def add_ratios(rows: list[dict]) -> None:
-    """``ratio``: speed over that of the cheapest corrected-pymunk row at least as accurate."""
+    """``ratio``: speed over that of the fastest corrected-pymunk row at least as accurate."""
     refs = [r for r in rows if r["kind"] == "engine" and r.get("preset") == "corrected"]
     for row in rows:
         able = [r for r in refs if r["accuracy"] >= row["accuracy"]]
@@ -414,7 +414,7 @@ Accuracy: share of body-frames with err ≤ {HEADLINE_TAU:g} r (DESIGN §6), ove
 Batch 1 = one scene at a time ({cfg.get('latency_scenes')} scenes for the GNN and the baseline,
 {cfg.get('timing_scenes')} for the engines, best of {cfg['repeats']} per scene); latency = that wall time per frame.
 Batched rows: one call on B scenes, best of {cfg['repeats']}. "vs corrected pymunk": scene-frames/s over those of the
-cheapest corrected pymunk configuration at least as accurate as the row (— where none is).
+fastest corrected pymunk configuration at least as accurate as the row (— where none is).
 
 {result['markdown_table']}
 ## Verdict

@@ -64,6 +64,21 @@ def test_speed_bench_without_checkpoint_uses_untrained_model(tmp_path):
     assert any("missing.ckpt" in n for n in notes) and any("untrained" in n for n in notes)
 
 
+def test_speed_bench_loads_a_checkpoint(tmp_path):
+    from pignn.eval.bench import load_variants
+    from pignn.model.checkpoint import simulator_from_config
+
+    cfg = _bench_cfg()
+    sim = simulator_from_config(cfg)
+    path = tmp_path / "run" / "checkpoints" / "best.ckpt"
+    path.parent.mkdir(parents=True)
+    torch.save({"hyper_parameters": {"cfg": cfg}, "state_dict": {f"sim.{k}": v for k, v in sim.state_dict().items()}},
+               path)
+    variants, notes = load_variants({**cfg, "checkpoints": [str(path)]})
+    assert [(v.name, v.trained) for v in variants] == [("gnn run/best", True)] and not notes
+    assert variants[0].info["checkpoint"] == str(path) and variants[0].info["hidden"] == 16
+
+
 def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
     from pignn.eval.scale_bench import run_scale_bench
 
