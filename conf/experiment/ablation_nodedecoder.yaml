@@ -3,3 +3,4 @@
 name: ablation_nodedecoder
 model:
   decoder: node
+  prior: false             # the prior is a pair impulse: the node decoder has none

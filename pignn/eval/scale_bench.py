@@ -23,6 +23,7 @@ a/2 − r − gap/2, so neighbours come close but never overlap.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import pickle
@@ -33,6 +34,8 @@ import numpy as np
 import torch
 
 from ..physics.scene import Scene, atomic_write_text
+
+log = logging.getLogger(__name__)
 
 LATTICE_GAP = 0.01  # m; the least gap the jittered lattice leaves between neighbours
 EDGES_LINTHRESH = 0.01  # edges per body; the plot is linear below this (0 has no logarithm)
@@ -216,44 +219,48 @@ def _measure_all(cfg: dict, sc: dict) -> dict:
     d = cfg.get("data", {})
     ranges = dict(radius=tuple(sc.get("radius", (0.3, 0.5))), mass=tuple(d.get("mass", (0.5, 5.0))),
                   speed=tuple(d.get("speed", (0.5, 3.0))))
-    seed, repeats, limit = int(cfg["seed"]), int(sc.get("repeats", 3)), float(sc["max_full_edges"])
     kinds = list(sc["kinds"])
     sims = {k: _sim(cfg, k) for k in dict.fromkeys(kinds + list(sc.get("density_kinds", [])))}
-    rows, skipped = [], []
+    m = _Measurer(sims, int(cfg["seed"]), int(sc.get("repeats", 3)), float(sc["max_full_edges"]),
+                  int(sc["exact_steps"]), ranges)
     phi = float(sc["packing"])
     for n in sc["n_bodies"]:
-        scene = lattice_scene(int(n), phi, np.random.default_rng([seed, int(n)]), **ranges)
-        for kind in kinds:
-            if kind == "full" and _full_edges(int(n)) > limit:
-                skipped.append(f"full graph at N = {n}: {_full_edges(int(n)):.3g} edges > max_full_edges {limit:g}")
-                continue
-            rows.append({"sweep": "n", "kind": kind, "n": int(n), "packing": phi,
-                         **measure_gnn(sims[kind], [scene], repeats)})
-        rows.append({"sweep": "n", "kind": "exact", "n": int(n), "packing": phi,
-                     **measure_exact(scene, int(sc["exact_steps"]), repeats)})
-    small_n, small_b = int(sc["small_n"]), int(sc["small_scenes"])
-    small = [lattice_scene(small_n, phi, np.random.default_rng([seed, small_n, k]), **ranges) for k in range(small_b)]
-    refs = {}
-    for kind in kinds:
-        if kind == "full" and _full_edges(small_n, small_b) > limit:
-            continue
-        refs[kind] = {"sweep": "reference", "kind": kind, "n": small_n, "scenes": small_b, "packing": phi,
-                      **measure_gnn(sims[kind], small, repeats)}
-        rows.append(refs[kind])
-    dn = int(sc["density_n"])
+        m.point("n", int(n), phi, kinds, exact=True)
+    refs = {row["kind"]: row for row in m.point("reference", int(sc["small_n"]), phi, kinds,
+                                                scenes=int(sc["small_scenes"]))}
     for p in sc["packings"]:
-        scene = lattice_scene(dn, float(p), np.random.default_rng([seed, dn, int(round(float(p) * 1e4))]), **ranges)
-        for kind in sc.get("density_kinds", ["contact", "radius"]):
-            if kind == "full" and _full_edges(dn) > limit:
-                continue
-            rows.append({"sweep": "density", "kind": kind, "n": dn, "packing": float(p),
-                         **measure_gnn(sims[kind], [scene], repeats)})
-        rows.append({"sweep": "density", "kind": "exact", "n": dn, "packing": float(p),
-                     **measure_exact(scene, int(sc["exact_steps"]), repeats)})
-    targets = per_body_targets(rows, refs, int(sc["target_n"]), float(sc["target_ratio"]))
-    return {"config": cfg, "rows": rows, "targets": targets, "skipped": skipped,
+        m.point("density", int(sc["density_n"]), float(p), sc.get("density_kinds", ["contact", "radius"]), exact=True)
+    targets = per_body_targets(m.rows, refs, int(sc["target_n"]), float(sc["target_ratio"]))
+    return {"config": cfg, "rows": m.rows, "targets": targets, "skipped": m.skipped,
             "contact_chain": getattr(sims.get("contact"), "contact_chain", None),
             "memory": "peak_mb: resident-memory growth (VmHWM − VmRSS before) of one forward in a forked child"}
+
+
+class _Measurer:
+    """Collects rows: each ``point`` is one batch of lattice scenes measured for some graph kinds."""
+
+    def __init__(self, sims, seed, repeats, max_full_edges, exact_steps, ranges):
+        self.sims, self.seed, self.repeats, self.limit = sims, seed, repeats, max_full_edges
+        self.exact_steps, self.ranges = exact_steps, ranges
+        self.rows, self.skipped = [], []
+
+    def point(self, sweep: str, n: int, packing: float, kinds, scenes: int = 1, exact: bool = False) -> list:
+        batch = [lattice_scene(n, packing, np.random.default_rng([self.seed, n, round(packing * 1e4), k]),
+                               **self.ranges) for k in range(scenes)]
+        new = []
+        for kind in kinds:
+            if kind == "full" and _full_edges(n, scenes) > self.limit:
+                self.skipped.append(f"full graph, {scenes} × N = {n} at φ = {packing:g}: "
+                                    f"{_full_edges(n, scenes):.3g} edges > max_full_edges {self.limit:g}")
+                continue
+            log.info("scale bench: %s, %d × N = %d, φ = %g", kind, scenes, n, packing)
+            new.append({"sweep": sweep, "kind": kind, "n": n, "scenes": scenes, "packing": packing,
+                        **measure_gnn(self.sims[kind], batch, self.repeats)})
+        if exact:
+            new.append({"sweep": sweep, "kind": "exact", "n": n, "scenes": 1, "packing": packing,
+                        **measure_exact(batch[0], self.exact_steps, self.repeats)})
+        self.rows += new
+        return new
 
 
 def per_body_targets(rows, refs, target_n: int, ratio: float) -> dict:
@@ -368,6 +375,9 @@ ms per frame = wall time / frames (set-up included).
 ## Skipped
 
 {skipped}
+
+(The full graph's cost grows as N²: at hidden 128 one frame at N = 1,000, 10⁶ edges, took ~35 s and ~5 GB
+on this machine's CPU; `scale.max_full_edges` sets where it stops.)
 
 ![cost at scale](scale.png)
 """

@@ -22,7 +22,8 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
     return LearnedSimulator(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
                             decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
                             radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
-                            dt=cfg["data"]["dt"])
+                            dt=cfg["data"]["dt"], contact_chain=g.get("contact_chain", False),
+                            prior=m.get("prior", False))
 
 
 def read_checkpoint(path) -> tuple[dict, dict]:

@@ -11,6 +11,12 @@ p(dt) = p + v' dt − t* Δv exactly, which is the −t* J prior; (c, d) learn t
 rest (several contacts in one frame, t* off). It is applied as ±C/m like J, so
 the centre of mass moves exactly as ballistic: Σ m Δp = 0.
 
+With ``prior=True`` the impulse starts from the paper's eq. 4 at the predicted
+contact, J₀ = −(1+e) m_r (dv·n) n for a pair whose swept disks touch inside the
+frame (gap at t* ≈ 0 and approaching), and the MLP learns only the correction
+(several contacts in one frame, the engine's own contact timing). J₀ has the same
+±1/m structure, so momentum stays exact; pairs that do not touch get no prior.
+
 ``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
 global frame. With invariant features this is NOT rotation-equivariant (a rotated
 scene gives the same, unrotated Δv) and it does not conserve momentum: it is the
@@ -25,12 +31,27 @@ from ..graphs.features import PairFrame
 from .layers import mlp
 
 
+PRIOR_GAP_TOL = 1e-9  # relative to r_i + r_j: a gap at t* below this is a contact inside the frame
+
+
+def analytic_impulse(frame: PairFrame, inv_mass_i: Tensor, inv_mass_j: Tensor, restitution: Tensor) -> Tensor:
+    """Paper eq. 4 at the predicted contact, on body j of each pair (P, 2); 0 for pairs that miss."""
+    hit = (frame.gap_star <= PRIOR_GAP_TOL * frame.R) & (frame.dvn < 0)
+    m_r = 1.0 / (inv_mass_i + inv_mass_j)
+    size = torch.where(hit, -(1.0 + restitution) * m_r * frame.dvn, torch.zeros_like(m_r))
+    return size[:, None] * frame.n
+
+
 class ImpulseDecoder(nn.Module):
     """h (N', H), e (2P, H) in the builders' layout, pairs (2, P) → Δv (N', 2), Δp (N', 2), J (P, 2)."""
 
-    def __init__(self, hidden: int):
+    def __init__(self, hidden: int, prior: bool = False):
         super().__init__()
         self.mlp = mlp(2 * hidden, hidden, 4)
+        self.prior = prior
+        if prior:  # start as the pure prior: training then learns corrections from zero
+            nn.init.zeros_(self.mlp[-1].weight)
+            nn.init.zeros_(self.mlp[-1].bias)
 
     def coefficients(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame) -> Tensor:
         """(a, b, c, d) per undirected pair, (P, 4) float64; symmetric in (i, j)."""
@@ -39,13 +60,16 @@ class ImpulseDecoder(nn.Module):
         return self.mlp(torch.cat([h[i] + h[j], e[:p] + e[p:]], dim=-1)).double()
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
-                vel_scale: Tensor, dt: float) -> tuple[Tensor, Tensor, Tensor]:
+                vel_scale: Tensor, dt: float, restitution: Tensor | None = None
+                ) -> tuple[Tensor, Tensor, Tensor]:
         i, j = pairs
         out = self.coefficients(h, e, pairs, frame)
         inv_i, inv_j = inv_mass[i], inv_mass[j]
         scale = (vel_scale / (inv_i + inv_j))[:, None]  # m_r · s
         n, tan = frame.n, frame.tan
         impulse = scale * (out[:, :1] * n + out[:, 1:2] * tan)
+        if self.prior:
+            impulse = impulse + analytic_impulse(frame, inv_i, inv_j, restitution)
         corr = -frame.t_star[:, None] * impulse + scale * dt * (out[:, 2:3] * n + out[:, 3:4] * tan)
         dv = _apply(impulse, i, j, inv_i, inv_j, len(h))
         dp = _apply(corr, i, j, inv_i, inv_j, len(h))
@@ -63,12 +87,14 @@ def _apply(vec: Tensor, i: Tensor, j: Tensor, inv_i: Tensor, inv_j: Tensor, n: i
 class NodeDecoder(nn.Module):
     """h (N', H) → Δv (N', 2), Δp (N', 2) in the global frame (the paper's decoder)."""
 
-    def __init__(self, hidden: int):
+    def __init__(self, hidden: int, prior: bool = False):
         super().__init__()
+        if prior:
+            raise ValueError("model.prior=true needs model.decoder=impulse (the prior is a pair impulse)")
         self.mlp = mlp(hidden, hidden, 4)
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
-                vel_scale: Tensor, dt: float) -> tuple[Tensor, Tensor, None]:
+                vel_scale: Tensor, dt: float, restitution: Tensor | None = None) -> tuple[Tensor, Tensor, None]:
         out = self.mlp(h).double()
         return vel_scale * out[:, :2], vel_scale * dt * out[:, 2:], None
 

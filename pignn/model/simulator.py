@@ -105,6 +105,7 @@ class _Graph:
     inv_mass: Tensor  # (N',) of active nodes
     node_x: Tensor  # (N', F_node) float64
     edge_x: Tensor  # (2P, F_edge) float64
+    pair_e: Tensor  # (P,) restitution of each pair's scene
 
 
 class LearnedSimulator(nn.Module):
@@ -112,7 +113,7 @@ class LearnedSimulator(nn.Module):
 
     def __init__(self, hidden=128, layers=3, heads=8, attention=True, decoder="impulse",
                  graph_kind="contact", features="invariant", radius_cutoff=2.0, contact_margin=0.1,
-                 dt=0.1, contact_chain=CONTACT_CHAIN):
+                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False):
         super().__init__()
         if graph_kind not in KINDS:
             raise ValueError(f"graph.kind must be one of {', '.join(KINDS)}, got {graph_kind!r}")
@@ -123,14 +124,14 @@ class LearnedSimulator(nn.Module):
         self.config = dict(hidden=hidden, layers=layers, heads=heads, attention=attention,
                            decoder=decoder, graph_kind=graph_kind, features=features,
                            radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt,
-                           contact_chain=contact_chain)
+                           contact_chain=contact_chain, prior=prior)
         self.graph_kind, self.features, self.dt = graph_kind, features, float(dt)
         self.radius_cutoff, self.contact_margin = float(radius_cutoff), float(contact_margin)
         self.contact_chain = bool(contact_chain)
         self.normaliser = Normaliser(NODE_DIM[features], EDGE_DIM[features])
         self.network = EncodeProcess(NODE_DIM[features], EDGE_DIM[features], hidden, layers, heads,
                                      attention)
-        self.decoder = DECODERS[decoder](hidden)
+        self.decoder = DECODERS[decoder](hidden, prior=prior)
 
     # --- graph and features (no weights involved) ---------------------------------------
     @torch.no_grad()  # integer outputs: the float tests inside need no autograd graph
@@ -177,7 +178,7 @@ class LearnedSimulator(nn.Module):
         edge_x = edge_features(self.features, frame, pos, lp[0], lp[1], inv_mass, e[lp[0]], is_wall,
                                self.dt)
         return _Graph(ei, pairs, body_pairs.shape[1], wb, ws, active, lp, frame, inv_mass, node_x,
-                      edge_x)
+                      edge_x, e[lp[0]])
 
     # --- one frame ------------------------------------------------------------------------
     def forward(self, state: State) -> StepOutput:
@@ -192,7 +193,7 @@ class LearnedSimulator(nn.Module):
             edge_index = torch.cat([g.local_pairs, g.local_pairs.flip(0)], dim=1)
             h, e = self.network(x, edge_index, ea)
             dv_l, dp_l, imp = self.decoder(h, e, g.local_pairs, g.frame, g.inv_mass,
-                                           self.normaliser.vel_scale, self.dt)
+                                           self.normaliser.vel_scale, self.dt, g.pair_e)
             real = g.active < n
             dv = dv.index_put((g.active[real],), dv_l[real])
             dp = dp.index_put((g.active[real],), dp_l[real])

@@ -14,6 +14,7 @@ def test_default_config_is_valid_and_holds_the_contract_keys():
     assert cfg["graph"]["kind"] == "contact"
     assert (cfg["model"]["hidden"], cfg["model"]["layers"], cfg["model"]["heads"]) == (128, 3, 8)
     assert cfg["model"]["attention"] is True and cfg["model"]["decoder"] == "impulse"
+    assert cfg["model"]["prior"] is True
     assert cfg["data"]["engine"] == "pymunk"
     assert "experiment" not in cfg  # what makes +experiment= work
 
@@ -22,7 +23,8 @@ EXPERIMENTS = {
     "ablation_noattn": lambda c: c["model"]["attention"] is False,
     "ablation_nophys": lambda c: c["loss"]["energy"] == c["loss"]["momentum"] == c["loss"]["collision"] == 0,
     "ablation_fullgraph": lambda c: c["graph"]["kind"] == "full",
-    "ablation_nodedecoder": lambda c: c["model"]["decoder"] == "node",
+    "ablation_nodedecoder": lambda c: c["model"]["decoder"] == "node" and c["model"]["prior"] is False,
+    "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
     "generalize": lambda c: c["data"]["n_bodies"] == [2, 3] and max(c["data"]["test_n_bodies"]) >= 20,
 }
