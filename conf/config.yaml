@@ -26,4 +26,4 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [hydra.launcher.n_jobs]
+        exclude_keys: [hydra.launcher.n_jobs, data.root, threads]

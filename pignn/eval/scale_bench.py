@@ -151,7 +151,11 @@ def peak_memory(run, warm) -> float:
         run()
         return max(_mem_mb("VmHWM") - base, 0.0)
 
-    return in_child(work)
+    try:
+        return in_child(work)
+    except RuntimeError as err:  # e.g. the child ran out of memory: say so, and go on timing
+        log.warning("%s; peak memory not measured", err)
+        return None
 
 
 def measure_gnn(sim, scenes: list, repeats: int) -> dict:
@@ -233,7 +237,9 @@ def _measure_all(cfg: dict, sc: dict) -> dict:
     targets = per_body_targets(m.rows, refs, int(sc["target_n"]), float(sc["target_ratio"]))
     return {"config": cfg, "rows": m.rows, "targets": targets, "skipped": m.skipped,
             "contact_chain": getattr(sims.get("contact"), "contact_chain", None),
-            "memory": "peak_mb: resident-memory growth (VmHWM − VmRSS before) of one forward in a forked child"}
+            "memory": "peak MB: resident-memory growth (VmHWM − VmRSS before) of one forward in a forked child, "
+                      "weights and input state excluded; resolution a few hundred kB (the kernel batches RSS "
+                      "counter updates), so 0 means 'below that'"}
 
 
 class _Measurer:
