@@ -342,6 +342,13 @@ def _variant_verdict(v: Variant, rows: list[dict], cfg: dict) -> tuple[list[str]
         if exact is not None:
             q = top["scene_frames_per_s"] / exact["scene_frames_per_s"]
             parts.append(f"Against the exact engine run one scene at a time it is {q:.2f}× as fast.")
+        beaten = [r for r in rows if r["scene_frames_per_s"] >= top["scene_frames_per_s"]
+                  and r["accuracy"] >= top["accuracy"] and r is not top and r["method"] != v.name]
+        if beaten:
+            parts.append(f"So it is off the Pareto front here: {', '.join(_label(r) for r in beaten)} is both at "
+                         "least as fast and at least as accurate.")
+        else:
+            parts.append("Nothing else here is both as fast and as accurate: it is on the Pareto front.")
     if not v.trained:
         parts.append(f"{v.name} has random weights: its accuracy means nothing, and so its ratio compares it with "
                      "the fastest corrected pymunk that is at least that (in)accurate; only its speed carries over "

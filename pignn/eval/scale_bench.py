@@ -38,6 +38,7 @@ from ..physics.scene import Scene, atomic_write_text
 log = logging.getLogger(__name__)
 
 LATTICE_GAP = 0.01  # m; the least gap the jittered lattice leaves between neighbours
+KIND_COLORS = {"contact": "C0", "radius": "C1", "full": "C2", "exact": "C3"}  # the same in every panel
 EDGES_LINTHRESH = 0.01  # edges per body; the plot is linear below this (0 has no logarithm)
 MIN_TIMING_S = 1.0  # s; each measurement is repeated for this long at least (the machine may be shared)
 
@@ -402,9 +403,10 @@ def scale_plot(rows, path, sc: dict):
         for kind in dict.fromkeys(r["kind"] for r in mine):
             pts = sorted((r for r in mine if r["kind"] == kind), key=lambda r: r[x])
             xs = [r[x] for r in pts]
-            axes[0, col].plot(xs, [r["ms_per_frame"] for r in pts], "o-", label=kind)
+            style = dict(color=KIND_COLORS.get(kind), label=kind)
+            axes[0, col].plot(xs, [r["ms_per_frame"] for r in pts], "o-", **style)
             if kind != "exact":
-                axes[1, col].plot(xs, [r["edges_per_body"] for r in pts], "o-", label=kind)
+                axes[1, col].plot(xs, [r["edges_per_body"] for r in pts], "o-", **style)
         axes[0, col].set_yscale("log")
         axes[1, col].set_yscale("symlog", linthresh=EDGES_LINTHRESH)  # a scene with no edge draws at 0
         for ax, ylabel in ((axes[0, col], "ms per frame"), (axes[1, col], "edges per body (directed)")):

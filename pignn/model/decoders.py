@@ -34,12 +34,54 @@ from .layers import mlp
 PRIOR_GAP_TOL = 1e-9  # relative to r_i + r_j: a gap at t* below this is a contact inside the frame
 
 
-def analytic_impulse(frame: PairFrame, inv_mass_i: Tensor, inv_mass_j: Tensor, restitution: Tensor) -> Tensor:
-    """Paper eq. 4 at the predicted contact, on body j of each pair (P, 2); 0 for pairs that miss."""
+PRIOR_PASSES = 20  # sweeps over the shared contacts of one frame (a light disk squeezed needs several)
+APPROACH_TOL = 1e-10  # m/s: slower normal approach is no approach (as in the exact engine)
+
+
+@torch.no_grad()  # the prior has no weights; the network's residual carries the gradient
+def analytic_impulse(frame: PairFrame, i: Tensor, j: Tensor, inv_mass: Tensor, restitution: Tensor) -> Tensor:
+    """Paper eq. 4 at the predicted contact, on body j of each pair (P, 2); 0 for pairs that miss.
+
+    Pairs whose swept disks touch inside the frame get J = −(1+e) m_r (dv·n) n. Where one
+    body touches several partners in the same frame, the impulses are applied one pair at a
+    time in order of contact time t*, each from the velocities the earlier ones left, and
+    repeated until no pair approaches — sequential impulses, as an event-driven solver would
+    order them (applied together from the same pre-contact velocities they can double the
+    energy of a three-body hit).
+    """
     hit = (frame.gap_star <= PRIOR_GAP_TOL * frame.R) & (frame.dvn < 0)
-    m_r = 1.0 / (inv_mass_i + inv_mass_j)
+    inv_i, inv_j = inv_mass[i], inv_mass[j]
+    m_r = 1.0 / (inv_i + inv_j)
     size = torch.where(hit, -(1.0 + restitution) * m_r * frame.dvn, torch.zeros_like(m_r))
+    count = torch.zeros(len(inv_mass), dtype=torch.long, device=i.device)
+    count.index_add_(0, i[hit], torch.ones_like(i[hit]))
+    count.index_add_(0, j[hit], torch.ones_like(j[hit]))
+    count[inv_mass == 0] = 0  # a wall ghost never moves: sharing it couples nothing
+    shared = hit & ((count[i] > 1) | (count[j] > 1))
+    if shared.any():
+        size = torch.where(shared, torch.zeros_like(size), size)
+        _resolve_in_order(size, shared, frame, i, j, inv_mass, m_r, restitution)
     return size[:, None] * frame.n
+
+
+def _resolve_in_order(size, shared, frame, i, j, inv_mass, m_r, restitution) -> None:
+    """Sequential impulses for the pairs that share a body (rare: a Python loop over them)."""
+    order = torch.nonzero(shared).flatten()
+    order = order[torch.argsort(frame.t_star[order])].tolist()
+    dv = torch.zeros(len(inv_mass), 2, dtype=size.dtype, device=size.device)
+    for _ in range(PRIOR_PASSES):
+        moved = False
+        for k in order:
+            n = frame.n[k]
+            vn = frame.dvn[k] + ((dv[j[k]] - dv[i[k]]) * n).sum()
+            if vn < -APPROACH_TOL:
+                dj = -(1.0 + restitution[k]) * m_r[k] * vn
+                size[k] += dj
+                dv[j[k]] += dj * inv_mass[j[k]] * n
+                dv[i[k]] -= dj * inv_mass[i[k]] * n
+                moved = True
+        if not moved:
+            break
 
 
 class ImpulseDecoder(nn.Module):
@@ -69,7 +111,7 @@ class ImpulseDecoder(nn.Module):
         n, tan = frame.n, frame.tan
         impulse = scale * (out[:, :1] * n + out[:, 1:2] * tan)
         if self.prior:
-            impulse = impulse + analytic_impulse(frame, inv_i, inv_j, restitution)
+            impulse = impulse + analytic_impulse(frame, i, j, inv_mass, restitution)
         corr = -frame.t_star[:, None] * impulse + scale * dt * (out[:, 2:3] * n + out[:, 3:4] * tan)
         dv = _apply(impulse, i, j, inv_i, inv_j, len(h))
         dp = _apply(corr, i, j, inv_i, inv_j, len(h))
