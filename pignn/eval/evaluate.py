@@ -122,13 +122,18 @@ def collect_sweep(sweep_dir: Path, run_dir: Path) -> list[dict]:
     """One row per variant of a multirun folder (jobs that differ only in seed are pooled)."""
     import yaml
 
-    groups: dict[str, list[dict]] = {}
+    jobs = []
     for metrics_path in sorted(Path(sweep_dir).glob("*/metrics.json")):
         job = metrics_path.parent
         overrides_file = job / ".hydra" / "overrides.yaml"
         overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.exists() else [job.name]
-        variant = ", ".join(o for o in overrides if not o.startswith(("seed=", "hydra"))) or "default"
-        groups.setdefault(variant, []).append(json.loads(metrics_path.read_text()))
+        overrides = [o for o in overrides if not o.startswith(("seed=", "hydra", "name="))]
+        jobs.append((overrides, json.loads(metrics_path.read_text())))
+    common = set.intersection(*(set(o) for o, _ in jobs)) if len(jobs) > 1 else set()
+    groups: dict[str, list[dict]] = {}
+    for overrides, metrics in jobs:  # a variant is named by what sets it apart from the rest
+        variant = ", ".join(o for o in overrides if o not in common) or "default"
+        groups.setdefault(variant, []).append(metrics)
     if not groups:
         raise ValueError(f"sweep={sweep_dir}: holds no job folder with a metrics.json")
     rows = []
