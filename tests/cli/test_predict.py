@@ -1,0 +1,99 @@
+"""predict and load_model: the shipped checkpoint, batched .jsonl scoring, bad input."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pignn
+from pignn.model.checkpoint import SHIPPED, load_model
+from pignn.physics.sampler import SamplerConfig, sample_scenes
+from pignn.physics.scene import Scene
+
+HEAD_ON = Scene([[-2.0, 0.0], [2.0, 0.0]], [[1.5, 0.0], [-1.5, 0.0]], [1.0, 1.0], [0.5, 0.5])
+pytestmark = pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "pignn.predict", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_shipped_model_swaps_velocities_in_a_head_on_hit():
+    pred = pignn.load_model().rollout(HEAD_ON, steps=30)
+    v = pred.velocities[-1]
+    assert np.allclose(v, [[-1.5, 0.0], [1.5, 0.0]], atol=0.05 * 1.5)  # within 5 %
+    assert not pred.diverged
+
+
+def test_shipped_model_conserves_momentum_and_is_deterministic():
+    scenes = sample_scenes(SamplerConfig(n_bodies=(5,)), 4, seed=3)
+    model = load_model()
+    a, b = model.rollout(scenes), model.rollout(scenes)
+    for s, t, u in zip(scenes, a, b):
+        p = np.einsum("n,tnk->tk", s.masses, t.velocities)
+        assert np.abs(p - p[0]).max() <= 1e-9 * np.sum(s.masses * np.linalg.norm(s.velocities, axis=1))
+        assert np.array_equal(t.positions, u.positions)
+
+
+def test_batched_rollout_equals_one_at_a_time():
+    scenes = sample_scenes(SamplerConfig(n_bodies=(2, 5)), 3, seed=4)
+    model = load_model()
+    batched = model.rollout(scenes)
+    for s, t in zip(scenes, batched):
+        assert np.allclose(model.rollout(s).positions, t.positions, atol=1e-9)
+
+
+def test_predict_jsonl_of_mixed_counts_keeps_the_order(tmp_path):
+    scenes = sample_scenes(SamplerConfig(n_bodies=(2, 3, 4, 5)), 6, seed=5)
+    src = tmp_path / "s.jsonl"
+    src.write_text("".join(s.to_json() + "\n" for s in scenes))
+    out = tmp_path / "t.jsonl"
+    r = run(f"scene={src}", f"out={out}", "steps=10")
+    assert r.returncode == 0, r.stderr
+    trajs = [json.loads(line) for line in out.read_text().splitlines()]
+    assert len(trajs) == len(scenes)
+    for s, t in zip(scenes, trajs):
+        pos = np.array(t["positions"])
+        assert pos.shape == (11, s.n, 2)
+        assert np.allclose(pos[0], s.positions)
+
+
+def test_predict_writes_a_gif(tmp_path):
+    src = tmp_path / "s.json"
+    HEAD_ON.to_json(src)
+    r = run(f"scene={src}", f"out={tmp_path / 't.json'}", f"gif={tmp_path / 'a.gif'}", "steps=10")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "a.gif").read_bytes()[:3] == b"GIF"
+
+
+@pytest.mark.parametrize("content, needle", [
+    ('{"positions": [[0, 0], [0.5, 0]], "velocities": [[0, 0], [0, 0]], "masses": [1, 1], "radii": [0.5, 0.5]}',
+     "bodies 0 and 1 overlap"),
+    ('{"positions": [[0, 0]], "velocities": [[0, 0]], "masses": [-1], "radii": [0.5]}', "body 0: field 'masses'"),
+    ('{"positions": [[0, 0]], "velocities"', "unreadable JSON"),
+])
+def test_predict_bad_input_exits_2_with_one_line_and_no_output(tmp_path, content, needle):
+    src, out = tmp_path / "s.json", tmp_path / "t.json"
+    src.write_text(content)
+    r = run(f"scene={src}", f"out={out}")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and str(src) in lines[0]
+    assert "Traceback" not in r.stderr and not out.exists()
+
+
+def test_predict_bad_checkpoint_exits_2(tmp_path):
+    src = tmp_path / "s.json"
+    HEAD_ON.to_json(src)
+    bad = tmp_path / "x.ckpt"
+    bad.write_bytes(b"not a checkpoint")
+    r = run(f"scene={src}", f"out={tmp_path / 't.json'}", f"checkpoint={bad}")
+    assert r.returncode == 2 and "not a readable checkpoint" in r.stderr
+    assert not (tmp_path / "t.json").exists()
+
+
+def test_load_model_refuses_a_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="no such checkpoint"):
+        load_model(tmp_path / "missing.ckpt")

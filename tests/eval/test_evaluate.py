@@ -1,0 +1,52 @@
+"""evaluate: suites against the exact engine, the chaos floor, sweep collection."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pignn.eval.evaluate import collect_sweep, evaluate_checkpoint
+from pignn.model.checkpoint import SHIPPED
+
+SUITES = {"bodies_8": {"n_bodies": [8], "steps": 10}, "box": {"box": [-4.0, -4.0, 4.0, 4.0], "n_bodies": [4],
+                                                              "steps": 10}}
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
+def test_evaluate_checkpoint_writes_metrics_and_report(tmp_path):
+    metrics = evaluate_checkpoint(None, tmp_path, SUITES, n_scenes=4, seed=0, test_split=False)
+    assert 0.0 <= metrics["bodies_8/accuracy"] <= 1.0
+    assert metrics["bodies_8/n_scenes"] == 4
+    assert "box/chaos_floor_valid_time" in metrics and "bodies_8/chaos_floor_valid_time" not in metrics
+    assert metrics["box/momentum_error_max"] >= 0
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["bodies_8/accuracy"] == pytest.approx(metrics["bodies_8/accuracy"])
+    report = (tmp_path / "report.md").read_text()
+    assert "bodies_8" in report and "chaos_floor_valid_time" in report
+
+
+def fake_job(root, name, overrides, accuracy):
+    job = root / name
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    (job / "metrics.json").write_text(json.dumps({"accuracy": accuracy, "compliance": 1.0}))
+
+
+def test_collect_sweep_pools_seeds_and_names_variants(tmp_path):
+    sweep = tmp_path / "sweep"
+    fake_job(sweep, "0", ["+experiment=ablation_noattn", "seed=0", "threads=1"], 0.8)
+    fake_job(sweep, "1", ["+experiment=ablation_noattn", "seed=1", "threads=1"], 0.9)
+    fake_job(sweep, "2", ["+experiment=ablation_nophys", "seed=0", "threads=1"], 0.7)
+    rows = collect_sweep(sweep, tmp_path)
+    by_name = {r["variant"]: r for r in rows}
+    assert set(by_name) == {"+experiment=ablation_noattn", "+experiment=ablation_nophys"}
+    assert by_name["+experiment=ablation_noattn"]["seeds"] == 2
+    assert by_name["+experiment=ablation_noattn"]["accuracy"] == "0.8500 ± 0.0500"
+    assert (tmp_path / "sweep.png").stat().st_size > 0
+
+
+def test_evaluate_cli_on_an_empty_sweep_exits_2(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pignn.evaluate", f"sweep={tmp_path}",
+                        f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "holds no job folder" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,61 @@
+"""The main job end to end on a tiny config: fit, test, metrics.json, report.md, TensorBoard."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pignn.training.run import train
+from tests.conftest import TINY
+
+
+def test_fast_dev_run_trains_and_tests(tiny_cfg, tmp_path):
+    tiny_cfg["trainer"]["fast_dev_run"] = True
+    metrics = train(tiny_cfg, tmp_path / "run")
+    assert 0.0 <= metrics["accuracy"] <= 1.0
+    assert metrics["momentum_error_max"] < 1e-9  # impulse decoder: momentum exact whatever the weights
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli")
+    run_dir = root / "run"
+    r = subprocess.run([sys.executable, "-m", "pignn.train", *TINY, "trainer.max_epochs=2",
+                        f"data.root={root / 'data'}", f"hydra.run.dir={run_dir}"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return run_dir, r
+
+
+def test_main_job_writes_metrics_report_and_checkpoints(cli_run):
+    run_dir, r = cli_run
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    for key in ("accuracy", "accuracy_2body", "compliance", "energy_rate", "momentum_rate", "valid_time",
+                "penetration_max", "fit_seconds"):
+        assert key in metrics, key
+    assert (run_dir / "checkpoints" / "last.ckpt").is_file()
+    report = (run_dir / "report.md").read_text()
+    assert "Against baselines" in report and "constant velocity" in report
+    assert (run_dir / "figures" / "rollout_0.gif").is_file()
+    assert "test accuracy@0.5r" in r.stdout
+
+
+def test_tensorboard_holds_every_loss_term_metric_and_figure(cli_run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run_dir, _ = cli_run
+    acc = EventAccumulator(str(run_dir / "tensorboard"), size_guidance={"images": 0, "scalars": 0})
+    acc.Reload()
+    scalars = set(acc.Tags()["scalars"])
+    for term in ("pred", "energy", "momentum", "collision"):
+        assert f"train/loss_{term}_epoch" in scalars and f"val/loss_{term}" in scalars
+    for metric in ("val/accuracy", "val/compliance", "val/energy_error", "val/momentum_error", "lr-AdamW"):
+        assert metric in scalars, metric
+    assert "val/trajectories" in acc.Tags()["images"]
+
+
+def test_lightning_logs_appear_once_and_reach_the_run_log(cli_run):
+    run_dir, r = cli_run
+    log = (run_dir / "train.log").read_text()
+    assert "Trainer.fit` stopped" in log
+    assert r.stderr.count("Trainer.fit` stopped") + r.stdout.count("Trainer.fit` stopped") <= 1
