@@ -5,9 +5,14 @@ test_split: true        # also score the checkpoint's own test split (regenerate
 n_scenes: 200           # scenes per suite
 seed: 0
 suites:                 # scene distributions against the exact engine; keys override the checkpoint's data
-  bodies_8_10_20: {n_bodies: [8, 10, 20]}
+  bodies_8: {n_bodies: [8]}
+  bodies_10: {n_bodies: [10]}
+  bodies_20: {n_bodies: [20]}
+  bodies_50: {n_bodies: [50], n_scenes: 50}
+  bodies_100: {n_bodies: [100], n_scenes: 20}
   inelastic: {restitution: [0.5, 0.9]}
-  box: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5]}
+  box_elastic: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5]}
+  box_inelastic: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5], restitution: [0.5, 0.9]}
 
 hydra:
   run:

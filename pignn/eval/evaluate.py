@@ -56,7 +56,8 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
     metrics, rows = {}, []
     for name, suite in suites.items():
         t0 = time.perf_counter()
-        scenes = suite_scenes(model_cfg, suite or {}, n_scenes, seed)
+        suite = suite or {}
+        scenes = suite_scenes(model_cfg, suite, int(suite.get("n_scenes", n_scenes)), seed)
         truths = simulate(scenes, None, "exact")
         preds = model.rollout(scenes)
         m = aggregate(scenes, truths, preds)
