@@ -14,6 +14,7 @@ radius: [0.2, 1.0]       # m
 speed: [0.5, 3.0]        # m/s
 restitution: [1.0, 1.0]  # drawn uniformly per scene
 box: null                # null (free space) or [xmin, ymin, xmax, ymax]
+box_share: 1.0           # with a box: the share of scenes placed in it (the rest in free space)
 steps: 50
 dt: 0.1                  # s
 workers: 2               # generation processes

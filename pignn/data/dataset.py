@@ -32,7 +32,10 @@ log = logging.getLogger(__name__)
 FORMAT_VERSION = 1  # bump when the on-disk layout changes
 SPLITS = ("train", "val", "test")
 GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n_bodies", "test_n_bodies",
-                  "mass", "radius", "speed", "restitution", "box", "steps", "dt")
+                  "mass", "radius", "speed", "restitution", "box", "box_share", "steps", "dt")
+# options added after the first datasets: left out of the hash at their default, so adding
+# an option does not invalidate every cache made before it
+LATE_DEFAULTS = {"box_share": 1.0}
 
 
 def engine_version(engine: str) -> str:
@@ -50,7 +53,7 @@ def engine_version(engine: str) -> str:
 
 def generator_config(data_cfg) -> dict:
     """The part of ``cfg.data`` that determines the dataset's content (plain types)."""
-    d = {k: data_cfg[k] for k in GENERATOR_KEYS if k in data_cfg}
+    d = {k: data_cfg[k] for k in GENERATOR_KEYS if k in data_cfg and data_cfg[k] != LATE_DEFAULTS.get(k, object())}
     d = json.loads(json.dumps(d, default=list))
     d["engine_version"] = engine_version(d["engine"])
     d["format"] = FORMAT_VERSION
@@ -70,6 +73,7 @@ def sampler_config(gen: dict, split: str) -> SamplerConfig:
     return SamplerConfig(n_bodies=tuple(counts), mass=tuple(gen["mass"]), radius=tuple(gen["radius"]),
                          speed=tuple(gen["speed"]), restitution=tuple(gen["restitution"]),
                          box=None if gen["box"] is None else tuple(gen["box"]),
+                         box_share=float(gen.get("box_share", 1.0)),
                          steps=gen["steps"], dt=gen["dt"])
 
 

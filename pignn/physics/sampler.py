@@ -27,6 +27,7 @@ class SamplerConfig:
     speed: tuple = (0.5, 3.0)  # m/s
     restitution: tuple = (1.0, 1.0)  # drawn uniformly per scene; (1, 1) is elastic
     box: tuple | None = None  # (xmin, ymin, xmax, ymax) or None for free space
+    box_share: float = 1.0  # with a box: the share of scenes placed in it (the rest in free space)
     spread: float = 2.5  # m per sqrt(body): free-space placement radius = spread * sqrt(N)
     aim: float = 0.8  # share of bodies aimed at another body (the rest move at random)
     steps: int = 50
@@ -47,18 +48,23 @@ class SamplerConfig:
             raise ValueError("sampler: restitution range must lie in [0, 1]")
         if self.box is not None:
             object.__setattr__(self, "box", tuple(float(b) for b in self.box))
+        if not 0.0 <= self.box_share <= 1.0:
+            raise ValueError(f"sampler: 'box_share' must lie in [0, 1], got {self.box_share}")
 
 
 def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     """One scene; raises ValueError if the bodies cannot be placed without overlap."""
     n = int(rng.choice(cfg.n_bodies))
+    # draw only when the share is partial, so that pure-box and free-space streams are unchanged
+    boxed = cfg.box is not None and (cfg.box_share >= 1.0 or rng.uniform() < cfg.box_share)
+    box = cfg.box if boxed else None
     masses = rng.uniform(*cfg.mass, size=n)
     radii = rng.uniform(*cfg.radius, size=n)
-    positions = _place(n, radii, cfg, rng)
+    positions = _place(n, radii, box, cfg.spread, rng)
     speeds = rng.uniform(*cfg.speed, size=n)
     velocities = _aim(positions, speeds, cfg.aim, rng)
     e = float(rng.uniform(*cfg.restitution))
-    return Scene(positions, velocities, masses, radii, restitution=e, box=cfg.box,
+    return Scene(positions, velocities, masses, radii, restitution=e, box=box,
                  steps=cfg.steps, dt=cfg.dt, source="sampler")
 
 
@@ -68,12 +74,12 @@ def sample_scenes(cfg: SamplerConfig, count: int, seed: int, start: int = 0) -> 
     return [sample_scene(cfg, np.random.default_rng(child)) for child in children]
 
 
-def _place(n, radii, cfg, rng) -> np.ndarray:
-    if cfg.box is None:
-        half = cfg.spread * np.sqrt(n)
+def _place(n, radii, box, spread, rng) -> np.ndarray:
+    if box is None:
+        half = spread * np.sqrt(n)
         lo, hi = np.full(2, -half), np.full(2, half)
     else:
-        lo, hi = np.array(cfg.box[:2]), np.array(cfg.box[2:])
+        lo, hi = np.array(box[:2]), np.array(box[2:])
     pos = np.zeros((n, 2))
     for i in range(n):
         for _ in range(MAX_PLACEMENT_TRIES):

@@ -76,6 +76,7 @@ def validate_config(cfg: dict) -> None:
     if d["box"] is not None and (not isinstance(d["box"], (list, tuple)) or len(d["box"]) != 4
                                  or d["box"][2] <= d["box"][0] or d["box"][3] <= d["box"][1]):
         _fail("data.box", "must be null or [xmin, ymin, xmax, ymax] with xmax > xmin, ymax > ymin", d["box"])
+    _number(cfg, "data.box_share", low=0, high=1)
     _choice(cfg["graph"]["kind"], "graph.kind", GRAPH_KINDS)
     _choice(cfg["graph"]["features"], "graph.features", FEATURES)
     _number(cfg, "graph.radius_cutoff", low=0, strict_low=True)

@@ -26,6 +26,7 @@ EXPERIMENTS = {
     "ablation_nodedecoder": lambda c: c["model"]["decoder"] == "node" and c["model"]["prior"] is False,
     "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
+    "pretrained": lambda c: c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
     "generalize": lambda c: c["data"]["n_bodies"] == [2, 3] and max(c["data"]["test_n_bodies"]) >= 20,
 }
 

@@ -1,0 +1,59 @@
+"""How long a learned rollout stays physical: frames before the energy of an elastic scene drifts.
+
+    python -m pignn.eval.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5]
+
+Elastic box scenes are the hard case: in free space bodies fly apart and stop
+colliding, so any model looks stable. Each scene is rolled out for ``frames``
+frames (40× the training horizon by default) and scored by the first frame at
+which |E(k) − E(0)| / E(0) exceeds ``ENERGY_DRIFT_TOL``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..cli.args import cli_main, parse_kv, positive_int
+
+from ..physics.quantities import kinetic_energy
+from ..physics.sampler import SamplerConfig, sample_scenes
+
+ENERGY_DRIFT_TOL = 0.01  # the issue's "drifts more than 1 %"
+BOX = (-5.0, -5.0, 5.0, 5.0)  # m
+
+
+def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5, seed: int = 0) -> dict:
+    """Per-scene frames before a 1 % energy drift (``frames`` if never), and a summary."""
+    cfg = SamplerConfig(n_bodies=(bodies,), box=BOX, steps=frames)
+    scenes = sample_scenes(cfg, n_scenes, [seed, 11])
+    t0 = time.perf_counter()
+    preds = model.rollout(scenes, steps=frames)
+    seconds = time.perf_counter() - t0
+    firsts = []
+    for s, p in zip(scenes, preds):
+        e = kinetic_energy(p.velocities, s.masses)
+        drift = np.abs(e - e[0]) / e[0]
+        bad = np.flatnonzero(~(drift <= ENERGY_DRIFT_TOL))  # NaN counts as drifted
+        firsts.append(int(bad[0]) if bad.size else frames)
+    firsts = np.array(firsts)
+    return {"frames": frames, "scenes": n_scenes, "bodies": bodies, "min": int(firsts.min()),
+            "median": float(np.median(firsts)), "never_drifted": int((firsts == frames).sum()),
+            "diverged": int(sum(p.diverged for p in preds)), "seconds": round(seconds, 1)}
+
+
+@cli_main(prog="pignn.eval.stability")
+def main(argv: list[str]) -> int:
+    from ..model.checkpoint import load_model
+
+    kv = parse_kv(argv, {"checkpoint": Path, "frames": positive_int, "scenes": positive_int,
+                         "bodies": positive_int})
+    out = stable_frames(load_model(kv.get("checkpoint")), kv.get("frames", 2000), kv.get("scenes", 32),
+                        kv.get("bodies", 5))
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
