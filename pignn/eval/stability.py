@@ -36,7 +36,11 @@ def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5
         e = kinetic_energy(p.velocities, s.masses)
         drift = np.abs(e - e[0]) / e[0]
         bad = np.flatnonzero(~(drift <= ENERGY_DRIFT_TOL))  # NaN counts as drifted
-        firsts.append(int(bad[0]) if bad.size else frames)
+        first = int(bad[0]) if bad.size else frames
+        if p.diverged:  # held at its last good state from the frame it diverged: that ends it too
+            held = np.flatnonzero((p.positions[1:] == p.positions[:-1]).all(axis=(1, 2)))
+            first = min(first, int(held[0]) + 1 if held.size else frames)
+        firsts.append(first)
     firsts = np.array(firsts)
     return {"frames": frames, "scenes": n_scenes, "bodies": bodies, "min": int(firsts.min()),
             "median": float(np.median(firsts)), "never_drifted": int((firsts == frames).sum()),

@@ -52,7 +52,9 @@ def analytic_impulse(frame: PairFrame, i: Tensor, j: Tensor, inv_mass: Tensor, r
     hit = (frame.gap_star <= PRIOR_GAP_TOL * frame.R) & (frame.dvn < 0)
     inv_i, inv_j = inv_mass[i], inv_mass[j]
     m_r = 1.0 / (inv_i + inv_j)
-    size = torch.where(hit, -(1.0 + restitution) * m_r * frame.dvn, torch.zeros_like(m_r))
+    # a wall ghost mirrors its body, so a wall pair's dv·n is twice the body's approach speed
+    approach = torch.where((inv_i == 0) | (inv_j == 0), 0.5 * frame.dvn, frame.dvn)
+    size = torch.where(hit, -(1.0 + restitution) * m_r * approach, torch.zeros_like(m_r))
     count = torch.zeros(len(inv_mass), dtype=torch.long, device=i.device)
     count.index_add_(0, i[hit], torch.ones_like(i[hit]))
     count.index_add_(0, j[hit], torch.ones_like(j[hit]))
@@ -60,12 +62,15 @@ def analytic_impulse(frame: PairFrame, i: Tensor, j: Tensor, inv_mass: Tensor, r
     shared = hit & ((count[i] > 1) | (count[j] > 1))
     if shared.any():
         size = torch.where(shared, torch.zeros_like(size), size)
-        _resolve_in_order(size, shared, frame, i, j, inv_mass, m_r, restitution)
+        _resolve_in_order(size, shared, frame, approach, i, j, inv_mass, m_r, restitution)
     return size[:, None] * frame.n
 
 
-def _resolve_in_order(size, shared, frame, i, j, inv_mass, m_r, restitution) -> None:
-    """Sequential impulses for the pairs that share a body (rare: a Python loop over them)."""
+def _resolve_in_order(size, shared, frame, approach, i, j, inv_mass, m_r, restitution) -> None:
+    """Sequential impulses for the pairs that share a body (rare: a Python loop over them).
+
+    A ghost's own Δv stays 0 here: its mirrored velocity change is already counted by taking
+    half the pair's dv·n (``approach``) against the body's full Δv."""
     order = torch.nonzero(shared).flatten()
     order = order[torch.argsort(frame.t_star[order])].tolist()
     dv = torch.zeros(len(inv_mass), 2, dtype=size.dtype, device=size.device)
@@ -73,7 +78,7 @@ def _resolve_in_order(size, shared, frame, i, j, inv_mass, m_r, restitution) -> 
         moved = False
         for k in order:
             n = frame.n[k]
-            vn = frame.dvn[k] + ((dv[j[k]] - dv[i[k]]) * n).sum()
+            vn = approach[k] + ((dv[j[k]] - dv[i[k]]) * n).sum()
             if vn < -APPROACH_TOL:
                 dj = -(1.0 + restitution[k]) * m_r[k] * vn
                 size[k] += dj
