@@ -1,52 +1,62 @@
-"""The decoder's physics structure is exact: with the analytic impulse in place of the MLP,
-one learned step reproduces the event-driven engine for a contact in the middle of a frame
-(pair frame, signs, the −t*·J position correction and the wall ghosts all agree)."""
+"""The eq. 4 prior (model.prior=true, residual still zero) is the exact engine for one frame.
+
+This checks the pair frame, the signs, the −t*·J position correction, the wall ghosts and
+the sequential resolution of shared contacts together, through the real decoder."""
 import numpy as np
 import pytest
-import torch
 
 from pignn.model.api import state_from_scenes
 from pignn.model.simulator import LearnedSimulator
-from pignn.physics import simulate
+from pignn.physics.engines import simulate
+from pignn.physics.quantities import kinetic_energy, momentum
 from pignn.physics.scene import Scene
 
-CONTACT_TOL = 1e-9  # m; |gap at t*| below this means the pair touches within the frame
+
+def prior_only():
+    return LearnedSimulator(hidden=16, layers=1, heads=2, prior=True)  # last decoder layer starts at 0
 
 
-def use_oracle(sim, e, wall):
-    """(a, b, c, d) = (−(1+e) dv·n / s, 0, 0, 0) for touching pairs; a wall ghost mirrors the
-    body, so there dv·n is twice the approach speed (hence the factor 1/2)."""
-    s = float(sim.normaliser.vel_scale)
-
-    def coefficients(h, edge, pairs, frame):
-        hit = (frame.gap_star.abs() < CONTACT_TOL) & (frame.dvn < 0)
-        a = torch.where(hit, -(1 + e) * frame.dvn / s * (0.5 if wall else 1.0), 0 * frame.dvn)
-        return torch.stack([a, 0 * a, 0 * a, 0 * a], dim=1)
-
-    sim.decoder.coefficients = coefficients
+def one_step(scene):
+    out = prior_only()(state_from_scenes([scene]))
+    return out, simulate(scene, steps=1, engine="exact")
 
 
 @pytest.mark.parametrize("e", [1.0, 0.6])
-def test_oracle_pair_step_matches_exact_engine(e):
+def test_prior_pair_step_matches_exact_engine(e):
     # an oblique hit at t ≈ 0.04 s, mid-frame, unequal masses; plus a free body
     scene = Scene([[0.0, 0.0], [1.15, 0.3], [9.0, 9.0]], [[2.0, 0.5], [-1.5, 0.0], [0.3, 0.1]],
                   [1.0, 3.0, 2.0], [0.5, 0.5, 0.4], restitution=e)
-    sim = LearnedSimulator(hidden=16, layers=1, heads=2)
-    use_oracle(sim, e, wall=False)
-    out = sim(state_from_scenes([scene]))
-    truth = simulate(scene, steps=1, engine="exact")
+    out, truth = one_step(scene)
     assert out.num_edges == 2
-    assert np.allclose(out.vel.numpy(), truth.velocities[1], atol=1e-9)
-    assert np.allclose(out.pos.numpy(), truth.positions[1], atol=1e-9)
+    assert np.allclose(out.vel.detach().numpy(), truth.velocities[1], atol=1e-9)
+    assert np.allclose(out.pos.detach().numpy(), truth.positions[1], atol=1e-9)
 
 
-def test_oracle_wall_step_matches_exact_engine():
+@pytest.mark.parametrize("e", [1.0, 0.8])
+def test_prior_wall_step_matches_exact_engine(e):
     scene = Scene([[0.6, 1.0], [2.0, 2.0]], [[-1.5, 0.7], [0.2, 0.0]], [2.0, 1.0], [0.5, 0.5],
-                  restitution=0.8, box=(0.0, 0.0, 10.0, 10.0))
-    sim = LearnedSimulator(hidden=16, layers=1, heads=2)
-    use_oracle(sim, 0.8, wall=True)
-    out = sim(state_from_scenes([scene]))
-    truth = simulate(scene, steps=1, engine="exact")
+                  restitution=e, box=(0.0, 0.0, 10.0, 10.0))
+    out, truth = one_step(scene)
     assert out.num_edges == 0 and out.num_wall_contacts == 1
-    assert np.allclose(out.vel.numpy(), truth.velocities[1], atol=1e-9)
-    assert np.allclose(out.pos.numpy(), truth.positions[1], atol=1e-9)
+    assert np.allclose(out.vel.detach().numpy(), truth.velocities[1], atol=1e-9)
+    assert np.allclose(out.pos.detach().numpy(), truth.positions[1], atol=1e-9)
+
+
+def test_prior_corner_hit_reflects_both_components():
+    scene = Scene([[0.55, 0.55]], [[-1.0, -1.0]], [1.0], [0.5], box=(0.0, 0.0, 10.0, 10.0))
+    out, truth = one_step(scene)
+    assert out.num_wall_contacts == 2
+    assert np.allclose(out.vel.detach().numpy(), truth.velocities[1], atol=1e-9)
+
+
+def test_shared_contacts_are_resolved_in_order_and_keep_energy():
+    # a light disk hit from both sides inside one frame (t* 0.02 s and 0.03 s)
+    scene = Scene([[-1.1, 0.0], [0.0, 0.0], [1.15, 0.0]], [[5.0, 0.0], [0.0, 0.0], [-5.0, 0.0]],
+                  [3.0, 0.5, 3.0], [0.5, 0.5, 0.5])
+    out, _ = one_step(scene)
+    v = out.vel.detach().numpy()
+    assert kinetic_energy(v, scene.masses) == pytest.approx(kinetic_energy(scene.velocities, scene.masses),
+                                                             rel=1e-12)
+    assert np.allclose(momentum(v, scene.masses), momentum(scene.velocities, scene.masses), atol=1e-12)
+    # no pair left approaching: the outer disks move apart from the middle one
+    assert v[0, 0] <= v[1, 0] + 1e-12 and v[1, 0] <= v[2, 0] + 1e-12
