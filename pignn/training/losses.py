@@ -38,13 +38,15 @@ def pair_penetration(pos, radius, edge_index):
 
 def wall_penetration(pos, radius, box, batch):
     """Deepest excursion past a wall per body, divided by its radius (N,); 0 in free space."""
+    depth = pos.new_zeros(len(pos))
     if box is None:
-        return pos.new_zeros(len(pos))
+        return depth
     b = box[batch]  # (N, 4), NaN rows for free-space scenes
-    lo = b[:, :2] + radius[:, None] - pos
-    hi = pos - (b[:, 2:] - radius[:, None])
-    depth = torch.relu(torch.maximum(lo, hi)).amax(-1) / radius
-    return torch.nan_to_num(depth, nan=0.0)
+    boxed = torch.isfinite(b).all(-1)  # select first: a NaN anywhere in the graph poisons the gradient
+    b, p, r = b[boxed], pos[boxed], radius[boxed]
+    lo = b[:, :2] + r[:, None] - p
+    hi = p - (b[:, 2:] - r[:, None])
+    return depth.index_put((torch.nonzero(boxed).flatten(),), torch.relu(torch.maximum(lo, hi)).amax(-1) / r)
 
 
 def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_graphs,

@@ -59,3 +59,24 @@ def test_lightning_logs_appear_once_and_reach_the_run_log(cli_run):
     log = (run_dir / "train.log").read_text()
     assert "Trainer.fit` stopped" in log
     assert r.stderr.count("Trainer.fit` stopped") + r.stdout.count("Trainer.fit` stopped") <= 1
+
+
+def test_mixed_free_and_box_batches_have_finite_gradients():
+    import torch
+
+    from pignn.model.api import state_from_scenes
+    from pignn.model.simulator import LearnedSimulator
+    from pignn.physics.sampler import SamplerConfig, sample_scenes
+    from pignn.training import losses
+
+    scenes = sample_scenes(SamplerConfig(box=(-5, -5, 5, 5), box_share=0.5), 16, 0)
+    assert 0 < sum(s.box is not None for s in scenes) < 16
+    state = state_from_scenes(scenes)
+    sim = LearnedSimulator(hidden=16, heads=2, layers=1)
+    sim.fit_normaliser([state])
+    out = sim(state)
+    e = losses.kinetic_energy(state.vel, state.mass, state.batch, 16)
+    terms = losses.step_terms(out.pos_raw, out.vel, state.pos, state.vel, state.mass, state.radius,
+                              state.batch, 16, out.edge_index, state.box, e, e)
+    sum(terms.values()).backward()
+    assert all(torch.isfinite(p.grad).all() for p in sim.parameters() if p.grad is not None)
