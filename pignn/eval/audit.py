@@ -21,8 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from ..physics import quantities as q
+from ..physics.engines import engine_runner
+from ..physics.pymunk_engine import PRESETS
+from ..physics.pymunk_engine import rollout as pymunk_rollout
 from ..physics.sampler import SamplerConfig, sample_scenes
-from ..physics.pymunk_engine import PRESETS, rollout as pymunk_rollout
 from ..physics.scene import Scene, atomic_write_text
 
 ELASTIC_TOL = 1e-12  # restitution this close to 1 counts as elastic
@@ -66,16 +68,7 @@ def _check(cfg: dict) -> None:
             raise ValueError(f"audit config: engines.{name}.engine must be pymunk or exact")
 
 
-def _runner(spec: dict):
-    if spec["engine"] == "exact":
-        from ..physics.exact import rollout
-
-        return lambda scene, steps: rollout(scene, steps)
-    from ..physics.pymunk_engine import rollout, settings_for
-
-    options = {k: v for k, v in spec.items() if k not in ("engine", "preset", "substeps")}
-    settings = settings_for(spec.get("preset", "corrected"), spec.get("substeps"), **options)
-    return lambda scene, steps: rollout(scene, steps, preset=settings)
+_runner = engine_runner  # one definition, in pignn.physics.engines
 
 
 def _scenes(cfg: dict, cond: str, n: int) -> list:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..physics.engines import engine_runner
 from ..physics.sampler import SamplerConfig, sample_scenes
 from ..physics.scene import atomic_write_text
 from .metrics import HEADLINE_TAU, aggregate
@@ -185,16 +186,7 @@ def _sequential(roll, scenes, repeats: int) -> float:
     return float(sum(_best(lambda s=s: roll(s), repeats) for s in scenes))
 
 
-def _engine_runner(spec: dict):
-    if spec["engine"] == "exact":
-        from ..physics.exact import rollout
-
-        return lambda scene, steps: rollout(scene, steps)
-    from ..physics.pymunk_engine import rollout, settings_for
-
-    options = {k: v for k, v in spec.items() if k not in ("engine", "preset", "substeps")}
-    settings = settings_for(spec.get("preset", "corrected"), spec.get("substeps"), **options)
-    return lambda scene, steps: rollout(scene, steps, preset=settings)
+_engine_runner = engine_runner  # one definition, in pignn.physics.engines
 
 
 def _row(method, kind, device, batch, frames, seconds, accuracy, **extra) -> dict:

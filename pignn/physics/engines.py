@@ -29,3 +29,17 @@ def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: s
         from .pymunk_engine import rollout as run
         options.setdefault("preset", "naive" if engine == "pymunk_naive" else "corrected")
     return [run(s, s.steps if steps is None else steps, **options) for s in scenes]
+
+
+def engine_runner(spec: dict):
+    """``rollout(scene, steps)`` for a config spec such as ``{"engine": "pymunk", "preset":
+    "naive", "substeps": 10, ...}`` (extra keys override PymunkSettings fields) or ``{"engine": "exact"}``."""
+    if spec["engine"] == "exact":
+        from .exact import rollout
+
+        return lambda scene, steps: rollout(scene, steps)
+    from .pymunk_engine import rollout, settings_for
+
+    options = {k: v for k, v in spec.items() if k not in ("engine", "preset", "substeps")}
+    settings = settings_for(spec.get("preset", "corrected"), spec.get("substeps"), **options)
+    return lambda scene, steps: rollout(scene, steps, preset=settings)

@@ -7,7 +7,7 @@ were drawn before it — which lets generation run in parallel workers.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -19,7 +19,6 @@ import subprocess
 import sys
 import time
 
-import pytest
 
 from tests.conftest import REPO, TINY
 
