@@ -7,7 +7,7 @@ defaults:
   - model: default       # and of the scale suite's network
   - _self_
 
-suite: speed             # speed | scale
+suite: speed             # speed | scale | train
 seed: 0
 threads: 1               # torch.set_num_threads: one CPU core, as the speed target says
 device: cpu              # cpu | cuda: where the GNN rows run

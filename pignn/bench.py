@@ -6,7 +6,8 @@ scene-frames per second, latency per frame and the accuracy each buys; writes be
 bench.json and pareto.png into the run folder (``outputs/bench/speed_<date>``) and prints the table.
 
 ``python -m pignn.bench suite=scale``: cost against body count and density for the contact,
-radius and full graphs (scale.md, scale.json, scale.png). Logic: ``pignn.eval.bench``,
+radius and full graphs (scale.md, scale.json, scale.png). ``suite=train``: training
+windows per second of each processor variant, side by side (train_bench.md). Logic: ``pignn.eval.bench``,
 ``pignn.eval.scale_bench``; settings: ``conf/bench.yaml``.
 """
 from __future__ import annotations
@@ -16,7 +17,7 @@ from omegaconf import DictConfig
 
 from .cli.hydra_app import one_line_errors, plain, run_dir
 
-SUITES = ("speed", "scale")
+SUITES = ("speed", "scale", "train")
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="bench")
@@ -25,6 +26,11 @@ def main(cfg: DictConfig) -> None:
     cfg, out = plain(cfg), run_dir()
     if cfg["suite"] not in SUITES:
         raise ValueError(f"suite must be one of {', '.join(SUITES)}, got {cfg['suite']!r}")
+    if cfg["suite"] == "train":
+        from .eval.train_bench import run_train_bench
+
+        print(run_train_bench(cfg, out)["markdown"])
+        return
     if cfg["suite"] == "scale":
         from .eval.scale_bench import run_scale_bench
 
