@@ -26,11 +26,13 @@ SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "compliance", "energy_rate", "
 
 
 def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int) -> list:
+    """Scenes of a suite: the model's mass, radius and speed ranges; body counts, restitution,
+    box and steps from the suite (free space unless the suite names a box)."""
     d = model_cfg["data"]
     cfg = SamplerConfig(n_bodies=tuple(suite.get("n_bodies", d["n_bodies"])), mass=tuple(d["mass"]),
                         radius=tuple(d["radius"]), speed=tuple(d["speed"]),
                         restitution=tuple(suite.get("restitution", d["restitution"])),
-                        box=None if suite.get("box", d["box"]) is None else tuple(suite.get("box", d["box"])),
+                        box=None if suite.get("box") is None else tuple(suite["box"]),
                         steps=int(suite.get("steps", d["steps"])), dt=d["dt"])
     return sample_scenes(cfg, n_scenes, [seed, 7])
 
