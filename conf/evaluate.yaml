@@ -2,6 +2,7 @@
 checkpoint: null        # null: the checkpoint shipped with pignn
 sweep: null             # a multirun folder: collect its jobs into one table and chart
 test_split: true        # also score the checkpoint's own test split (regenerated if missing)
+residual: true          # false: zero the learned impulse correction (the eq. 4 prior alone)
 n_scenes: 200           # scenes per suite
 seed: 0
 suites:                 # scene distributions against the exact engine; keys override the checkpoint's data

@@ -16,7 +16,7 @@ def main(cfg: DictConfig) -> None:
         print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
         return
     metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
-                                  int(cfg["seed"]), bool(cfg["test_split"]))
+                                  int(cfg["seed"]), bool(cfg["test_split"]), bool(cfg["residual"]))
     print(f"pignn.evaluate: accuracy {metrics.get('accuracy', float('nan')):.4f}; report {run_dir() / 'report.md'}")
 
 

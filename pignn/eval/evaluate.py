@@ -72,10 +72,12 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
 
 
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
-                        test_split: bool = True) -> dict:
-    from ..model.checkpoint import load_model
+                        test_split: bool = True, residual: bool = True) -> dict:
+    from ..model.checkpoint import load_model, without_residual
 
     model = load_model(checkpoint)
+    if not residual:
+        model = without_residual(model)
     cfg = model.config
     metrics, figures, sections = {}, {}, {}
     if test_split:
@@ -84,6 +86,7 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     metrics.update(suite_metrics)
     sections["Suites (exact engine as truth)"] = markdown_table(rows, SUITE_COLUMNS)
     metrics["checkpoint"] = str(model.path)
+    metrics["residual"] = residual
     write_metrics_json(run_dir, metrics)
     write_report(run_dir, metrics, figures, f"pignn evaluation: {Path(model.path).name}", sections)
     return metrics

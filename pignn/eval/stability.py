@@ -1,6 +1,6 @@
 """How long a learned rollout stays physical: frames before the energy of an elastic scene drifts.
 
-    python -m pignn.eval.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5]
+    python -m pignn.eval.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5] [residual=false]
 
 Elastic box scenes are the hard case: in free space bodies fly apart and stop
 colliding, so any model looks stable. Each scene is rolled out for ``frames``
@@ -47,14 +47,22 @@ def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5
             "diverged": int(sum(p.diverged for p in preds)), "seconds": round(seconds, 1)}
 
 
+def _boolean(raw: str) -> bool:
+    if raw.lower() not in ("true", "false"):
+        raise ValueError(f"expected true or false, got {raw!r}")
+    return raw.lower() == "true"
+
+
 @cli_main(prog="pignn.eval.stability")
 def main(argv: list[str]) -> int:
-    from ..model.checkpoint import load_model
+    from ..model.checkpoint import load_model, without_residual
 
     kv = parse_kv(argv, {"checkpoint": Path, "frames": positive_int, "scenes": positive_int,
-                         "bodies": positive_int})
-    out = stable_frames(load_model(kv.get("checkpoint")), kv.get("frames", 2000), kv.get("scenes", 32),
-                        kv.get("bodies", 5))
+                         "bodies": positive_int, "residual": _boolean})
+    model = load_model(kv.get("checkpoint"))
+    if not kv.get("residual", True):
+        model = without_residual(model)
+    out = stable_frames(model, kv.get("frames", 2000), kv.get("scenes", 32), kv.get("bodies", 5))
     print(out)
     return 0
 

@@ -57,6 +57,20 @@ def load_model(path=None, device="cpu") -> PretrainedModel:
     return model
 
 
+def without_residual(model: PretrainedModel) -> PretrainedModel:
+    """The same model with the learned impulse correction zeroed: the eq. 4 prior alone.
+
+    For measuring what training adds on top of the prior (``residual=false`` in evaluate and
+    the stability probe)."""
+    decoder = model.simulator.decoder
+    if not getattr(decoder, "prior", False):
+        raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
+    with torch.no_grad():
+        decoder.mlp[-1].weight.zero_()
+        decoder.mlp[-1].bias.zero_()
+    return model
+
+
 def export_checkpoint(src, dst) -> Path:
     """Strip a training checkpoint to what inference needs (config + simulator weights)."""
     cfg, state = read_checkpoint(src)

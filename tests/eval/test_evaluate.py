@@ -50,3 +50,10 @@ def test_evaluate_cli_on_an_empty_sweep_exits_2(tmp_path):
                         f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert "holds no job folder" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
+def test_residual_false_scores_the_prior_alone(tmp_path):
+    metrics = evaluate_checkpoint(None, tmp_path, {"small": {"n_bodies": [3], "steps": 10}}, n_scenes=3,
+                                  seed=0, test_split=False, residual=False)
+    assert metrics["residual"] is False and 0.0 <= metrics["small/accuracy"] <= 1.0
