@@ -66,7 +66,8 @@ def train(cfg: dict, run_dir: Path) -> dict:
     if resume is None:
         fit_normaliser(module, dm)
     logger = TensorBoardLogger(str(run_dir), name="tensorboard", version="", default_hp_metric=False)
-    checkpoint = ModelCheckpoint(dirpath=str(ckpt_dir), filename="best-{epoch:03d}", monitor="val/accuracy",
+    checkpoint = ModelCheckpoint(dirpath=str(ckpt_dir), filename="best-epoch{epoch:03d}", monitor="val/accuracy",
+                                 auto_insert_metric_name=False,  # no '=' in the name: Hydra overrides choke on it
                                  mode="max", save_last=True, save_top_k=1)
     callbacks = [checkpoint, LearningRateMonitor(logging_interval="epoch"),
                  EarlyStopping(monitor="val/accuracy", mode="max", patience=int(cfg.get("patience", 10)),

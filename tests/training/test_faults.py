@@ -203,7 +203,7 @@ def test_nan_metric_never_becomes_the_best_checkpoint(tmp_path, monkeypatch):
     monkeypatch.setattr(L.Trainer, "__init__", _keep_checkpoint_callback(L.Trainer.__init__))
     run.train(_cfg(tmp_path, "trainer.max_epochs=2"), tmp_path / "run")
     best = [p.name for p in (tmp_path / "run" / "checkpoints").glob("best-*.ckpt")]
-    assert best == ["best-epoch=000.ckpt"]
+    assert best == ["best-epoch000.ckpt"]
     assert math.isfinite(float(_SEEN["checkpoint"].best_model_score))
 
 
