@@ -60,3 +60,17 @@ def test_shared_contacts_are_resolved_in_order_and_keep_energy():
     assert np.allclose(momentum(v, scene.masses), momentum(scene.velocities, scene.masses), atol=1e-12)
     # no pair left approaching: the outer disks move apart from the middle one
     assert v[0, 0] <= v[1, 0] + 1e-12 and v[1, 0] <= v[2, 0] + 1e-12
+
+
+def test_gated_residual_never_touches_a_near_miss():
+    import torch
+
+    # passes 1e-3 m wide of contact: an edge (within the margin) but no impulse, whatever the weights
+    scene = Scene([[0.0, 0.0], [3.0, 1.001]], [[2.0, 0.0], [-2.0, 0.0]], [1.0, 2.0], [0.5, 0.5])
+    sim = prior_only()
+    for p in sim.decoder.parameters():
+        torch.nn.init.normal_(p, std=3.0)
+    state = state_from_scenes([scene])
+    out = sim(state)
+    assert out.num_edges == 2
+    assert torch.equal(out.vel, state.vel)
