@@ -66,7 +66,7 @@ def test_gated_residual_never_touches_a_near_miss():
     import torch
 
     # passes 1e-3 m wide of contact: an edge (within the margin) but no impulse, whatever the weights
-    scene = Scene([[0.0, 0.0], [3.0, 1.001]], [[2.0, 0.0], [-2.0, 0.0]], [1.0, 2.0], [0.5, 0.5])
+    scene = Scene([[0.0, 0.0], [0.2, 1.001]], [[2.0, 0.0], [-2.0, 0.0]], [1.0, 2.0], [0.5, 0.5])
     sim = prior_only()
     for p in sim.decoder.parameters():
         torch.nn.init.normal_(p, std=3.0)
