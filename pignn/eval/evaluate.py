@@ -149,7 +149,7 @@ def collect_sweep(sweep_dir: Path, run_dir: Path) -> list[dict]:
             values = [r[key] for r in runs if isinstance(r.get(key), (int, float))]
             if values:
                 mean, spread = float(np.mean(values)), float(np.std(values))
-                row[key] = f"{mean:.4f} ± {spread:.4f}" if len(values) > 1 else f"{mean:.4f}"
+                row[key] = f"{mean:.4g} ± {spread:.2g}" if len(values) > 1 else f"{mean:.4g}"
                 row[f"_{key}"] = (mean, spread)
         rows.append(row)
     _sweep_chart(rows, Path(run_dir) / "sweep.png")

@@ -41,7 +41,7 @@ def test_collect_sweep_pools_seeds_and_names_variants(tmp_path):
     by_name = {r["variant"]: r for r in rows}
     assert set(by_name) == {"+experiment=ablation_noattn", "+experiment=ablation_nophys"}
     assert by_name["+experiment=ablation_noattn"]["seeds"] == 2
-    assert by_name["+experiment=ablation_noattn"]["accuracy"] == "0.8500 ± 0.0500"
+    assert by_name["+experiment=ablation_noattn"]["accuracy"] == "0.85 ± 0.05"
     assert (tmp_path / "sweep.png").stat().st_size > 0
 
 
