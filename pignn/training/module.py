@@ -15,8 +15,6 @@ from . import losses
 log = logging.getLogger(__name__)
 
 
-build_simulator = simulator_from_config
-
 
 def state_of(batch, frame: int = 0) -> State:
     """The State of a PyG batch of windows or rollouts at ``frame``."""
@@ -32,7 +30,7 @@ class PIGNNModule(L.LightningModule):
         super().__init__()
         self.save_hyperparameters({"cfg": cfg})
         self.cfg = cfg
-        self.sim = build_simulator(cfg)
+        self.sim = simulator_from_config(cfg)
         self.weights = {"pred": 1.0, "energy": cfg["loss"]["energy"], "momentum": cfg["loss"]["momentum"],
                         "collision": cfg["loss"]["collision"]}
         self.noise = float(cfg["loss"].get("noise", 0.0))
