@@ -15,7 +15,6 @@ from . import losses
 log = logging.getLogger(__name__)
 
 
-
 def state_of(batch, frame: int = 0) -> State:
     """The State of a PyG batch of windows or rollouts at ``frame``."""
     box = batch.box if torch.isfinite(batch.box).any() else None
