@@ -271,6 +271,34 @@ def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path,
     return _save(fig, path)
 
 
+def attention_plot(scene, positions, edges, alpha, path, title: str | None = None) -> Path:
+    """The bodies at one frame and the attention each directed edge got (mean over heads):
+    an arrow from source to target, darker and wider for more weight. positions (N, 2);
+    edges (2, E) over bodies (wall-ghost edges, index ≥ N, are left out); alpha (E, heads)."""
+    fig = _figure(6.4, 6.4)
+    ax = fig.add_subplot()
+    pos = np.asarray(positions)
+    for i, (p, r) in enumerate(zip(pos, scene.radii)):
+        ax.add_patch(Circle(p, r, fill=False, lw=1.2, color=_colors(scene.n)[i]))
+        ax.annotate(str(i), p, ha="center", va="center", fontsize=8)
+    _draw_box(ax, scene.box)
+    e = np.asarray(edges)
+    a = np.asarray(alpha).mean(axis=1) if len(alpha) else np.zeros(0)
+    body = (e[0] < scene.n) & (e[1] < scene.n) if e.size else np.zeros(0, bool)
+    for (src, dst), w in zip(e[:, body].T, a[body]):
+        start, end = pos[src], pos[dst]
+        ax.annotate("", xy=start + 0.8 * (end - start), xytext=start + 0.2 * (end - start),
+                    arrowprops={"arrowstyle": "->", "lw": 0.5 + 3 * w, "color": (0.1, 0.2, 0.6, 0.2 + 0.8 * w)})
+    lo, hi = pos.min(0) - scene.radii.max() - 0.5, pos.max(0) + scene.radii.max() + 0.5
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or f"attention, last layer ({int(body.sum())} body edges)")
+    return _save(fig, path)
+
+
 def parameter_counts_plot(module, path) -> Path:
     """Horizontal bars of parameter counts (trainable or not) per top-level child of a torch module."""
     rows = [(name, sum(p.numel() for p in child.parameters())) for name, child in module.named_children()]

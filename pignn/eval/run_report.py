@@ -73,6 +73,9 @@ def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) 
     if history:
         figures["Loss components during training"] = loss_curves_plot(history, fig_dir / "losses.png")
     figures["Parameters per component"] = parameter_counts_plot(module.sim, fig_dir / "parameters.png")
+    attention = _attention_figure(module.sim, scenes, truths, fig_dir / "attention.png")
+    if attention is not None:
+        figures["Attention weights at the busiest frame of the first test scenes"] = attention
     rows = baseline_rows(scenes, truths, preds, seconds)
     sections = {
         "Against baselines (same test scenes)": markdown_table(rows, BASELINE_COLUMNS),
@@ -85,6 +88,27 @@ def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) 
     }
     _log_to_tensorboard(module, figures)
     return write_report(run_dir, metrics, figures, f"pignn run: {cfg.get('name', 'main')}", sections)
+
+
+def _attention_figure(sim, scenes, truths, path, candidates: int = 50):
+    """The frame with the most contact edges among the first ``candidates`` test scenes."""
+    from ..model.api import state_from_scenes
+    from .figures import attention_plot
+
+    if not any(getattr(layer.conv, "heads", None) for layer in sim.network.layers):
+        return None  # no attention layers (model.attention=false): nothing to draw
+    best = None
+    for s, t in zip(scenes[:candidates], truths[:candidates]):
+        for k in range(0, t.steps, 2):
+            state = state_from_scenes([s.with_state(t.positions[k], t.velocities[k])])
+            edges, alphas = sim.attention_weights(state)
+            n_body = int(((edges[0] < s.n) & (edges[1] < s.n)).sum()) if edges.numel() else 0
+            if alphas and (best is None or n_body > best[0]):
+                best = (n_body, s, t.positions[k], edges, alphas[-1], k)
+    if best is None or best[0] == 0:
+        return None
+    n_body, s, pos, edges, alpha, k = best
+    return attention_plot(s, pos, edges, alpha, path, f"attention, last layer: {s.source}, frame {k}")
 
 
 def _yaml(cfg) -> str:

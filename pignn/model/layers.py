@@ -79,10 +79,17 @@ class ProcessorLayer(nn.Module):
         self.conv = (TransformerConv(hidden, hidden // heads, heads=heads, edge_dim=hidden)
                      if attention else PlainConv(hidden))
         self.node = mlp(2 * hidden, hidden, hidden, norm=True)
+        self.record_attention = False  # set to keep the last attention weights (for figures)
+        self.attention: Tensor | None = None  # (E, heads) after a forward with record_attention
 
     def forward(self, h: Tensor, edge_index: Tensor, e: Tensor) -> tuple[Tensor, Tensor]:
         src, dst = edge_index
         a, b = self.edge.node_parts(h)
         e = e + self.edge(e, a[src], b[dst])
-        h = h + self.node(torch.cat([h, self.conv(h, edge_index, e)], dim=-1))
+        if self.record_attention and isinstance(self.conv, TransformerConv):
+            msg, (_, alpha) = self.conv(h, edge_index, e, return_attention_weights=True)
+            self.attention = alpha.detach()
+        else:
+            msg = self.conv(h, edge_index, e)
+        h = h + self.node(torch.cat([h, msg], dim=-1))
         return h, e

@@ -208,6 +208,22 @@ class LearnedSimulator(nn.Module):
                           g.pairs[:, : g.num_body_pairs], impulse, g.wall_body, g.wall_side,
                           wall_impulse)
 
+    @torch.no_grad()
+    def attention_weights(self, state: State) -> tuple[Tensor, list]:
+        """Edges (2, E) over bodies and wall ghosts (index ≥ N: a ghost of body ``wall_body``) and,
+        per processor layer, the attention (E, heads) each edge got in this frame; [] without attention."""
+        g = self._graph(state)
+        layers = list(self.network.layers)
+        for layer in layers:
+            layer.record_attention = True
+        try:
+            self(state)
+        finally:
+            for layer in layers:
+                layer.record_attention = False
+        edges = g.active[torch.cat([g.local_pairs, g.local_pairs.flip(0)], dim=1)]
+        return edges, [layer.attention for layer in layers if layer.attention is not None]
+
     # --- normalisation ----------------------------------------------------------------------
     @torch.no_grad()
     def fit_normaliser(self, states: Iterable[State]) -> None:

@@ -92,3 +92,18 @@ def test_report_and_metrics_json(tmp_path, rollouts):
 def test_markdown_table():
     table = markdown_table([{"a": 1, "b": 0.123456}, {"a": 2}], ["a", ("b", "B value")])
     assert table.splitlines() == ["| a | B value |", "|---|---|", "| 1 | 0.1235 |", "| 2 | — |"]
+
+
+def test_attention_figure_draws_the_busiest_frame(tmp_path):
+    from pignn.eval.run_report import _attention_figure
+    from pignn.model.simulator import LearnedSimulator
+    from pignn.physics.engines import simulate
+    from pignn.physics.sampler import SamplerConfig, sample_scenes
+
+    scenes = sample_scenes(SamplerConfig(n_bodies=(4,), steps=20), 3, seed=1)
+    truths = simulate(scenes, 20, "exact")
+    sim = LearnedSimulator(hidden=16, heads=2, layers=1)
+    path = _attention_figure(sim, scenes, truths, tmp_path / "attention.png")
+    assert path is not None and path.stat().st_size > 0
+    assert _attention_figure(LearnedSimulator(hidden=16, layers=1, attention=False), scenes, truths,
+                             tmp_path / "none.png") is None
