@@ -9,7 +9,8 @@ Roll scenes out with a ground-truth engine and write their trajectories (DESIGN 
              frame 0 being the input; a .jsonl scene file gives a .jsonl of trajectories in
              the same order (a .json out only when it holds one scene)
   steps=     frames to roll out (default: each scene's "steps", else 50)
-  substeps=  pymunk steps per frame (pymunk engines only)
+  substeps=  pymunk steps per frame (pymunk engines only; default 100, as the datasets use:
+             fewer is faster and less accurate, 10 gives accuracy 0.946 against 0.9925)
 
 Every scene is checked before anything runs: bad input exits with status 2 and
 one line naming the file, the body and the field, and writes no output file.

@@ -45,7 +45,7 @@ def chaos_floor(scenes, truths) -> float:
         for _ in range(20):  # a nudge that makes disks overlap is re-drawn
             try:
                 nudged.append(s.with_state(s.positions + rng.normal(0, CHAOS_OFFSET, s.positions.shape),
-                                           s.velocities))
+                                             s.velocities))
                 break
             except ValueError:
                 continue

@@ -6,6 +6,7 @@ checkpoint (``pignn/pretrained/pignn.ckpt``) is the same layout, stripped of opt
 """
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import torch
@@ -61,14 +62,16 @@ def without_residual(model: PretrainedModel) -> PretrainedModel:
     """The same model with the learned impulse correction zeroed: the eq. 4 prior alone.
 
     For measuring what training adds on top of the prior (``residual=false`` in evaluate and
-    the stability probe)."""
-    decoder = model.simulator.decoder
-    if not getattr(decoder, "prior", False):
+    the stability probe). Returns a new model: the argument keeps its trained weights."""
+    if not getattr(model.simulator.decoder, "prior", False):
         raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
+    simulator = copy.deepcopy(model.simulator)
     with torch.no_grad():
-        decoder.mlp[-1].weight.zero_()
-        decoder.mlp[-1].bias.zero_()
-    return model
+        simulator.decoder.mlp[-1].weight.zero_()
+        simulator.decoder.mlp[-1].bias.zero_()
+    prior = copy.copy(model)  # keeps what load_model attached (config, path)
+    prior.simulator = simulator.eval()
+    return prior
 
 
 def export_checkpoint(src, dst) -> Path:

@@ -18,6 +18,7 @@ import pymunk
 
 from .scene import Scene, Trajectory
 
+DEFAULT_SUBSTEPS = 100  # pymunk steps per frame, for the datasets and every API default
 DISK, WALL = 1, 2  # pymunk collision types; a disk-disk begin() counts one pair contact
 
 
@@ -28,7 +29,9 @@ class PymunkSettings:
     # Steps of dt/substeps per frame. pymunk finds a contact only once the shapes
     # overlap, so a step is late by up to v*dt and fast small disks pass through
     # each other at 1 step per 0.1 s frame; the error shrinks about linearly with substeps.
-    substeps: int = 10
+    # 100 is what the datasets use: on 2–5 disks, accuracy 0.9925 against the exact engine,
+    # against 0.946 at 10. One default everywhere; pass substeps= to trade accuracy for speed.
+    substeps: int = DEFAULT_SUBSTEPS
     # "sqrt": each shape gets sqrt(e), because pymunk multiplies the two shapes'
     # elasticities (e on both gives e^2). Walls get sqrt(e) too, so disk-wall is e as well.
     # "raw": e on every shape (the newcomer's choice: e = 0.5 behaves as 0.25).

@@ -6,6 +6,7 @@ so the CLIs can print it as one line and exit with status 2.
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 from dataclasses import dataclass, field
@@ -166,9 +167,28 @@ class Scene:
         return text
 
     def with_state(self, positions, velocities) -> "Scene":
-        """The same bodies, moved to a new state (used to restart a rollout)."""
+        """The same bodies, moved to a new state given by a user: validated like any scene."""
         return Scene(positions, velocities, self.masses, self.radii, self.restitution,
                      self.box, self.steps, self.dt, self.source)
+
+    def moved_to(self, positions, velocities) -> "Scene":
+        """The same bodies at a state from inside the pipeline (a truth or rollout frame).
+
+        Not validated: such a state is not user input, and pymunk at corrected settings still
+        leaves millimetre overlaps mid-rollout (DESIGN §10), which ``with_state`` would refuse.
+        Only the shapes are checked, since a wrong shape is a bug in the caller.
+        """
+        pos = np.array(positions, dtype=np.float64)
+        vel = np.array(velocities, dtype=np.float64)
+        if pos.shape != self.positions.shape or vel.shape != self.velocities.shape:
+            raise ValueError(f"{self.source}: moved_to needs ({self.n}, 2) positions and velocities, "
+                             f"got {pos.shape} and {vel.shape}")
+        pos.setflags(write=False)
+        vel.setflags(write=False)
+        moved = copy.copy(self)
+        object.__setattr__(moved, "positions", pos)
+        object.__setattr__(moved, "velocities", vel)
+        return moved
 
 
 def _scalar(value, name, where) -> float:

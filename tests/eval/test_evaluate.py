@@ -57,3 +57,19 @@ def test_residual_false_scores_the_prior_alone(tmp_path):
     metrics = evaluate_checkpoint(None, tmp_path, {"small": {"n_bodies": [3], "steps": 10}}, n_scenes=3,
                                   seed=0, test_split=False, residual=False)
     assert metrics["residual"] is False and 0.0 <= metrics["small/accuracy"] <= 1.0
+
+
+def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
+    """Issue 9: ``prior = without_residual(model)`` must not zero the trained model in place."""
+    import torch
+
+    from pignn.model.checkpoint import load_model, without_residual
+
+    model = load_model()
+    before = [p.detach().clone() for p in model.simulator.parameters()]
+    prior = without_residual(model)
+    assert prior is not model and prior.simulator is not model.simulator
+    for p, q in zip(before, model.simulator.parameters()):
+        torch.testing.assert_close(p, q, rtol=0, atol=0)
+    assert float(model.simulator.decoder.mlp[-1].weight.abs().sum()) > 0
+    assert float(prior.simulator.decoder.mlp[-1].weight.abs().sum()) == 0

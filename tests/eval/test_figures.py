@@ -107,3 +107,33 @@ def test_attention_figure_draws_the_busiest_frame(tmp_path):
     assert path is not None and path.stat().st_size > 0
     assert _attention_figure(LearnedSimulator(hidden=16, layers=1, attention=False), scenes, truths,
                              tmp_path / "none.png") is None
+
+
+def _overlapping_truth():
+    """A head-on pair whose truth frames overlap by 3 mm mid-rollout, as pymunk leaves them."""
+    scene = Scene([[0.0, 0.0], [1.2, 0.0]], [[1.0, 0.0], [-1.0, 0.0]], [1.0, 1.0], [0.5, 0.5], steps=6)
+    x = np.array([0.0, 0.1, 0.1015, 0.1015, 0.0, -0.1, -0.2])  # frame 2: gap 1.2 - 2·0.1015 - 1 = -0.003
+    pos = np.stack([np.c_[x, 0 * x], np.c_[1.2 - x, 0 * x]], axis=1)
+    vel = np.zeros_like(pos)
+    vel[:, 0, 0], vel[:, 1, 0] = 1.0, -1.0
+    return scene, Trajectory(pos, vel)
+
+
+def test_every_report_figure_draws_a_truth_frame_that_overlaps(tmp_path):
+    """Issue 9: a truth frame is not user input; the report draws it without validating it."""
+    from pignn.eval.run_report import _attention_figure
+    from pignn.model.simulator import LearnedSimulator
+
+    scene, truth = _overlapping_truth()
+    with pytest.raises(ValueError, match="overlap"):  # as user input the frame is refused...
+        scene.with_state(truth.positions[2], truth.velocities[2])
+    moved = scene.moved_to(truth.positions[2], truth.velocities[2])  # ...inside the pipeline it moves
+    np.testing.assert_array_equal(moved.positions, truth.positions[2])
+    torch.manual_seed(0)
+    sim = LearnedSimulator(hidden=16, layers=1, heads=2, prior=True).eval()
+    nonempty_png(_attention_figure(sim, [scene], [truth], tmp_path / "attention.png"))
+    nonempty_png(F.trajectory_plot(scene, truth, truth, tmp_path / "traj.png"))
+    nonempty_png(F.conservation_plot([scene], [truth], [truth], tmp_path / "cons.png"))
+    nonempty_png(F.error_growth_plot([scene], [truth], [truth], tmp_path / "growth.png"))
+    nonempty_png(F.error_histogram([scene], [truth], [truth], tmp_path / "hist.png"))
+    assert F.rollout_gif(scene, truth, truth, tmp_path / "roll.gif").stat().st_size > 1000

@@ -18,6 +18,7 @@ from pignn.physics import quantities as q
 from pignn.physics.engines import simulate
 from pignn.physics.exact import APPROACH_TOL
 from pignn.physics.hard_cases import EXPECTED, GRAZE, HARD_CASES, LONG_STEPS
+from pignn.physics.pymunk_engine import PymunkSettings
 
 PYMUNK_SUBSTEPS = 100  # the dataset's setting (conf/data/default.yaml)
 ENGINES = ("exact", "pymunk")
@@ -215,9 +216,12 @@ def test_pymunk_iterations_fix_the_squeeze():
     assert abs(energy[-1] / energy[0] - 1) < 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason="pymunk at its default 10 substeps: two 0.05 m disks closing "
-                   "at 30 m/s move 0.3 m per substep, 3× their radii sum, and pass through")
 def test_pymunk_default_substeps_do_not_tunnel():
+    """The default (100 substeps, as the datasets use) keeps two 0.05 m disks closing at 30 m/s
+    apart; at 10 substeps they move 0.3 m per substep, 3× their radii sum, and pass through."""
     scene = HARD_CASES["fast_small_disks"]()
-    traj = simulate(scene, engine="pymunk")  # PymunkSettings().substeps = 10
+    assert PymunkSettings().substeps == PYMUNK_SUBSTEPS
+    traj = simulate(scene, engine="pymunk")
     assert traj.positions[-1, 0, 0] < traj.positions[-1, 1, 0]
+    coarse = simulate(scene, engine="pymunk", substeps=10)
+    assert coarse.positions[-1, 0, 0] > coarse.positions[-1, 1, 0]
