@@ -16,7 +16,9 @@ def main(cfg: DictConfig) -> None:
         print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
         return
     metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
-                                  int(cfg["seed"]), bool(cfg["test_split"]), bool(cfg["residual"]))
+                                  int(cfg["seed"]), bool(cfg["test_split"]), bool(cfg["residual"]),
+                                  bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
+                                  tuple(cfg["baseline_substeps"]))
     print(f"pignn.evaluate: accuracy {metrics.get('accuracy', float('nan')):.4f}; report {run_dir() / 'report.md'}")
 
 

@@ -1,8 +1,10 @@
 """Evaluate a checkpoint on its test split and on harder suites; collect a sweep into one table.
 
-Suites (``conf/evaluate.yaml``) are scene distributions the model did not train on — more
-bodies, inelastic, boxed — rolled out with the exact engine as truth. Box suites also get the
-chaos floor: the exact engine started 1e-6 m off, scored like a prediction (valid_time).
+Suites (``conf/evaluate.yaml``, DESIGN §6) are scene distributions rolled out with the exact
+engine as truth: free space, pile-ups, boxes, inelastic. Beside the model each suite gets its
+baselines: corrected pymunk at 100 and 1,000 substeps (on the suite's first ``baseline_scenes``
+scenes: 1,000 substeps cost ~1 ms per 20-disk frame) and the chaos floor, the exact engine
+started 1e-6 m off and scored like a prediction (all the suite's scenes: the exact engine is cheap).
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import json
 import logging
 import math
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -21,28 +24,38 @@ from .report import markdown_table, write_metrics_json, write_report
 
 log = logging.getLogger(__name__)
 CHAOS_OFFSET = 1e-6  # m: the perturbation that defines the chaos floor
+NUDGE_TRIES = 20  # a nudge that makes disks overlap is re-drawn this often before the scene is kept as is
 SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "compliance", "energy_rate", "momentum_error_max",
-                 "penetration_max", "valid_time", "chaos_floor_valid_time", "n_diverged")
+                 "penetration_max", "valid_time", "chaos_floor_accuracy", "chaos_floor_valid_time",
+                 "baseline_scenes", "baseline_model_accuracy", "pymunk100_accuracy", "pymunk1000_accuracy",
+                 "n_diverged")
+# suite keys handed to SamplerConfig as they are (any field); the rest come from the model's data or the defaults
+SAMPLER_KEYS = frozenset(f.name for f in fields(SamplerConfig))
+SUITE_OWN_KEYS = frozenset({"n_scenes", "baseline_scenes"})
 
 
-def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int) -> list:
-    """Scenes of a suite: the model's mass, radius and speed ranges; body counts, restitution,
-    box and steps from the suite (free space unless the suite names a box)."""
+def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int, name: str = "suite") -> list:
+    """Scenes of a suite: the model's data ranges (mass, radius, speed, restitution, body counts,
+    steps, dt) in free space, each overridden by the suite's own SamplerConfig keys (``radius``,
+    ``restitution``, ``box``, ``layout``, ``aim`` ...)."""
+    unknown = sorted(set(suite) - SAMPLER_KEYS - SUITE_OWN_KEYS)
+    if unknown:
+        known = ", ".join(sorted(SAMPLER_KEYS | SUITE_OWN_KEYS))
+        raise ValueError(f"suites.{name}: unknown key '{unknown[0]}' (known: {known})")
     d = model_cfg["data"]
-    cfg = SamplerConfig(n_bodies=tuple(suite.get("n_bodies", d["n_bodies"])), mass=tuple(d["mass"]),
-                        radius=tuple(d["radius"]), speed=tuple(d["speed"]),
-                        restitution=tuple(suite.get("restitution", d["restitution"])),
-                        box=None if suite.get("box") is None else tuple(suite["box"]),
-                        steps=int(suite.get("steps", d["steps"])), dt=d["dt"])
-    return sample_scenes(cfg, n_scenes, [seed, 7])
+    base = {k: d[k] for k in ("n_bodies", "mass", "radius", "speed", "restitution", "steps", "dt")}
+    spec = {**base, **{k: v for k, v in suite.items() if k in SAMPLER_KEYS}}
+    spec = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()}
+    return sample_scenes(SamplerConfig(**spec), n_scenes, [seed, 7])
 
 
-def chaos_floor(scenes, truths) -> float:
-    """valid_time of the exact engine started CHAOS_OFFSET m off: the best any model can do."""
+def chaos_floor(scenes, truths) -> dict:
+    """§6 metrics (``accuracy``, ``valid_time`` ...) of the exact engine started CHAOS_OFFSET m off:
+    the best any approximate method can do."""
     rng = np.random.default_rng(0)
     nudged = []
     for s in scenes:
-        for _ in range(20):  # a nudge that makes disks overlap is re-drawn
+        for _ in range(NUDGE_TRIES):
             try:
                 nudged.append(s.with_state(s.positions + rng.normal(0, CHAOS_OFFSET, s.positions.shape),
                                              s.velocities))
@@ -51,30 +64,58 @@ def chaos_floor(scenes, truths) -> float:
                 continue
         else:
             nudged.append(s)
-    return aggregate(scenes, truths, simulate(nudged, None, "exact"))["valid_time"]
+    return aggregate(scenes, truths, simulate(nudged, None, "exact"))
 
 
-def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: int) -> tuple[dict, list]:
+def suite_baselines(scenes, truths, preds, n_baseline: int, substeps: tuple) -> dict:
+    """The chaos floor on every scene; corrected pymunk at each ``substeps`` (and the model again,
+    for a like-for-like column) on the first ``n_baseline`` scenes."""
+    floor = chaos_floor(scenes, truths)
+    out = {"chaos_floor_accuracy": floor["accuracy"], "chaos_floor_valid_time": floor["valid_time"]}
+    head, head_truths = scenes[:n_baseline], truths[:n_baseline]
+    out["baseline_scenes"] = len(head)
+    out["baseline_model_accuracy"] = aggregate(head, head_truths, preds[:n_baseline])["accuracy"]
+    for k in substeps:
+        pymunk = simulate(head, None, "pymunk", substeps=int(k))
+        out[f"pymunk{int(k)}_accuracy"] = aggregate(head, head_truths, pymunk)["accuracy"]
+    return out
+
+
+def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: int, baselines: bool = True,
+                    baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000)) -> tuple[dict, list]:
     metrics, rows = {}, []
     for name, suite in suites.items():
         t0 = time.perf_counter()
         suite = suite or {}
-        scenes = suite_scenes(model_cfg, suite, int(suite.get("n_scenes", n_scenes)), seed)
+        scenes = suite_scenes(model_cfg, suite, int(suite.get("n_scenes", n_scenes)), seed, name)
         truths = simulate(scenes, None, "exact")
         preds = model.rollout(scenes)
         m = aggregate(scenes, truths, preds)
-        if any(s.box is not None for s in scenes):
-            m["chaos_floor_valid_time"] = chaos_floor(scenes, truths)
+        if baselines:
+            m.update(suite_baselines(scenes, truths, preds, int(suite.get("baseline_scenes", baseline_scenes)),
+                                     tuple(baseline_substeps)))
         metrics.update({f"{name}/{k}": v for k, v in m.items()})
         rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]}})
         log.info("suite %s: accuracy %.4f (%.1f s)", name, m["accuracy"], time.perf_counter() - t0)
     return metrics, rows
 
 
+def suites_section(rows: list, baselines: bool) -> str:
+    """The suite table, with a line that says which scenes each baseline column was scored on."""
+    note = ("\n`chaos_floor_*`: the exact engine started 1e-6 m off, on all the suite's scenes. "
+            "`pymunk*_accuracy` (corrected pymunk at that many substeps per frame) and "
+            "`baseline_model_accuracy` (the model again) are scored on the suite's first "
+            "`baseline_scenes` scenes only.\n") if baselines else ""
+    return markdown_table(rows, SUITE_COLUMNS) + note
+
+
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
-                        test_split: bool = True, residual: bool = True) -> dict:
+                        test_split: bool = True, residual: bool = True, baselines: bool = True,
+                        baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000)) -> dict:
     from ..model.checkpoint import load_model, without_residual
 
+    if baselines and (isinstance(baseline_scenes, bool) or int(baseline_scenes) < 1):
+        raise ValueError(f"evaluate: 'baseline_scenes' must be a positive integer, got {baseline_scenes!r}")
     model = load_model(checkpoint)
     if not residual:
         model = without_residual(model)
@@ -82,9 +123,10 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     metrics, figures, sections = {}, {}, {}
     if test_split:
         metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections))
-    suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed)
+    suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
+                                          baseline_substeps)
     metrics.update(suite_metrics)
-    sections["Suites (exact engine as truth)"] = markdown_table(rows, SUITE_COLUMNS)
+    sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
     metrics["checkpoint"] = str(model.path)
     metrics["residual"] = residual
     write_metrics_json(run_dir, metrics)

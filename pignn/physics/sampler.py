@@ -1,5 +1,10 @@
 """Seeded scene sampler: bodies placed without overlap, velocities aimed to collide.
 
+Two layouts (``SamplerConfig.layout``): ``default`` aims most bodies at another body, in free
+space or a box; ``pileup`` (DESIGN §6) aims every body at the centre of a square of side
+3 + 2.2·√N m, so that contacts chain inside one frame. A crowded box is the default layout with
+a box and narrow radii.
+
 The same ``SamplerConfig`` and seed give the same scenes, bit for bit, on any
 machine (NumPy's PCG64 stream). Each scene is drawn from its own child stream
 (``SeedSequence(seed).spawn``), so scene k does not depend on how many scenes
@@ -15,6 +20,11 @@ from .scene import Scene
 
 PLACEMENT_GAP = 0.05  # m; free space kept between disks at t = 0
 MAX_PLACEMENT_TRIES = 2000
+LAYOUTS = ("default", "pileup")
+# DESIGN §6: a pile-up square has side PILEUP_SIDE + PILEUP_SIDE_PER_ROOT_N·√N m; at N = 20 and the
+# default radii that packs ~16 % of the square, loose enough to place and tight enough to chain contacts
+PILEUP_SIDE = 3.0  # m
+PILEUP_SIDE_PER_ROOT_N = 2.2  # m per sqrt(body)
 
 
 @dataclass(frozen=True)
@@ -32,6 +42,8 @@ class SamplerConfig:
     aim: float = 0.8  # share of bodies aimed at another body (the rest move at random)
     steps: int = 50
     dt: float = 0.1
+    layout: str = "default"  # "default" | "pileup" (every body aimed at the square's centre; free space)
+    pileup_noise: float = 0.05  # rad; pile-up aim drawn uniformly within ± this of the centre's direction
 
     def __post_init__(self):
         object.__setattr__(self, "n_bodies", tuple(int(n) for n in self.n_bodies))
@@ -50,10 +62,23 @@ class SamplerConfig:
             object.__setattr__(self, "box", tuple(float(b) for b in self.box))
         if not 0.0 <= self.box_share <= 1.0:
             raise ValueError(f"sampler: 'box_share' must lie in [0, 1], got {self.box_share}")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"sampler: 'layout' must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        if self.layout == "pileup" and self.box is not None:
+            raise ValueError("sampler: layout 'pileup' places disks in free space; set 'box' to null")
+        if not 0.0 <= self.pileup_noise < np.pi:
+            raise ValueError(f"sampler: 'pileup_noise' must lie in [0, pi) rad, got {self.pileup_noise}")
+
+
+def pileup_half_side(n: int) -> float:
+    """Half the side (m) of the square a pile-up of ``n`` disks is placed in, centred on the origin."""
+    return 0.5 * (PILEUP_SIDE + PILEUP_SIDE_PER_ROOT_N * np.sqrt(n))
 
 
 def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     """One scene; raises ValueError if the bodies cannot be placed without overlap."""
+    if cfg.layout == "pileup":
+        return _sample_pileup(cfg, rng)
     n = int(rng.choice(cfg.n_bodies))
     # draw only when the share is partial, so that pure-box and free-space streams are unchanged
     boxed = cfg.box is not None and (cfg.box_share >= 1.0 or rng.uniform() < cfg.box_share)
@@ -66,6 +91,21 @@ def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     e = float(rng.uniform(*cfg.restitution))
     return Scene(positions, velocities, masses, radii, restitution=e, box=box,
                  steps=cfg.steps, dt=cfg.dt, source="sampler")
+
+
+def _sample_pileup(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
+    """Disks in the pile-up square, each aimed at its centre (the origin) within ± pileup_noise."""
+    n = int(rng.choice(cfg.n_bodies))
+    masses = rng.uniform(*cfg.mass, size=n)
+    radii = rng.uniform(*cfg.radius, size=n)
+    half = pileup_half_side(n)
+    positions = _place(n, radii, (-half, -half, half, half), cfg.spread, rng)
+    speeds = rng.uniform(*cfg.speed, size=n)
+    angles = np.arctan2(-positions[:, 1], -positions[:, 0]) + rng.uniform(-cfg.pileup_noise, cfg.pileup_noise, n)
+    velocities = speeds[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    e = float(rng.uniform(*cfg.restitution))
+    return Scene(positions, velocities, masses, radii, restitution=e, box=None,
+                 steps=cfg.steps, dt=cfg.dt, source="sampler:pileup")
 
 
 def sample_scenes(cfg: SamplerConfig, count: int, seed: int, start: int = 0) -> list[Scene]:

@@ -17,7 +17,8 @@ def test_evaluate_checkpoint_writes_metrics_and_report(tmp_path):
     metrics = evaluate_checkpoint(None, tmp_path, SUITES, n_scenes=4, seed=0, test_split=False)
     assert 0.0 <= metrics["bodies_8/accuracy"] <= 1.0
     assert metrics["bodies_8/n_scenes"] == 4
-    assert "box/chaos_floor_valid_time" in metrics and "bodies_8/chaos_floor_valid_time" not in metrics
+    # the chaos floor is a baseline now: every suite gets it, box or not (DESIGN §6)
+    assert "box/chaos_floor_valid_time" in metrics and "bodies_8/chaos_floor_accuracy" in metrics
     assert metrics["box/momentum_error_max"] >= 0
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["bodies_8/accuracy"] == pytest.approx(metrics["bodies_8/accuracy"])
@@ -71,5 +72,4 @@ def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
     assert prior is not model and prior.simulator is not model.simulator
     for p, q in zip(before, model.simulator.parameters()):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
-    assert float(model.simulator.decoder.mlp[-1].weight.abs().sum()) > 0
-    assert float(prior.simulator.decoder.mlp[-1].weight.abs().sum()) == 0
+    assert model.simulator.residual and not prior.simulator.residual
