@@ -4,5 +4,6 @@ layers: 3
 heads: 8
 attention: true          # false: plain MessagePassing of the same width (ablation)
 decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv)
-prior: true              # false: no prior (ablation_noprior); the impulse starts from paper eq. 4 at the predicted contact; the network learns the rest
+prior: true              # the frame solver (every contact of the frame, chains included, paper eq. 4) is the prior; the network learns the rest; false: no prior (ablation_noprior)
+residual: true           # false: the prior alone, no network runs (needs prior: true)
 

@@ -24,7 +24,7 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
                             decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
                             radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
                             dt=cfg["data"]["dt"], contact_chain=g.get("contact_chain", False),
-                            prior=m.get("prior", False))
+                            prior=m.get("prior", False), residual=m.get("residual", True))
 
 
 def read_checkpoint(path) -> tuple[dict, dict]:
@@ -59,16 +59,14 @@ def load_model(path=None, device="cpu") -> PretrainedModel:
 
 
 def without_residual(model: PretrainedModel) -> PretrainedModel:
-    """The same model with the learned impulse correction zeroed: the eq. 4 prior alone.
+    """The same model without its learned correction: the prior (the frame solver) alone.
 
     For measuring what training adds on top of the prior (``residual=false`` in evaluate and
     the stability probe). Returns a new model: the argument keeps its trained weights."""
     if not getattr(model.simulator.decoder, "prior", False):
         raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
     simulator = copy.deepcopy(model.simulator)
-    with torch.no_grad():
-        simulator.decoder.mlp[-1].weight.zero_()
-        simulator.decoder.mlp[-1].bias.zero_()
+    simulator.residual = False  # the frame solver alone: no network runs
     prior = copy.copy(model)  # keeps what load_model attached (config, path)
     prior.simulator = simulator.eval()
     return prior

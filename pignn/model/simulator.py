@@ -34,11 +34,12 @@ from ..graphs.builders import KINDS, build_graph, contact_graph, pair_speed, saf
 from ..graphs.features import (EDGE_DIM, FEATURE_KINDS, NODE_DIM, edge_features, make_ghosts,
                                node_features, pair_frame)
 from ..graphs.normalise import Normaliser, RunningMoments
-from .decoders import DECODERS, ImpulseDecoder
+from ..physics.frame_solver import FrameEvents, resolve_frame
+from .decoders import DECODERS, ImpulseDecoder, PairPrior
 from .network import EncodeProcess
 
 DIVERGE_FACTOR = 100.0  # a scene whose speed exceeds this × its initial max speed has diverged
-CONTACT_CHAIN = False  # the contact graph's chain pass (builders.contact_graph): off, it cost one-step accuracy
+CONTACT_CHAIN = False  # the contact graph's chain pass (builders.contact_graph), for models without the prior
 
 
 @dataclass
@@ -113,7 +114,7 @@ class LearnedSimulator(nn.Module):
 
     def __init__(self, hidden=128, layers=3, heads=8, attention=True, decoder="impulse",
                  graph_kind="contact", features="invariant", radius_cutoff=2.0, contact_margin=0.1,
-                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False):
+                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False, residual=True):
         super().__init__()
         if graph_kind not in KINDS:
             raise ValueError(f"graph.kind must be one of {', '.join(KINDS)}, got {graph_kind!r}")
@@ -124,10 +125,15 @@ class LearnedSimulator(nn.Module):
         self.config = dict(hidden=hidden, layers=layers, heads=heads, attention=attention,
                            decoder=decoder, graph_kind=graph_kind, features=features,
                            radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt,
-                           contact_chain=contact_chain, prior=prior)
+                           contact_chain=contact_chain, prior=prior, residual=residual)
         self.graph_kind, self.features, self.dt = graph_kind, features, float(dt)
         self.radius_cutoff, self.contact_margin = float(radius_cutoff), float(contact_margin)
         self.contact_chain = bool(contact_chain)
+        self.prior = bool(prior)
+        # False: the frame solver's answer alone, and no network runs (without_residual, residual=false)
+        self.residual = bool(residual)
+        if not (self.prior or self.residual):
+            raise ValueError("model.residual=false needs model.prior=true (nothing would be left to predict)")
         self.normaliser = Normaliser(NODE_DIM[features], EDGE_DIM[features])
         self.network = EncodeProcess(NODE_DIM[features], EDGE_DIM[features], hidden, layers, heads,
                                      attention)
@@ -154,9 +160,31 @@ class LearnedSimulator(nn.Module):
         ei = contact_graph(*args, self.dt, self.contact_margin, chain=True, extra_kick=wall_kick)
         return (ei, *wall(2 * pair_speed(ei[:, : ei.shape[1] // 2], s.vel)))
 
-    def _graph(self, s: State) -> _Graph:
+    @torch.no_grad()
+    def _events(self, s: State) -> FrameEvents:
+        """Every contact of the frame, chains included, from the frame solver (the prior)."""
+        return resolve_frame(s.pos, s.vel, s.mass, s.radius, s.restitution, s.batch, s.box, self.dt,
+                             s.num_scenes)
+
+    def _graph_and_prior(self, s: State) -> tuple["_Graph", FrameEvents | None]:
+        """The graph the network sees and, with the prior, the solved frame it corrects.
+
+        With the prior the graph is the frame's contacts: the pairs and walls the solver saw
+        touch (for graph.kind=full|radius, the builder's pairs as well, the residual staying
+        gated to real contacts). A body that touches nothing in the frame has no edge."""
+        if not self.prior:
+            return self._graph(s), None
+        ev = self._events(s)
+        pairs = ev.pairs
+        if self.graph_kind != "contact":
+            built = build_graph(self.graph_kind, s.pos, s.vel, s.radius, s.batch, self.dt,
+                                self.radius_cutoff, self.contact_margin)
+            pairs = _union_pairs(built[:, : built.shape[1] // 2], pairs, len(s.pos))
+        return self._graph(s, (torch.cat([pairs, pairs.flip(0)], dim=1), ev.wall_body, ev.wall_side)), ev
+
+    def _graph(self, s: State, edges: tuple[Tensor, Tensor, Tensor] | None = None) -> _Graph:
         n = len(s.pos)
-        ei, wb, ws = self._edges(s)
+        ei, wb, ws = self._edges(s) if edges is None else edges
         body_pairs = ei[:, : ei.shape[1] // 2]
         g = make_ghosts(s.pos, s.vel, s.batch, s.box, wb, ws)
         ghost_ids = n + torch.arange(len(wb), device=s.pos.device)
@@ -183,7 +211,9 @@ class LearnedSimulator(nn.Module):
     # --- one frame ------------------------------------------------------------------------
     def forward(self, state: State) -> StepOutput:
         """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights."""
-        g = self._graph(state)
+        if self.prior and not self.residual:
+            return self._solver_step(state)
+        g, ev = self._graph_and_prior(state)
         n = len(state.pos)
         dv = state.vel.new_zeros(n, 2, dtype=torch.float64)
         dp = torch.zeros_like(dv)
@@ -192,8 +222,9 @@ class LearnedSimulator(nn.Module):
             x, ea = self.normaliser.node(g.node_x), self.normaliser.edge(g.edge_x)
             edge_index = torch.cat([g.local_pairs, g.local_pairs.flip(0)], dim=1)
             h, e = self.network(x, edge_index, ea)
+            prior = None if ev is None else _pair_prior(ev, g, n)
             dv_l, dp_l, imp = self.decoder(h, e, g.local_pairs, g.frame, g.inv_mass,
-                                           self.normaliser.vel_scale, self.dt, g.pair_e)
+                                           self.normaliser.vel_scale, self.dt, g.pair_e, prior)
             real = g.active < n
             dv = dv.index_put((g.active[real],), dv_l[real])
             dp = dp.index_put((g.active[real],), dp_l[real])
@@ -208,11 +239,19 @@ class LearnedSimulator(nn.Module):
                           g.pairs[:, : g.num_body_pairs], impulse, g.wall_body, g.wall_side,
                           wall_impulse)
 
+    def _solver_step(self, state: State) -> StepOutput:
+        """The prior alone: the frame solver's state, no network (nothing learned to add)."""
+        ev = self._events(state)
+        pos, vel = keep_in_box(ev.pos, ev.vel, state)
+        return StepOutput(pos, vel, ev.vel - state.vel.double(), torch.cat([ev.pairs, ev.pairs.flip(0)], 1),
+                          2 * ev.pairs.shape[1], ev.pos, ev.pairs, ev.pair_impulse, ev.wall_body,
+                          ev.wall_side, ev.wall_impulse)
+
     @torch.no_grad()
     def attention_weights(self, state: State) -> tuple[Tensor, list]:
         """Edges (2, E) over bodies and wall ghosts (index ≥ N: a ghost of body ``wall_body``) and,
         per processor layer, the attention (E, heads) each edge got in this frame; [] without attention."""
-        g = self._graph(state)
+        g, _ = self._graph_and_prior(state)
         layers = list(self.network.layers)
         for layer in layers:
             layer.record_attention = True
@@ -233,7 +272,7 @@ class LearnedSimulator(nn.Module):
         edge = RunningMoments(self.normaliser.edge_mean.numel())
         speed_sq, bodies = 0.0, 0
         for s in states:
-            g = self._graph(s)
+            g, _ = self._graph_and_prior(s)
             node.add(g.node_x)
             edge.add(g.edge_x)
             speed_sq += float((s.vel.double() ** 2).sum())
@@ -274,6 +313,31 @@ class LearnedSimulator(nn.Module):
                               f"(non-finite or > {DIVERGE_FACTOR:g}x initial speed); held at their "
                               "last good state", RuntimeWarning, stacklevel=2)
             return torch.stack(ps), torch.stack(vs), diverged
+
+
+def _union_pairs(a: Tensor, b: Tensor, n: int) -> Tensor:
+    """Undirected pairs (2, ·) in either set, i < j, sorted by (i, j)."""
+    keys = torch.unique(torch.cat([a[0] * n + a[1], b[0] * n + b[1]]))  # sorted
+    return torch.stack([keys // n, keys % n])
+
+
+def _pair_prior(ev: FrameEvents, g: "_Graph", n: int) -> PairPrior:
+    """The solver's impulse, shift and first contact time for each decoder pair, in g.pairs order:
+    body pairs (found by key among the solver's sorted pairs; a builder-only pair did not touch),
+    then the wall pairs, which are the solver's own wall contacts in its order. A wall pair's
+    impulse is the one on the ghost: minus what the wall gave the body."""
+    body = g.pairs[:, : g.num_body_pairs]
+    keys, ev_keys = body[0] * n + body[1], ev.pairs[0] * n + ev.pairs[1]
+    impulse = body.new_zeros(len(keys), 2, dtype=torch.float64)
+    shift = torch.zeros_like(impulse)
+    time = torch.full((len(keys),), torch.inf, dtype=torch.float64, device=keys.device)
+    if len(ev_keys):
+        at = torch.searchsorted(ev_keys, keys).clamp_max(len(ev_keys) - 1)
+        found = ev_keys[at] == keys
+        impulse[found], shift[found], time[found] = (ev.pair_impulse[at[found]], ev.pair_shift[at[found]],
+                                                     ev.pair_time[at[found]])
+    return PairPrior(torch.cat([impulse, -ev.wall_impulse]), torch.cat([shift, -ev.wall_shift]),
+                     torch.cat([time, ev.wall_time]))
 
 
 def keep_in_box(pos: Tensor, vel: Tensor, state: State) -> tuple[Tensor, Tensor]:

@@ -90,11 +90,14 @@ def validate_config(cfg: dict) -> None:
     if m["attention"] and m["hidden"] % m["heads"]:
         _fail("model.hidden", f"must be a multiple of model.heads ({m['heads']})", m["hidden"])
     _choice(m["decoder"], "model.decoder", DECODERS)
-    for key, value in (("model.prior", m.get("prior", False)), ("graph.contact_chain", cfg["graph"].get("contact_chain", False))):
+    for key, value in (("model.prior", m.get("prior", False)), ("model.residual", m.get("residual", True)),
+                       ("graph.contact_chain", cfg["graph"].get("contact_chain", False))):
         if not isinstance(value, bool):
             _fail(key, "must be true or false", value)
     if m.get("prior") and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
+    if not m.get("residual", True) and not m.get("prior"):
+        _fail("model.residual", "false needs model.prior=true (nothing would be left to predict)", m["residual"])
     for term in ("energy", "momentum", "collision", "noise"):
         _number(cfg, f"loss.{term}", low=0)
     _number(cfg, "optim.lr", low=0, strict_low=True)

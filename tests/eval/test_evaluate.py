@@ -72,5 +72,4 @@ def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
     assert prior is not model and prior.simulator is not model.simulator
     for p, q in zip(before, model.simulator.parameters()):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
-    assert float(model.simulator.decoder.mlp[-1].weight.abs().sum()) > 0
-    assert float(prior.simulator.decoder.mlp[-1].weight.abs().sum()) == 0
+    assert model.simulator.residual and not prior.simulator.residual

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from pignn.graphs import builders
+from pignn.physics import neighbours
 from pignn.graphs.builders import (build_graph, contact_graph, full_graph, radius_graph,
                                    wall_contacts)
 
@@ -63,7 +64,7 @@ def test_full_graph_is_all_same_scene_pairs(seed):
 @pytest.mark.parametrize("dense", [True, False])
 def test_radius_graph_matches_brute_force(seed, dense, monkeypatch):
     if not dense:
-        monkeypatch.setattr(builders, "DENSE_MAX_BODIES", 0)  # force the k-d tree path
+        monkeypatch.setattr(neighbours, "DENSE_MAX_BODIES", 0)  # force the k-d tree path
     pos, vel, rad, batch = random_batch(seed)
     ei = radius_graph(pos, batch, 2.0)
     check_layout(ei)
@@ -75,7 +76,7 @@ def test_radius_graph_matches_brute_force(seed, dense, monkeypatch):
 @pytest.mark.parametrize("dense", [True, False])
 def test_contact_graph_matches_swept_disk_brute_force(seed, dense, monkeypatch):
     if not dense:
-        monkeypatch.setattr(builders, "DENSE_MAX_BODIES", 0)
+        monkeypatch.setattr(neighbours, "DENSE_MAX_BODIES", 0)
     pos, vel, rad, batch = random_batch(seed, spread=6.0)
     ei = contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False)
     check_layout(ei)
@@ -87,7 +88,7 @@ def test_contact_graph_matches_swept_disk_brute_force(seed, dense, monkeypatch):
 
 def test_contact_graph_large_scenes_use_the_tree_and_agree():
     pos, vel, rad, batch = random_batch(7, sizes=(150, 120), spread=12.0)
-    assert max(torch.bincount(batch)) > builders.DENSE_MAX_BODIES
+    assert max(torch.bincount(batch)) > neighbours.DENSE_MAX_BODIES
     ei = contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False)
     want = brute(pos, vel, rad, batch, lambda p, v, r, i, j:
                  swept_min(p[j] - p[i], v[j] - v[i], DT) <= r[i] + r[j] + MARGIN)
@@ -111,7 +112,7 @@ def chain_brute(pos, vel, rad, batch, extra=None):
 @pytest.mark.parametrize("dense", [True, False])
 def test_contact_graph_chain_pass_matches_brute_force(seed, dense, monkeypatch):
     if not dense:
-        monkeypatch.setattr(builders, "DENSE_MAX_BODIES", 0)
+        monkeypatch.setattr(neighbours, "DENSE_MAX_BODIES", 0)
     pos, vel, rad, batch = random_batch(seed, spread=6.0)
     plain = edge_set(contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=False))
     ei = contact_graph(pos, vel, rad, batch, DT, MARGIN, chain=True)

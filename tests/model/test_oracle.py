@@ -62,15 +62,32 @@ def test_shared_contacts_are_resolved_in_order_and_keep_energy():
     assert v[0, 0] <= v[1, 0] + 1e-12 and v[1, 0] <= v[2, 0] + 1e-12
 
 
-def test_gated_residual_never_touches_a_near_miss():
+def test_a_near_miss_gets_no_edge_and_no_impulse_whatever_the_weights():
     import torch
 
-    # passes 1e-3 m wide of contact: an edge (within the margin) but no impulse, whatever the weights
+    # passes 1e-3 m wide of contact: the frame solver sees no contact, so the pair gets no edge
     scene = Scene([[0.0, 0.0], [0.2, 1.001]], [[2.0, 0.0], [-2.0, 0.0]], [1.0, 2.0], [0.5, 0.5])
     sim = prior_only()
     for p in sim.decoder.parameters():
         torch.nn.init.normal_(p, std=3.0)
     state = state_from_scenes([scene])
     out = sim(state)
-    assert out.num_edges == 2
+    assert out.num_edges == 0
     assert torch.equal(out.vel, state.vel)
+
+
+def test_a_chain_pair_gets_a_learned_impulse():
+    """Issue 10: B → C, caused inside the frame by A → B, was gated to zero residual before."""
+    import torch
+
+    scene = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+                  [1.0, 1.0, 1.0], [0.5, 0.5, 0.5])
+    sim = prior_only()
+    state = state_from_scenes([scene])
+    pure = sim(state)
+    assert pure.num_edges == 4  # A–B and B–C: the chain pair is in the graph
+    torch.nn.init.normal_(sim.decoder.mlp[-1].weight, std=1.0)
+    torch.nn.init.normal_(sim.decoder.mlp[-1].bias, std=1.0)
+    moved = sim(state)
+    bc = (moved.pairs[0] == 1) & (moved.pairs[1] == 2)
+    assert not torch.allclose(moved.impulse[bc], pure.impulse[bc])

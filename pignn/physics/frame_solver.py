@@ -1,0 +1,297 @@
+"""Every contact inside one frame, for a batch of scenes at once: the physics kernel of the prior.
+
+The exact engine (``exact.py``) resolves one scene's contacts in time order, one event
+at a time, in NumPy. This module does the same for a whole batch of scenes in torch,
+so that the learned simulator's prior sees chains (A hits B, B then hits C or a wall,
+inside the same 0.1 s) instead of only the contacts predicted from the velocities at
+the start of the frame. Each loop iteration takes the next event of *every* scene that
+still has one before the end of the frame, so the loop runs as many times as the busiest
+scene of the batch has events, not the sum over scenes, and scenes leave the working set
+as soon as they are done: a frame where nothing touches costs one pass of contact times.
+
+One frame, for each scene, on its own clock t (0 → dt)::
+
+    candidates = pairs that can reach each other within the frame (``_candidates``)
+    loop:  t_next = earliest contact (pairs, walls) from now, per scene
+           advance every body of the scene by min(t_next, dt − t)
+           apply paper eq. 4 to that one contact   J = −(1+e) m_r (v_rel·n) n
+    until no scene has a contact left before dt
+
+Candidates ("model only what a scene needs"): body i gets a reach budget
+b_i = (|v_i| + 2 max_scene |v|) dt, and a pair is a candidate when its gap is at most
+b_i + b_j. A body that moves further than its budget within the frame (a light disk
+kicked by a heavy one) could meet a pair that was not a candidate, so every body's
+distance from its start is tracked at each event (the path is piecewise straight, so
+the farthest point is an event or the end); a scene where any body overran is solved
+again with the rigorous budget b_i = √(2E/m_i) dt, which holds because no contact with
+e ≤ 1 adds kinetic energy. No contact is ever missed.
+
+The output keeps the per-contact bookkeeping the decoder needs: per pair (and per wall
+contact) the total impulse J and the position shift C = −Σ_k t_k J_k, so that
+p(dt) = p + v' dt + Σ ±C/m exactly (the same ±1/m structure as the impulse, so the
+centre of mass of a free scene moves exactly ballistically).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from .neighbours import candidate_pairs, safe_norm
+
+APPROACH_TOL = 1e-10  # m/s, as in the exact engine: slower normal approach is no approach
+MAX_EVENTS_PER_FRAME = 20_000  # loop iterations of one frame; past it a scene ends ballistically, flagged
+SKIN_SPEEDS = 2.0  # extra reach budget, in the scene's top speed × dt: one hit at most doubles a speed
+NO_EVENT = torch.iinfo(torch.long).max  # "no candidate" in the per-scene argmin
+
+
+def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
+    """Time (s) until ``|dp + dv t| = sigma``; inf for pairs not approaching. Torch twin of
+    ``exact.contact_times`` (the tests hold the two together): 0 for pairs already touching
+    or overlapping and approaching; the discriminant ``|dv|² σ² − (dp × dv)²`` has no cancellation.
+    """
+    dist = torch.hypot(dp[:, 0], dp[:, 1])
+    b = (dp * dv).sum(-1)
+    a = (dv * dv).sum(-1)
+    cross = dp[:, 0] * dv[:, 1] - dp[:, 1] * dv[:, 0]
+    disc = a * sigma**2 - cross**2
+    c = (dist - sigma) * (dist + sigma)
+    hit = (b < -APPROACH_TOL * dist) & ((disc >= 0) | (c <= 0))
+    denom = torch.where(hit, disc.clamp_min(0.0).sqrt() - b, torch.ones_like(b))
+    t = torch.where(c <= 0, torch.zeros_like(c), c / denom)  # the smaller root, in its stable form
+    return torch.where(hit, t, torch.full_like(t, torch.inf))
+
+
+def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
+    """Time (s) until each disk touches each wall of its box, (M, 4) for xmin, ymin, xmax, ymax;
+    inf where it does not move at that wall or has no box (NaN row). Twin of ``exact.wall_times``."""
+    lo, hi = box[:, :2] + radius[:, None], box[:, 2:] - radius[:, None]
+    inf = torch.full_like(pos, torch.inf)
+    t_lo = torch.where(vel < -APPROACH_TOL, ((lo - pos) / vel).clamp_min(0.0), inf)
+    t_hi = torch.where(vel > APPROACH_TOL, ((hi - pos) / vel).clamp_min(0.0), inf)
+    t = torch.cat([t_lo, t_hi], dim=1)
+    return torch.where(torch.isnan(t), torch.inf, t)  # NaN: a free-space body (no box)
+
+
+def pair_impulse(dp: Tensor, dv: Tensor, m_r: Tensor, restitution: Tensor) -> Tensor:
+    """Paper eq. 4 at contact: the impulse on body j (−it on i), (P, 2); dp = p_j − p_i, dv = v_j − v_i."""
+    n = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
+    return (-(1.0 + restitution) * m_r * (dv * n).sum(-1))[:, None] * n
+
+
+@dataclass
+class FrameEvents:
+    """One resolved frame of a batch. pos, vel (N, 2) at the end of the frame, float64.
+
+    pairs (2, P) the body pairs (i < j) that touched inside the frame, pair_impulse (P, 2) the
+    total impulse on pairs[1] (−it on pairs[0]), pair_shift (P, 2) C = −Σ t_k J_k, pair_time (P,)
+    the first contact time; wall_body, wall_side (K,) the walls touched (side 0..3 = xmin, ymin,
+    xmax, ymax), wall_impulse, wall_shift (K, 2) the same for the impulse each wall gave its body,
+    wall_time (K,). events (B,) contacts per scene; capped (B,) scenes that hit MAX_EVENTS_PER_FRAME;
+    resolved (B,) scenes re-solved with the rigorous reach budget.
+    """
+
+    pos: Tensor
+    vel: Tensor
+    pairs: Tensor
+    pair_impulse: Tensor
+    pair_shift: Tensor
+    pair_time: Tensor
+    wall_body: Tensor
+    wall_side: Tensor
+    wall_impulse: Tensor
+    wall_shift: Tensor
+    wall_time: Tensor
+    events: Tensor
+    capped: Tensor
+    resolved: Tensor
+
+
+@torch.no_grad()  # no weights here; the learned residual carries the gradient
+def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restitution: Tensor,
+                  batch: Tensor, box: Tensor | None, dt: float, num_scenes: int | None = None) -> FrameEvents:
+    """Every contact of the frame [0, dt] of each scene, in time order (see the module docstring).
+
+    pos, vel (N, 2); mass, radius, restitution (N,) (restitution: the scene's e per body);
+    batch (N,) long; box (B, 4) with NaN rows for free space, or None.
+    """
+    p, v = pos.double(), vel.double()
+    m, r, e = mass.double(), radius.double(), restitution.double()
+    b = int(num_scenes if num_scenes is not None else (len(box) if box is not None
+                                                      else int(batch.max()) + 1 if len(batch) else 0))
+    box_rows = None if box is None else box.double()[batch]
+    first = _solve(p, v, m, r, e, batch, box_rows, dt, b, rigorous=False)
+    overran = first.overran
+    if not bool(overran.any()):
+        return first.events(overran)
+    # re-solve only the scenes where a body outran its budget, with the rigorous one
+    bodies = overran[batch].nonzero().flatten()
+    scene_ids = overran.nonzero().flatten()
+    local_scene = torch.full((b,), -1, dtype=torch.long, device=p.device)
+    local_scene[scene_ids] = torch.arange(len(scene_ids), device=p.device)
+    second = _solve(p[bodies], v[bodies], m[bodies], r[bodies], e[bodies], local_scene[batch[bodies]],
+                    None if box_rows is None else box_rows[bodies], dt, len(scene_ids), rigorous=True)
+    return _merge(first, second, bodies, scene_ids, overran, batch)
+
+
+@dataclass
+class _Solved:
+    pos: Tensor
+    vel: Tensor
+    pairs: Tensor
+    impulse: Tensor  # (P, 2) over candidate pairs
+    shift: Tensor
+    time: Tensor
+    wall_impulse: Tensor  # (N, 4) along the wall's axis
+    wall_shift: Tensor
+    wall_time: Tensor
+    count: Tensor  # (B,)
+    capped: Tensor
+    overran: Tensor
+
+    def events(self, resolved: Tensor) -> FrameEvents:
+        hit = torch.isfinite(self.time)
+        wb, ws = torch.isfinite(self.wall_time).nonzero(as_tuple=True)
+        return FrameEvents(self.pos, self.vel, self.pairs[:, hit], self.impulse[hit], self.shift[hit],
+                           self.time[hit], wb, ws, _axis_vector(self.wall_impulse[wb, ws], ws),
+                           _axis_vector(self.wall_shift[wb, ws], ws), self.wall_time[wb, ws],
+                           self.count, self.capped, resolved)
+
+
+def _axis_vector(value: Tensor, side: Tensor) -> Tensor:
+    """(K,) components along each wall's axis (x for sides 0, 2; y for 1, 3) → (K, 2) vectors."""
+    out = value.new_zeros(len(value), 2)
+    out[torch.arange(len(value), device=value.device), side % 2] = value
+    return out
+
+
+def _candidates(p, v, m, r, batch, dt, b, rigorous) -> tuple[Tensor, Tensor]:
+    """Candidate pairs (2, P) and each body's reach budget (N,) in m; see the module docstring."""
+    speed = safe_norm(v)
+    if rigorous:
+        energy = torch.zeros(b, dtype=p.dtype, device=p.device).index_add_(0, batch, 0.5 * m * speed**2)
+        budget = (2.0 * energy[batch] / m).sqrt() * dt
+    else:
+        top = torch.zeros(b, dtype=p.dtype, device=p.device).scatter_reduce(0, batch, speed, "amax")
+        budget = (speed + SKIN_SPEEDS * top[batch]) * dt
+    reach = float(2.0 * r.max() + 2.0 * budget.max()) if len(p) else 0.0
+    pairs = candidate_pairs(p, batch, reach)
+    i, j = pairs
+    gap = safe_norm(p[j] - p[i]) - r[i] - r[j]
+    return pairs[:, gap <= budget[i] + budget[j]], budget
+
+
+def _solve(p, v, m, r, e, batch, box_rows, dt, b, rigorous) -> _Solved:
+    """The event loop over one set of scenes (module docstring)."""
+    dev, n = p.device, len(p)
+    p, v = p.clone(), v.clone()
+    start = p.clone()
+    pairs, budget = _candidates(p, v, m, r, batch, dt, b, rigorous)
+    i, j = pairs
+    npair = pairs.shape[1]
+    sigma, e_pair, pair_scene = r[i] + r[j], e[i], batch[i]
+    m_r = m[i] * m[j] / (m[i] + m[j])
+    impulse = torch.zeros(npair, 2, dtype=p.dtype, device=dev)
+    shift, time = torch.zeros_like(impulse), torch.full((npair,), torch.inf, dtype=p.dtype, device=dev)
+    wall_imp = torch.zeros(n, 4, dtype=p.dtype, device=dev)
+    wall_shift, wall_t = torch.zeros_like(wall_imp), torch.full_like(wall_imp, torch.inf)
+    clock = torch.zeros(b, dtype=p.dtype, device=dev)
+    count = torch.zeros(b, dtype=torch.long, device=dev)
+    excursion = torch.zeros(n, dtype=p.dtype, device=dev)
+    active = torch.ones(b, dtype=torch.bool, device=dev)
+    ap = torch.arange(npair, device=dev)  # working set: candidate pairs of scenes still running
+    ab = (torch.arange(n, device=dev) if box_rows is None  # and bodies that have a wall
+          else torch.isfinite(box_rows[:, 0]).nonzero().flatten())
+    if box_rows is None:
+        ab = ab[:0]
+    for _ in range(MAX_EVENTS_PER_FRAME):
+        tp = contact_time(p[j[ap]] - p[i[ap]], v[j[ap]] - v[i[ap]], sigma[ap])
+        tw = wall_time(p[ab], v[ab], r[ab], box_rows[ab]) if len(ab) else p.new_zeros(0, 4)
+        t_next = torch.full((b,), torch.inf, dtype=p.dtype, device=dev)
+        t_next.scatter_reduce_(0, pair_scene[ap], tp, "amin")
+        t_next.scatter_reduce_(0, batch[ab], tw.min(1).values if len(ab) else tw[:, 0], "amin")
+        has = active & (t_next <= dt - clock)
+        step = torch.where(has, t_next, dt - clock) * active
+        p.addcmul_(v, step[batch][:, None])
+        clock = torch.where(has, clock + t_next, torch.where(active, torch.full_like(clock, dt), clock))
+        if not rigorous:
+            excursion = torch.maximum(excursion, safe_norm(p - start))
+        if not bool(has.any()):
+            active = has
+            break
+        _fire(has, t_next, tp, tw, ap, ab, pair_scene, batch, i, j, p, v, m, m_r, e, e_pair, clock, impulse,
+              shift, time, wall_imp, wall_shift, wall_t, count)
+        active = has
+        ap = ap[active[pair_scene[ap]]]
+        ab = ab[active[batch[ab]]]
+    capped = active.clone()
+    if bool(capped.any()):  # the cap: the rest of the frame is ballistic
+        p.addcmul_(v, ((dt - clock) * capped)[batch][:, None])
+    overran = torch.zeros(b, dtype=torch.bool, device=dev)
+    if not rigorous:
+        overran.index_put_((batch[excursion > budget * (1 + 1e-12)],), torch.tensor(True, device=dev))
+    return _Solved(p, v, pairs, impulse, shift, time, wall_imp, wall_shift, wall_t, count, capped, overran)
+
+
+def _fire(has, t_next, tp, tw, ap, ab, pair_scene, batch, i, j, p, v, m, m_r, e, e_pair, clock, impulse,
+          shift, time, wall_imp, wall_shift, wall_t, count) -> None:
+    """Apply one contact per scene in ``has``: the earliest (a pair before a wall on a tie)."""
+    dev = p.device
+    b = len(has)
+    is_next = tp == t_next[pair_scene[ap]]
+    pick = torch.full((b,), NO_EVENT, dtype=torch.long, device=dev)
+    pick.scatter_reduce_(0, pair_scene[ap][is_next], torch.arange(len(ap), device=dev)[is_next], "amin")
+    pair_scenes = has & (pick != NO_EVENT)
+    k = ap[pick[pair_scenes]]
+    if len(k):  # one contact per scene: no body is in two of them, so the updates do not collide
+        ik, jk = i[k], j[k]
+        jv = pair_impulse(p[jk] - p[ik], v[jk] - v[ik], m_r[k], e_pair[k])
+        v.index_add_(0, ik, -jv / m[ik, None])
+        v.index_add_(0, jk, jv / m[jk, None])
+        t_k = clock[pair_scene[k]]
+        impulse.index_add_(0, k, jv)
+        shift.index_add_(0, k, -t_k[:, None] * jv)
+        time[k] = torch.minimum(time[k], t_k)
+        count.index_add_(0, pair_scene[k], torch.ones_like(k))
+    wall_scenes = has & ~pair_scenes
+    if not bool(wall_scenes.any()):
+        return
+    flat = tw.flatten()
+    flat_scene = batch[ab].repeat_interleave(4)
+    is_next = (flat == t_next[flat_scene]) & wall_scenes[flat_scene]
+    pick = torch.full((b,), NO_EVENT, dtype=torch.long, device=dev)
+    pick.scatter_reduce_(0, flat_scene[is_next], torch.arange(len(flat), device=dev)[is_next], "amin")
+    chosen = pick[wall_scenes]
+    body, side = ab[chosen // 4], chosen % 4
+    axis = side % 2
+    dv = -(1.0 + e[body]) * v[body, axis]
+    v[body, axis] += dv
+    t_k = clock[batch[body]]
+    wall_imp[body, side] += m[body] * dv
+    wall_shift[body, side] -= t_k * m[body] * dv
+    wall_t[body, side] = torch.minimum(wall_t[body, side], t_k)
+    count.index_add_(0, batch[body], torch.ones_like(body))
+
+
+def _merge(first: _Solved, second: _Solved, bodies: Tensor, scene_ids: Tensor, overran: Tensor,
+           batch: Tensor) -> FrameEvents:
+    """The first pass's scenes that stayed in budget, and the re-solved ones mapped back."""
+    a, s = first.events(overran), second.events(torch.ones_like(second.capped))
+    keep = ~overran[batch[a.pairs[0]]] if a.pairs.numel() else torch.zeros(0, dtype=torch.bool)
+    keep_w = ~overran[batch[a.wall_body]]
+    pos, vel = a.pos.clone(), a.vel.clone()
+    pos[bodies], vel[bodies] = s.pos, s.vel
+    count, capped = a.events.clone(), a.capped.clone()
+    count[scene_ids], capped[scene_ids] = s.events, s.capped
+    cat = lambda x, y: torch.cat([x, y])
+    pairs = torch.cat([a.pairs[:, keep], bodies[s.pairs]], dim=1)
+    order = torch.argsort(pairs[0] * len(pos) + pairs[1])
+    wall_body = cat(a.wall_body[keep_w], bodies[s.wall_body])
+    wall_side = cat(a.wall_side[keep_w], s.wall_side)
+    w_order = torch.argsort(wall_body * 4 + wall_side)
+    return FrameEvents(pos, vel, pairs[:, order], cat(a.pair_impulse[keep], s.pair_impulse)[order],
+                       cat(a.pair_shift[keep], s.pair_shift)[order], cat(a.pair_time[keep], s.pair_time)[order],
+                       wall_body[w_order], wall_side[w_order], cat(a.wall_impulse[keep_w], s.wall_impulse)[w_order],
+                       cat(a.wall_shift[keep_w], s.wall_shift)[w_order], cat(a.wall_time[keep_w], s.wall_time)[w_order],
+                       count, capped, overran)

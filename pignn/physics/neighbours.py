@@ -1,0 +1,97 @@
+"""Neighbour search over a batch of scenes, in torch: which pairs of bodies may be close.
+
+Shared by the graph builders (``graphs/``) and the frame solver (``physics/frame_solver.py``),
+so it lives in the physics room, which imports nothing of ours.
+
+Candidate pairs come from one of two searches, chosen by size:
+- dense: every pair inside each scene, vectorised in torch — the fastest for
+  many small scenes (the training regime: 2–5 bodies) and it runs on a GPU;
+- k-d tree: SciPy's cKDTree over all bodies at once, each scene shifted along x
+  by a spacing larger than the search radius so that no scene can reach another;
+  used when a scene is large (> ``DENSE_MAX_BODIES``) so nothing is N×N.
+Pairs are returned as (2, P) long tensors with i < j, sorted by (i, j); no pair
+ever joins two scenes (``batch (N,)`` gives the scene of each body).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+DENSE_MAX_BODIES = 48  # bodies per scene up to which the dense all-pairs search is used
+DENSE_MAX_PAIRS = 4_000_000  # and at most this many candidate pairs in the batch
+REACH_SLACK = 1e-9  # m; widens the k-d tree search so round-off never drops a pair
+
+
+def as_directed(pairs: Tensor) -> Tensor:
+    """(2, P) undirected pairs → (2, 2P) directed edges in the layout above."""
+    return torch.cat([pairs, pairs.flip(0)], dim=1)
+
+
+def _canonical(i: Tensor, j: Tensor, n: int) -> Tensor:
+    """Pairs with i < j, sorted by (i, j), as a (2, P) long tensor."""
+    a, b = torch.minimum(i, j), torch.maximum(i, j)
+    order = torch.argsort(a * n + b)
+    return torch.stack([a[order], b[order]])
+
+
+def all_pairs(batch: Tensor) -> Tensor:
+    """Every unordered pair of bodies inside each scene: (2, P), i < j.
+
+    Vectorised with ``repeat_interleave``: body i of a scene is paired with the
+    bodies after it in the same scene (bodies are first sorted by scene).
+    """
+    n = len(batch)
+    device = batch.device
+    if n < 2:
+        return torch.zeros(2, 0, dtype=torch.long, device=device)
+    perm = torch.argsort(batch, stable=True)
+    sb = batch[perm]
+    counts = torch.bincount(sb)
+    ends = torch.cumsum(counts, 0)[sb]  # one past the last body of my scene (sorted order)
+    idx = torch.arange(n, device=device)
+    k = ends - 1 - idx  # partners after me in my scene
+    total = int(k.sum())
+    src = torch.repeat_interleave(idx, k)
+    start = torch.cumsum(k, 0) - k
+    dst = src + 1 + (torch.arange(total, device=device) - torch.repeat_interleave(start, k))
+    return _canonical(perm[src], perm[dst], n)
+
+
+def _kdtree_pairs(pos: Tensor, batch: Tensor, reach: float) -> Tensor:
+    """Unordered pairs within ``reach`` (same scene only), from one k-d tree; (2, P)."""
+    from scipy.spatial import cKDTree
+
+    p = pos.detach().cpu().double().numpy()
+    b = batch.cpu().numpy()
+    nb = int(b.max()) + 1
+    lo = np.full((nb, 2), np.inf)
+    hi = np.full((nb, 2), -np.inf)
+    np.minimum.at(lo, b, p)
+    np.maximum.at(hi, b, p)
+    spacing = float((hi[:, 0] - lo[:, 0]).max()) + 2.0 * reach + 1.0
+    shifted = p - lo[b]
+    shifted[:, 0] += b * spacing
+    pairs = cKDTree(shifted).query_pairs(reach + REACH_SLACK * (1.0 + reach), output_type="ndarray")
+    if len(pairs):
+        pairs = pairs[b[pairs[:, 0]] == b[pairs[:, 1]]]
+    pairs = torch.as_tensor(pairs.reshape(-1, 2).T.copy(), dtype=torch.long, device=pos.device)
+    return _canonical(pairs[0], pairs[1], len(pos))
+
+
+def candidate_pairs(pos: Tensor, batch: Tensor, reach: float | None) -> Tensor:
+    """Pairs that may lie within ``reach`` (a superset); ``None`` means every pair."""
+    if len(pos) < 2:
+        return torch.zeros(2, 0, dtype=torch.long, device=pos.device)
+    counts = torch.bincount(batch)
+    if reach is None or (int(counts.max()) <= DENSE_MAX_BODIES
+                         and int((counts * (counts - 1) // 2).sum()) <= DENSE_MAX_PAIRS):
+        return all_pairs(batch)
+    return _kdtree_pairs(pos, batch, reach)
+
+
+def safe_norm(x: Tensor) -> Tensor:
+    """|x| over the last axis, with a zero (not NaN) gradient at x = 0."""
+    sq = (x * x).sum(-1)
+    pos = sq > 0
+    return torch.where(pos, torch.where(pos, sq, torch.ones_like(sq)).sqrt(), torch.zeros_like(sq))
