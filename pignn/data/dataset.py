@@ -1,7 +1,8 @@
 """Rollout datasets on disk: ``<root>/<name>-<config-hash>/``, one PyG InMemoryDataset per split.
 
 The folder name carries a hash of the generator config and the engine
-version, so a changed config gets a new cache (PyG itself only warns when
+version (a hash of the engine's source files, and pymunk's version), so a changed
+config or engine gets a new cache (PyG itself only warns when
 ``pre_transform`` changes). The folder is built in a private temporary
 folder and renamed into place (atomic on one filesystem), under a file lock
 so two processes of a parallel sweep do not both generate it. ``meta.json``
@@ -38,17 +39,26 @@ GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n
 LATE_DEFAULTS = {"box_share": 1.0}
 
 
+PHYSICS_DIR = Path(__file__).resolve().parents[1] / "physics"
+# The physics/ files whose text decides a dataset's content, per engine: the engine itself and the
+# scene sampler. Any edit to them (a comment too) gives a new cache folder: regenerating a dataset
+# costs seconds to minutes, training on a stale one costs a wrong result (DESIGN §3).
+ENGINE_SOURCES = {"exact": ("exact.py", "sampler.py"), "pymunk": ("pymunk_engine.py", "sampler.py")}
+
+
 def engine_version(engine: str) -> str:
-    """A string that changes whenever an engine's output could change."""
-    if engine == "exact":
-        from ..physics import exact
+    """A string that changes whenever an engine's output could change: a hash of its source
+    files (:data:`ENGINE_SOURCES`) and, for pymunk, the installed pymunk version."""
+    if engine not in ENGINE_SOURCES:
+        raise ValueError(f"data.engine must be one of {', '.join(ENGINE_SOURCES)}, got {engine!r}")
+    h = hashlib.sha256()
+    for name in ENGINE_SOURCES[engine]:
+        h.update(name.encode() + b"\0" + (PHYSICS_DIR / name).read_bytes() + b"\0")
+    if engine == "pymunk":
+        import pymunk
 
-        return f"exact-{getattr(exact, 'VERSION', '1')}"
-    import pymunk
-
-    from ..physics import pymunk_engine
-
-    return f"pymunk-{pymunk.version}-{getattr(pymunk_engine, 'VERSION', '1')}"
+        return f"pymunk-{pymunk.version}-{h.hexdigest()[:12]}"
+    return f"{engine}-{h.hexdigest()[:12]}"
 
 
 def generator_config(data_cfg) -> dict:

@@ -76,3 +76,27 @@ def test_interrupted_generation_leaves_no_cache(tiny_cfg, monkeypatch):
     folder = dataset_dir(cfg)
     assert not folder.exists()
     assert not [p for p in folder.parent.iterdir() if ".tmp-" in p.name]
+
+
+def test_changed_engine_gets_a_new_cache(tiny_cfg, tmp_path, monkeypatch):
+    """DESIGN §3: an edit to an engine's source, or another pymunk, never reuses an old dataset."""
+    import shutil
+
+    import pymunk
+
+    import pignn.data.dataset as ds
+
+    cfg = small(tiny_cfg)
+    before = ensure_dataset(cfg, progress=False)
+    pymunk_before = dataset_dir(small(tiny_cfg, engine="pymunk"))
+    edited = tmp_path / "physics"
+    shutil.copytree(ds.PHYSICS_DIR, edited)
+    with open(edited / "exact.py", "a") as fh:
+        fh.write("\n# an edit to the exact engine\n")
+    monkeypatch.setattr(ds, "PHYSICS_DIR", edited)
+    after = ensure_dataset(cfg, progress=False)
+    assert after != before and after.is_dir() and before.is_dir()
+    assert verify_dataset(after) is None
+    assert dataset_dir(small(tiny_cfg, engine="pymunk")) == pymunk_before  # pymunk's sources did not change
+    monkeypatch.setattr(pymunk, "version", pymunk.version + ".post1")
+    assert dataset_dir(small(tiny_cfg, engine="pymunk")) != pymunk_before
