@@ -6,19 +6,19 @@ same seeded scenes; writes audit.md, audit.json and audit.png into the run folde
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import hydra
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
+
+from .cli.hydra_app import one_line_errors, plain, run_dir
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="audit")
+@one_line_errors("pignn.audit")
 def main(cfg: DictConfig) -> None:
     from .eval.audit import run_audit
 
-    out = Path(HydraConfig.get().runtime.output_dir)
-    result = run_audit(OmegaConf.to_container(cfg, resolve=True), out)
+    out = run_dir()
+    result = run_audit(plain(cfg), out)
     print(result["markdown_table"])
     print(f"\nwritten: {out / 'audit.md'}, {out / 'audit.json'}, {out / 'audit.png'}")
 

@@ -96,7 +96,7 @@ def cli_main(fn: Callable | None = None, *, prog: str | None = None, usage: str 
         except (ValueError, OSError) as err:
             if os.environ.get("PIGNN_TRACEBACK"):
                 raise
-            print(f"{name}: error: {_one_line(err)}", file=sys.stderr)
+            print(f"{name}: error: {one_line(err)}", file=sys.stderr)
             sys.exit(EXIT_BAD_INPUT)
         except KeyboardInterrupt:
             print(f"{name}: interrupted", file=sys.stderr)
@@ -115,7 +115,8 @@ def _module_doc(fn) -> str | None:
     return fn.__globals__.get("__doc__")
 
 
-def _one_line(err: BaseException) -> str:
+def one_line(err: BaseException) -> str:
+    """An error as one line: an OSError as 'FILE: reason', anything else its message, whitespace folded."""
     if isinstance(err, OSError) and err.strerror:
         where = err.filename if err.filename is not None else ""
         text = f"{where}: {err.strerror}" if where else err.strerror

@@ -2,10 +2,13 @@
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
+
+from .args import EXIT_BAD_INPUT, one_line
 
 
 def run_dir() -> Path:
@@ -20,14 +23,17 @@ def plain(cfg: DictConfig) -> dict:
 
 
 def one_line_errors(prog: str):
-    """Bad input or config: one line on stderr and exit status 2, never a traceback."""
+    """Bad input or config: one line on stderr and exit status 2, never a traceback (the same
+    line and status as the key=value CLIs of :mod:`pignn.cli.args`; ``PIGNN_TRACEBACK=1`` shows it)."""
     def wrap(fn):
         @functools.wraps(fn)
         def inner(*args, **kwargs):
             try:
                 return fn(*args, **kwargs)
             except ValueError as err:
-                print(f"{prog}: error: {err}", file=sys.stderr)
-                sys.exit(2)
+                if os.environ.get("PIGNN_TRACEBACK"):
+                    raise
+                print(f"{prog}: error: {one_line(err)}", file=sys.stderr)
+                sys.exit(EXIT_BAD_INPUT)
         return inner
     return wrap

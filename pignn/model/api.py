@@ -6,6 +6,7 @@
 """
 from __future__ import annotations
 
+import copy
 from typing import Sequence
 
 import numpy as np
@@ -36,15 +37,30 @@ def state_from_scenes(scenes: Sequence[Scene], device="cpu") -> State:
                  box=box)
 
 
-class PretrainedModel:
-    """A trained :class:`LearnedSimulator` behind the Python API of DESIGN §7."""
+def device_of(module: torch.nn.Module) -> torch.device:
+    """Where a module's weights live (CPU for a module without any)."""
+    for tensor in (*module.parameters(), *module.buffers()):
+        return tensor.device
+    return torch.device("cpu")
 
-    def __init__(self, simulator: LearnedSimulator, device="cpu"):
-        self.simulator = simulator.to(device).eval()
-        self.device = device
+
+class PretrainedModel:
+    """A trained :class:`LearnedSimulator` behind the Python API of DESIGN §7.
+
+    The caller's simulator is never changed: on ``device`` (default: where its weights already
+    are) it is used as it is; for another device a copy is moved there. Rollouts run without
+    gradients, so the simulator's train/eval mode does not matter here.
+    """
+
+    def __init__(self, simulator: LearnedSimulator, device=None):
+        here = device_of(simulator)
+        want = here if device is None else torch.device(device)
+        if want.type != here.type or want.index not in (None, here.index):  # "cuda" matches cuda:0
+            simulator, here = copy.deepcopy(simulator).to(want).eval(), want
+        self.simulator, self.device = simulator, here
 
     @classmethod
-    def from_simulator(cls, simulator: LearnedSimulator, device="cpu") -> "PretrainedModel":
+    def from_simulator(cls, simulator: LearnedSimulator, device=None) -> "PretrainedModel":
         return cls(simulator, device)
 
     @property

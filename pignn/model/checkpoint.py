@@ -52,7 +52,7 @@ def load_model(path=None, device="cpu") -> PretrainedModel:
     cfg, state = read_checkpoint(path)
     sim = simulator_from_config(cfg)
     sim.load_state_dict(state)
-    model = PretrainedModel.from_simulator(sim, device=device)
+    model = PretrainedModel.from_simulator(sim.eval(), device=device)
     model.config = cfg
     model.path = str(path)
     return model

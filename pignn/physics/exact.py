@@ -286,8 +286,8 @@ def rollout(scene: Scene, steps: int, max_events_per_frame: int = DEFAULT_MAX_EV
             neighbour_list: bool | None = None, **ignored) -> Trajectory:
     """Exact frames at t = k·scene.dt, k = 0..steps: positions, velocities (steps+1, N, 2), float64.
 
-    ``collisions`` counts pair contacts; the trajectory also carries
-    ``wall_collisions``. Options for other engines (e.g. ``substeps``) are ignored.
+    ``collisions`` counts pair contacts, ``wall_collisions`` body-wall contacts. Options for
+    other engines (e.g. ``substeps``) are ignored.
     """
     solver = ExactSolver(scene.positions, scene.velocities, scene.masses, scene.radii,
                          scene.restitution, scene.box, neighbour_list=neighbour_list)
@@ -297,6 +297,4 @@ def rollout(scene: Scene, steps: int, max_events_per_frame: int = DEFAULT_MAX_EV
     for k in range(1, steps + 1):
         solver.advance_to(k * scene.dt, max_events_per_frame)
         pos[k], vel[k] = solver.state()
-    traj = Trajectory(pos, vel, dt=scene.dt, collisions=solver.pair_events)
-    traj.wall_collisions = solver.wall_events
-    return traj
+    return Trajectory(pos, vel, dt=scene.dt, collisions=solver.pair_events, wall_collisions=solver.wall_events)

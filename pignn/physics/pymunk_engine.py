@@ -169,7 +169,5 @@ def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings
         pos[k] = [tuple(b.position) for b in bodies]
         vel[k] = [tuple(b.velocity) for b in bodies]
     elapsed = time.perf_counter() - start
-    traj = Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0])
-    traj.wall_collisions = contacts[1]
-    traj.us_per_frame = elapsed / steps * 1e6
-    return traj
+    return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0], wall_collisions=contacts[1],
+                      us_per_frame=elapsed / steps * 1e6)

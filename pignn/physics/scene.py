@@ -283,6 +283,7 @@ class Trajectory:
 
     ``diverged`` is set by a learned rollout that had to stop trusting itself
     (non-finite or exploding state); the frames after that are held at the last good state.
+    The counters and the timing are set by the engines that measure them (None elsewhere).
     """
 
     positions: np.ndarray
@@ -290,6 +291,8 @@ class Trajectory:
     dt: float = DEFAULT_DT
     diverged: bool = False
     collisions: int | None = None  # pair contacts resolved, where the engine counts them
+    wall_collisions: int | None = None  # body-wall contacts resolved, where the engine counts them
+    us_per_frame: float | None = None  # µs of engine stepping per frame (pymunk)
 
     @property
     def steps(self) -> int:

@@ -1,0 +1,27 @@
+"""Every entry point shows bad input as one line on stderr with exit status 2, never a traceback."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from tests.conftest import REPO
+
+
+def _run(*args, timeout=120):
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PIGNN_TRACEBACK", None)
+    return subprocess.run([sys.executable, "-m", *args], cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _one_line_error(proc, prog, needle):
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: ") and needle in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_audit_bad_option_is_one_line(tmp_path):
+    proc = _run("pignn.audit", "n_scenes=0", "progress=false", f"hydra.run.dir={tmp_path / 'run'}")
+    _one_line_error(proc, "pignn.audit", "n_scenes")
