@@ -7,9 +7,11 @@ from __future__ import annotations
 
 ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
-DECODERS = ("impulse", "node")
 FEATURES = ("invariant", "paper")
 SCHEDULERS = ("cosine", "none")
+DECODERS = ("impulse", "node")
+# decoders whose output can follow the scene's orientation only if the node features carry it
+GLOBAL_FRAME_DECODERS = ("node",)
 
 
 def _fail(key, message, value):
@@ -94,6 +96,11 @@ def validate_config(cfg: dict) -> None:
                        ("graph.contact_chain", cfg["graph"].get("contact_chain", False))):
         if not isinstance(value, bool):
             _fail(key, "must be true or false", value)
+    if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] == "invariant":
+        # invariant node and edge features + a global-frame Δv: a rotated scene gets the same Δv, so
+        # the best such model predicts Δv ≈ 0 (issue 11, §1)
+        _fail("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
+              "rotation-invariant); use graph.features=paper", m["decoder"])
     if m.get("prior") and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
     if not m.get("residual", True) and not m.get("prior"):
