@@ -120,3 +120,47 @@ class NodeDecoder(nn.Module):
 
 
 DECODERS = {"impulse": ImpulseDecoder, "node": NodeDecoder}
+
+
+class EquivariantNodeDecoder(nn.Module):
+    """Per-node Δv as a sum over the node's edges of learned coefficients × the pair frame.
+
+    For a directed edge j → i (target i), (a, b, c, d) = MLP(h_i, h_j, e_ji), and with
+    u_ij the pair frame's normal seen from i (n for i = pairs[0], −n for i = pairs[1]) and
+    w_ij = rot90(u_ij):
+        Δv_i = s Σ_j (a u_ij + b w_ij),
+        Δp_i = Σ_j [−t*_ij s (a u_ij + b w_ij) + s dt (c u_ij + d w_ij)]
+    (s the fitted velocity scale; the −t* term is the impulse decoder's mid-frame correction).
+    Outputs live in the pair frame, so with invariant features a rotated scene gives a rotated
+    Δv; the coefficients of i and j are not tied, so momentum is NOT exact by construction: it
+    separates "outputs in the pair frame" from "momentum conserved" (issue 11, §3).
+
+    h (N', H), e (2P, H) in the builders' layout [i→j ..., j→i ...], pairs (2, P) →
+    Δv (N', 2), Δp (N', 2) float64, and None (no pair impulse).
+    """
+
+    def __init__(self, hidden: int, prior: bool = False):
+        super().__init__()
+        if prior:
+            raise ValueError("model.prior=true needs model.decoder=impulse (the prior is a pair impulse)")
+        self.mlp = mlp(3 * hidden, hidden, 4)
+
+    def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
+                vel_scale: Tensor, dt: float, restitution: Tensor | None = None,
+                prior: PairPrior | None = None) -> tuple[Tensor, Tensor, None]:
+        i, j = pairs
+        p = pairs.shape[1]
+        target = torch.cat([i, j])  # edge j→i has target i: e[p:]; edge i→j has target j: e[:p]
+        source = torch.cat([j, i])
+        out = self.mlp(torch.cat([h[target], h[source], torch.cat([e[p:], e[:p]])], dim=-1)).double()
+        u = torch.cat([frame.n, -frame.n])  # towards the other body, seen from the target
+        w = torch.stack([-u[:, 1], u[:, 0]], dim=1)
+        t_star = torch.cat([frame.t_star, frame.t_star])[:, None]
+        dv_edge = vel_scale * (out[:, :1] * u + out[:, 1:2] * w)
+        dp_edge = -t_star * dv_edge + vel_scale * dt * (out[:, 2:3] * u + out[:, 3:4] * w)
+        dv = dv_edge.new_zeros(len(h), 2).index_add_(0, target, dv_edge)
+        dp = dv_edge.new_zeros(len(h), 2).index_add_(0, target, dp_edge)
+        return dv, dp, None
+
+
+DECODERS["equivariant"] = EquivariantNodeDecoder

@@ -5,11 +5,13 @@ cover types and ranges, which YAML cannot express.
 """
 from __future__ import annotations
 
+from ..model.decoders import DECODERS as _DECODERS
+
 ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
 FEATURES = ("invariant", "paper")
 SCHEDULERS = ("cosine", "none")
-DECODERS = ("impulse", "node")
+DECODERS = tuple(_DECODERS)  # impulse, node, equivariant: the model's own registry
 # decoders whose output can follow the scene's orientation only if the node features carry it
 GLOBAL_FRAME_DECODERS = ("node",)
 
@@ -100,7 +102,7 @@ def validate_config(cfg: dict) -> None:
         # invariant node and edge features + a global-frame Δv: a rotated scene gets the same Δv, so
         # the best such model predicts Δv ≈ 0 (issue 11, §1)
         _fail("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
-              "rotation-invariant); use graph.features=paper", m["decoder"])
+              "rotation-invariant); use graph.features=paper or model.decoder=equivariant", m["decoder"])
     if m.get("prior") and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
     if not m.get("residual", True) and not m.get("prior"):

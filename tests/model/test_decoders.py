@@ -91,7 +91,7 @@ def test_invariant_node_decoder_is_blind():
 def test_node_decoder_experiments_can_express_a_direction(name):
     cfg = compose(SMALL + [f"+experiment={name}"])
     validate_config(cfg)
-    assert cfg["model"]["decoder"] == "node"
+    assert cfg["model"]["decoder"] in ("node", "equivariant")
     assert expresses_direction(shake_weights(simulator_from_config(cfg)).eval())
 
 
@@ -106,3 +106,50 @@ def test_zero_node_decoder_is_caught(monkeypatch):
 
     monkeypatch.setattr(NodeDecoder, "forward", zeros)
     assert not expresses_direction(sim)
+
+
+# --- the equivariant node decoder (issue 11, §3) ---------------------------------------------
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("turns", [1, 2, 3])
+def test_equivariant_decoder_rotates_exactly_with_the_scene(seed, turns):
+    """Quarter turns are exact in floating point, so the invariant features are bit-identical and
+    Δv, Δp must rotate to round-off for random weights."""
+    sim = random_sim("equivariant", "invariant", seed=seed)
+    rot = torch.linalg.matrix_power(ROT90, turns)
+    state = scenes_state()
+    with torch.no_grad():
+        out, out_rot = sim(state), sim(rotated(state, rot))
+    assert out.num_edges > 0 and float(out.dv.abs().max()) > MIN_DV
+    assert torch.allclose(out_rot.dv, out.dv @ rot.T, atol=1e-9, rtol=0)
+    assert torch.allclose(out_rot.pos_raw, out.pos_raw @ rot.T, atol=1e-9, rtol=0)
+
+
+def test_equivariant_decoder_follows_any_rotation_and_shift():
+    sim = random_sim("equivariant", "invariant")
+    c, s = torch.cos(torch.tensor(1.234, dtype=torch.float64)), torch.sin(torch.tensor(1.234, dtype=torch.float64))
+    rot = torch.stack([torch.stack([c, -s]), torch.stack([s, c])])
+    shift = torch.tensor([7.0, -3.0], dtype=torch.float64)
+    state = scenes_state()
+    moved = State(state.pos @ rot.T + shift, state.vel @ rot.T, state.mass, state.radius,
+                  state.restitution, state.batch, None)
+    with torch.no_grad():
+        out, out2 = sim(state), sim(moved)
+    assert torch.allclose(out2.dv, out.dv @ rot.T, atol=1e-5)  # float32 network: 1e-5, not 1e-9
+    assert torch.allclose(out2.pos, out.pos @ rot.T + shift, atol=1e-5)
+
+
+def test_equivariant_decoder_does_not_conserve_momentum_by_construction():
+    """Its coefficients are per node, not per pair: Σ m Δv ≠ 0 for random weights (unlike impulse)."""
+    state = scenes_state()
+    for decoder, exact in (("equivariant", False), ("impulse", True)):
+        with torch.no_grad():
+            out = random_sim(decoder, "invariant")(state)
+        dp = torch.zeros(3, 2, dtype=torch.float64).index_add_(0, state.batch, state.mass[:, None] * out.dv)
+        assert (float(dp.abs().max()) < 1e-9) == exact, decoder
+
+
+def test_equivariant_decoder_is_in_the_config_choices():
+    cfg = compose(["model.decoder=equivariant", "model.prior=false"])
+    validate_config(cfg)
+    with pytest.raises(ValueError, match="model.prior"):
+        validate_config(compose(["model.decoder=equivariant", "model.prior=true"]))
