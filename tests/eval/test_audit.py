@@ -11,6 +11,8 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[2]
+POS_TOL_100 = 2e-3  # m; corrected pymunk at 100 substeps against the exact engine (as test_pymunk_engine)
+CONSERVED_TOL = 1e-12  # relative; the exact engine's energy (e = 1) and momentum (free space)
 
 
 def _tiny_config() -> dict:
@@ -22,7 +24,6 @@ def _tiny_config() -> dict:
 
 
 def test_audit_writes_tables_and_corrected_beats_naive(tmp_path):
-    pytest.importorskip("pignn.physics.exact")
     from pignn.eval.audit import run_audit
 
     cfg = _tiny_config()
@@ -37,10 +38,18 @@ def test_audit_writes_tables_and_corrected_beats_naive(tmp_path):
         for engine in cfg["engines"]:
             assert f"| {cond} | 5 | {engine} |" in md
     rows = {(r["condition"], r["engine"]): r for r in result["rows"]}
-    for cond in cfg["conditions"]:
-        err = {e: rows[cond, e]["position_error"]["10"] for e in ("naive", "corrected-100", "exact")}
-        assert err["exact"] == 0
+    for cond, spec in cfg["conditions"].items():
+        err = {e: rows[cond, e]["position_error"]["10"] for e in cfg["engines"]}
+        # a second engine agrees with the reference, and closer with each 10x of substeps (measured
+        # at frame 10: corrected-100 2e-4 to 6e-4 m, naive 0.01 to 0.05 m)
+        assert err["corrected-100"] < POS_TOL_100
+        assert err["corrected-1"] > err["corrected-10"] > err["corrected-100"]
         assert err["corrected-100"] < err["naive"]
+        # the reference itself answers to the conservation laws (measured ~1e-16)
+        if spec["restitution"] == 1.0:
+            assert rows[cond, "exact"]["energy_drift"] < CONSERVED_TOL
+        if not spec["box"]:
+            assert rows[cond, "exact"]["momentum_drift"] < CONSERVED_TOL
     assert rows["free-elastic", "corrected-100"]["energy_drift"] < 1e-9
     assert rows["box-elastic", "corrected-1"]["momentum_drift"] is None  # walls take momentum
     bugs = {b["bug"]: b for b in data["bugs"]}
@@ -50,7 +59,6 @@ def test_audit_writes_tables_and_corrected_beats_naive(tmp_path):
 
 
 def test_audit_cli(tmp_path):
-    pytest.importorskip("pignn.physics.exact")
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = tmp_path / "run"
     proc = subprocess.run([sys.executable, "-m", "pignn.audit", "n_scenes=2", "n_bodies=[5]", "steps=10", "bugs.trials=4",

@@ -1,10 +1,16 @@
-"""The speed and scale benches end to end on a tiny configuration, with a tiny random simulator."""
+"""The speed and scale benches end to end on a tiny configuration, with a tiny untrained simulator
+that starts as the eq. 4 prior (model.prior=true: the learned residual starts at zero)."""
 from __future__ import annotations
 
 import json
 
 import pytest
 import torch
+
+# Accuracy@0.5r on the 4 bench scenes of 20 frames (measured): the untrained prior model 1.0,
+# constant velocity 0.885, the same tiny model without the prior (random weights) 0.87.
+PRIOR_ACCURACY_FLOOR = 0.99
+CV_ACCURACY_CEILING = 0.95  # these scenes have contacts: a method that ignores them must lose accuracy
 
 
 def _bench_cfg(**changes) -> dict:
@@ -28,13 +34,14 @@ def tiny_variant():
     from pignn.model.simulator import LearnedSimulator
 
     torch.manual_seed(0)
-    return Variant("gnn tiny", LearnedSimulator(hidden=16, heads=2, layers=1).eval(), trained=False)
+    return Variant("gnn tiny", LearnedSimulator(hidden=16, heads=2, layers=1, prior=True).eval(), trained=False)
 
 
 def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
     from pignn.eval.bench import run_bench
 
-    cfg = _bench_cfg(n_scenes=4, steps=5, batch_sizes=[1, 4], latency_scenes=2, timing_scenes=4, repeats=1)
+    # 20 frames: enough for contacts, so that ignoring them costs accuracy (at 5 frames every method scores 1)
+    cfg = _bench_cfg(n_scenes=4, steps=20, batch_sizes=[1, 4], latency_scenes=2, timing_scenes=4, repeats=1)
     result = run_bench(cfg, tmp_path, variants=[tiny_variant])
     for name in ("bench.md", "bench.json", "pareto.png"):
         assert (tmp_path / name).stat().st_size > 0
@@ -43,7 +50,11 @@ def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
     assert methods == set(cfg["engines"]) | {"constant velocity", "gnn tiny"}
     assert {r["batch"] for r in rows if r["method"] == "gnn tiny"} == {1, 4}
     by = {(r["method"], r["batch"]): r for r in rows}
-    assert by["exact", 1]["accuracy"] == 1.0
+    # scored against the exact engine: a second engine agrees on every body-frame, ignoring contacts does not
+    assert by["pymunk-corrected-100", 1]["accuracy"] == 1.0
+    assert by["constant velocity", 1]["accuracy"] < CV_ACCURACY_CEILING
+    gnn = by["gnn tiny", 1]["accuracy"]
+    assert gnn >= PRIOR_ACCURACY_FLOOR and gnn > by["constant velocity", 1]["accuracy"]
     assert by["constant velocity", 1]["scene_frames_per_s"] > by["pymunk-corrected-100", 1]["scene_frames_per_s"]
     assert all(r["scene_frames_per_s"] > 0 and 0 <= r["accuracy"] <= 1 for r in rows)
     assert all((r["latency_ms"] is not None) == (r["batch"] == 1) for r in rows)

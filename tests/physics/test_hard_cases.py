@@ -36,18 +36,24 @@ INELASTIC_VELOCITY_TOL = 10 * APPROACH_TOL
 STILL_TOL = 1e-12  # m/s; "no impulse" means the velocities do not change beyond this
 TIME_LIMIT = 30.0  # s; the slowest case (e = 0, 30 disks, exact) takes ~3 s here
 
-# pymunk (corrected, 100 substeps) is not the hard-disk limit in these cases:
-PYMUNK_NOT_ELASTIC = {
-    "squeezed_simultaneous": "pymunk solves both contacts of one substep together and with 100 "
-                             "iterations does not converge for a 1:100 mass ratio: 47 % of the "
-                             "energy is lost (1,000 iterations keep it, see the test below)",
-    "squeezed_near_simultaneous": "1e-6 s apart is the same substep for pymunk: as simultaneous",
-}
-PYMUNK_OTHER_OUTCOME = {
-    "newtons_cradle": None,  # pymunk does pass the momentum through: checked
-    "touching_at_rest": "pymunk counts a zero-gap touch as a contact begin (without an impulse)",
-    "touching_comoving": "pymunk counts a zero-gap touch as a contact begin (without an impulse)",
-}
+# pymunk (corrected, 100 substeps) is not the hard-disk limit in these cases. Share of the
+# kinetic energy pymunk loses (measured 0.4736 in both): pymunk solves both contacts of one
+# substep together and with 100 iterations does not converge for a 1:100 mass ratio (1,000
+# iterations keep the energy, see test_pymunk_iterations_fix_the_squeeze); 1e-6 s apart is the
+# same substep for pymunk, so the near-simultaneous squeeze is the simultaneous one.
+PYMUNK_ENERGY_LOST = {"squeezed_simultaneous": 0.4736, "squeezed_near_simultaneous": 0.4736}
+LOST_TOL = 0.01  # share of E(0); a pymunk that kept the energy (or lost more) fails the test
+# pymunk counts a zero-gap touch as a contact begin without an impulse (pair + wall begins,
+# measured): touching_at_rest begins once, for the disk touching the wall (the pairs sit at
+# exactly r_i + r_j and do not begin); the comoving pair drifts to a round-off overlap and begins once.
+PYMUNK_TOUCH_BEGINS = {"touching_at_rest": 1, "touching_comoving": 1}
+# Bodies in each case, as its docstring (or its sampler's n_bodies) says.
+BODIES = {"head_on_equal": 2, "head_on_unequal": 2, "mass_ratio_1e3": 2, "mass_ratio_1e4": 2, "grazing_hit": 2,
+          "near_miss": 2, "fast_small_disks": 2, "fast_small_in_box": 1, "squeezed_simultaneous": 3,
+          "squeezed_near_simultaneous": 3, "newtons_cradle": 5, "touching_at_rest": 4, "touching_comoving": 2,
+          "tiny_and_huge": 5, "far_apart": 3, "lone_disk": 1, "lone_disk_box": 1, "inelastic_chain": 3,
+          "inelastic_pinned": 2, "inelastic_box": 30, "dense_box": 36, "long_rollout": 5,
+          "long_rollout_free": 5}
 
 
 @functools.lru_cache(maxsize=None)
@@ -69,10 +75,13 @@ cases = pytest.mark.parametrize("case", CASES)
 
 
 def test_the_library_holds_every_case_of_the_issue():
-    assert len(HARD_CASES) >= 20
+    assert len(HARD_CASES) >= 20 and set(HARD_CASES) == set(BODIES)
     for case, make in HARD_CASES.items():
         assert make.__doc__, f"{case} says what must hold"
-        assert make().n == make().n  # builds, and builds the same scene twice
+        a, b = make(), make()
+        assert a.n == BODIES[case], case
+        for field in ("positions", "velocities", "masses", "radii"):  # seeded: the same scene, bit for bit
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=f"{case}.{field}")
     assert HARD_CASES["long_rollout"]().steps == LONG_STEPS == 500
     assert HARD_CASES["dense_box"]().n >= 30
     radii = HARD_CASES["tiny_and_huge"]().radii
@@ -125,10 +134,13 @@ def test_elastic_energy_kept(case, engine):
     scene, traj, _ = _run(case, engine)
     if scene.restitution < 1:
         pytest.skip("inelastic (e < 1): energy falls")
-    if engine == "pymunk" and case in PYMUNK_NOT_ELASTIC:
-        pytest.xfail(PYMUNK_NOT_ELASTIC[case])
     energy = q.kinetic_energy(traj.velocities, scene.masses)
-    if energy[0] > 0:
+    if energy[0] == 0:  # touching_at_rest: nothing to conserve, so nothing may move
+        assert np.all(traj.velocities == 0)
+        np.testing.assert_array_equal(traj.positions, np.broadcast_to(scene.positions, traj.positions.shape))
+    elif engine == "pymunk" and case in PYMUNK_ENERGY_LOST:
+        assert 1 - energy[-1] / energy[0] == pytest.approx(PYMUNK_ENERGY_LOST[case], abs=LOST_TOL)
+    else:
         assert np.abs(energy / energy[0] - 1).max() <= ENERGY_TOL[engine]
 
 
@@ -150,10 +162,10 @@ def test_known_outcome(case, engine):
     scene, traj, _ = _run(case, engine)
     want = EXPECTED[case]
     if "collisions" in want:
-        if engine == "pymunk" and PYMUNK_OTHER_OUTCOME.get(case):
-            pass  # the velocities below still show that no impulse was given
-        else:
-            assert traj.collisions + traj.wall_collisions == want["collisions"]
+        count = PYMUNK_TOUCH_BEGINS.get(case, want["collisions"]) if engine == "pymunk" else want["collisions"]
+        assert traj.collisions + traj.wall_collisions == count
+    if case in PYMUNK_TOUCH_BEGINS:  # touching, not approaching: no impulse, on either engine
+        np.testing.assert_allclose(traj.velocities[-1], scene.velocities, rtol=0, atol=STILL_TOL)
     if "final_vx" in want:
         tol = VELOCITY_TOL[engine] if scene.restitution > 0 else INELASTIC_VELOCITY_TOL
         np.testing.assert_allclose(traj.velocities[-1, :, 0], want["final_vx"], rtol=0, atol=tol)
@@ -209,7 +221,7 @@ def test_inelastic_collapse_ends():
 
 
 def test_pymunk_iterations_fix_the_squeeze():
-    """The knob behind PYMUNK_NOT_ELASTIC: with 1,000 solver iterations the squeeze is elastic."""
+    """The knob behind PYMUNK_ENERGY_LOST: with 1,000 solver iterations the squeeze is elastic."""
     scene = HARD_CASES["squeezed_simultaneous"]()
     traj = simulate(scene, engine="pymunk", substeps=PYMUNK_SUBSTEPS, iterations=1000)
     energy = q.kinetic_energy(traj.velocities, scene.masses)

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from pignn.physics import exact
 from pignn.physics import quantities as q
 from pignn.physics import simulate
 from pignn.physics.pymunk_engine import PRESETS, PymunkSettings, build_space, rollout, settings_for
@@ -15,10 +16,6 @@ from pignn.physics.scene import Scene
 POS_TOL_100 = 2e-3  # m; mean position error at frame 10 with 100 substeps
 ENERGY_TOL = 1e-6  # relative elastic energy drift of the corrected preset
 E_TOL = 0.02  # tolerance on a measured effective restitution
-
-
-def _exact():
-    return pytest.importorskip("pignn.physics.exact", reason="exact engine not written yet")
 
 
 def _free_scenes(count=5, seed=1):
@@ -39,7 +36,6 @@ def _errors(preset, scenes, truths, substeps=None):
 
 
 def test_corrected_matches_exact_and_naive_is_worse():
-    exact = _exact()
     scenes = _free_scenes()
     truths = [exact.rollout(s, 10) for s in scenes]
     assert sum(t.collisions for t in truths) > 0, "the check needs collisions inside 10 frames"
@@ -51,7 +47,6 @@ def test_corrected_matches_exact_and_naive_is_worse():
 
 
 def test_error_shrinks_with_substeps():
-    exact = _exact()
     scenes = _free_scenes(3, seed=5)
     truths = [exact.rollout(s, 10) for s in scenes]
     errs = [_errors("corrected", scenes, truths, substeps=k)[0] for k in (1, 10, 100)]
@@ -157,7 +152,6 @@ def test_settings_are_checked():
 
 
 def test_corrected_matches_exact_many_scenes_box():
-    exact = _exact()
     scenes = sample_scenes(SamplerConfig(n_bodies=(5,), box=(-6, -6, 6, 6), steps=10), 20, 7)
     truths = [exact.rollout(s, 10) for s in scenes]
     err, drift = _errors("corrected", scenes, truths, substeps=100)

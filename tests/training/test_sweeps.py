@@ -20,6 +20,9 @@ import yaml
 from tests.conftest import CONF, REPO, TINY
 
 SUBDIR = "hydra.sweep.subdir=${hydra.job.num}"
+# Test accuracy@0.5r of each tiny job (2–5 bodies, one epoch, model.prior=true), measured 1.0 for
+# seeds 0 and 1; constant velocity scores 0.586 on the same test scenes. A job that trained a broken model fails.
+TINY_ACCURACY_FLOOR = 0.99
 
 
 def sweep(args, timeout=300):
@@ -40,7 +43,7 @@ def check_two_jobs(folder: Path) -> list[dict]:
     configs = []
     for job in found:
         metrics = json.loads((job / "metrics.json").read_text())
-        assert 0.0 <= metrics["accuracy"] <= 1.0
+        assert metrics["accuracy"] >= TINY_ACCURACY_FLOOR, (job.name, metrics["accuracy"])
         configs.append(yaml.safe_load((job / ".hydra" / "config.yaml").read_text()))
     assert [c["seed"] for c in configs] == [0, 1]
     return configs

@@ -8,12 +8,31 @@ import pytest
 from pignn.training.run import train
 from tests.conftest import TINY
 
+# Test accuracy@0.5r of the tiny config (2–5 body scenes, model.prior=true) after one fast_dev_run
+# batch, measured 1.0 (the eq. 4 prior carries it); constant velocity scores 0.586 on the same
+# 8 test scenes. A decoder that loses the prior, or a rollout scored against the wrong truth, fails.
+TINY_ACCURACY_FLOOR = 0.99
+
 
 def test_fast_dev_run_trains_and_tests(tiny_cfg, tmp_path):
     tiny_cfg["trainer"]["fast_dev_run"] = True
     metrics = train(tiny_cfg, tmp_path / "run")
-    assert 0.0 <= metrics["accuracy"] <= 1.0
+    assert metrics["accuracy"] >= TINY_ACCURACY_FLOOR
+    assert metrics["accuracy"] > _constant_velocity_accuracy(tiny_cfg)
     assert metrics["momentum_error_max"] < 1e-9  # impulse decoder: momentum exact whatever the weights
+
+
+def _constant_velocity_accuracy(cfg) -> float:
+    """The baseline's accuracy on the run's own test scenes (truth: the dataset's engine)."""
+    from pignn.data.datamodule import RolloutDataModule
+    from pignn.data.dataset import data_to_scene, data_to_truth
+    from pignn.eval.baselines import constant_velocity_batch
+    from pignn.eval.metrics import aggregate
+
+    dt = float(cfg["data"]["dt"])
+    data = RolloutDataModule(cfg["data"]).scenes("test")
+    scenes, truths = [data_to_scene(d, dt) for d in data], [data_to_truth(d, dt) for d in data]
+    return aggregate(scenes, truths, constant_velocity_batch(scenes))["accuracy"]
 
 
 @pytest.fixture(scope="module")
