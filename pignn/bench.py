@@ -8,7 +8,7 @@ bench.json and pareto.png into the run folder (``outputs/bench/speed_<date>``) a
 ``python -m pignn.bench suite=scale``: cost against body count and density for the contact,
 radius and full graphs (scale.md, scale.json, scale.png). ``suite=train``: training
 windows per second of each processor variant, side by side (train_bench.md). Logic: ``pignn.eval.bench``,
-``pignn.eval.scale_bench``; settings: ``conf/bench.yaml``.
+``pignn.eval.scale_bench``, ``pignn.reports.train_bench``; settings: ``conf/bench.yaml``.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def main(cfg: DictConfig) -> None:
     if cfg["suite"] not in SUITES:
         raise ValueError(f"suite must be one of {', '.join(SUITES)}, got {cfg['suite']!r}")
     if cfg["suite"] == "train":
-        from .eval.train_bench import run_train_bench
+        from .reports.train_bench import run_train_bench
 
         print(run_train_bench(cfg, out)["markdown"])
         return

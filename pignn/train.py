@@ -8,9 +8,10 @@ from .cli.hydra_app import one_line_errors, plain, run_dir
 @hydra.main(version_base=None, config_path="conf", config_name="config")
 @one_line_errors("pignn.train")
 def main(cfg: DictConfig) -> float:
+    from .reports.run_report import training_report
     from .training.run import train
 
-    metrics = train(plain(cfg), run_dir())
+    metrics = train(plain(cfg), run_dir(), report=training_report)
     print(f"test accuracy@0.5r {metrics.get('accuracy', float('nan')):.4f}, "
           f"compliance {metrics.get('compliance', float('nan')):.4f}; run folder {run_dir()}")
     return metrics.get("accuracy", 0.0)  # for sweepers that optimise

@@ -1,4 +1,5 @@
-"""``key=value`` arguments and a one-line-error ``main`` for the non-Hydra CLIs (``simulate``, ``predict``).
+"""``key=value`` arguments and a one-line-error ``main`` for the non-Hydra CLIs (``simulate``, ``predict``,
+``stability``).
 
     SPEC = {"scene": Path, "steps": positive_int, "engine": choice("exact", "pymunk")}
 
@@ -63,6 +64,13 @@ def positive_int(raw: str) -> int:
     if value <= 0:
         raise ValueError(f"must be a positive integer, got {value}")
     return value
+
+
+def boolean(raw: str) -> bool:
+    """A converter for switches (``residual=false``): true or false."""
+    if raw.lower() not in ("true", "false"):
+        raise ValueError(f"expected true or false, got {raw!r}")
+    return raw.lower() == "true"
 
 
 def choice(*options: str) -> Callable[[str], str]:

@@ -16,10 +16,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..physics.engines import simulate
-from ..physics.sampler import SamplerConfig, sample_scenes
+from ..physics.sampler import STREAMS, SamplerConfig, sample_scenes
 
 CHUNK = 50  # scenes per worker task: large enough to amortise process hand-off
-SPLIT_STREAMS = {"train": 0, "val": 1, "test": 2}  # each split draws from its own seed stream
 
 
 @dataclass(frozen=True)
@@ -38,7 +37,7 @@ def _engine_options(spec: SplitSpec) -> dict:
 
 def _roll_chunk(args):
     spec, start, count = args
-    scenes = sample_scenes(spec.sampler, count, [spec.seed, SPLIT_STREAMS[spec.split]], start=start)
+    scenes = sample_scenes(spec.sampler, count, [spec.seed, STREAMS[spec.split]], start=start)
     trajs = simulate(scenes, spec.sampler.steps, spec.engine, **_engine_options(spec))
     return scenes, trajs
 

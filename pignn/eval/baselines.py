@@ -1,11 +1,17 @@
-"""Reference predictors that every learned model must beat."""
+"""Reference predictors that every learned model must beat, and the table that sets a model beside them."""
 from __future__ import annotations
 
+import time
 from typing import Sequence
 
 import numpy as np
 
+from ..model.api import PretrainedModel
+from ..physics.engines import simulate
 from ..physics.scene import Scene, Trajectory, stack_scenes
+from .metrics import aggregate
+
+BASELINE_COLUMNS = ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene")
 
 
 def _ballistic(pos: np.ndarray, vel: np.ndarray, steps: int, dt: float):
@@ -41,3 +47,28 @@ def constant_velocity_batch(scenes: Sequence[Scene], steps: int | None = None) -
     bounds = np.cumsum([0] + [s.n for s in scenes])
     return [Trajectory(P[:, a:b].copy(), V[:, a:b].copy(), s.dt, collisions=0)
             for s, a, b in zip(scenes, bounds[:-1], bounds[1:])]
+
+
+def rollout_model(simulator, scenes):
+    """Trajectories of a LearnedSimulator for a list of Scenes (batched, where its weights are), and
+    seconds taken. The simulator is not moved or changed (it may be a training run's ``module.sim``)."""
+    t0 = time.perf_counter()
+    preds = PretrainedModel.from_simulator(simulator).rollout(scenes)
+    return preds, time.perf_counter() - t0
+
+
+def baseline_rows(scenes, truths, model_preds, model_seconds) -> list[dict]:
+    """The model beside constant velocity and the 1-substep pymunk engine, on the same scenes."""
+    rows = []
+
+    def add(name, preds, seconds):
+        m = aggregate(scenes, truths, preds)
+        rows.append({"method": name, **{k: m.get(k) for k in BASELINE_COLUMNS[1:-1]},
+                     "ms_per_scene": 1e3 * seconds / len(scenes)})
+
+    add("PI-GNN (this run)", model_preds, model_seconds)
+    t0 = time.perf_counter()
+    add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    add("pymunk corrected, 1 substep", simulate(scenes, None, "pymunk", substeps=1), time.perf_counter() - t0)
+    return rows

@@ -138,7 +138,7 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections) -> dict:
     """The checkpoint's own test split (regenerated from its config if the cache is gone)."""
     from ..data.dataset import RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
     from .figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
-    from .run_report import baseline_rows
+    from .baselines import baseline_rows
 
     folder = ensure_dataset(cfg["data"])
     data = list(RolloutDataset(folder, "test"))

@@ -1,6 +1,8 @@
 """How long a learned rollout stays physical: frames before the energy of an elastic scene drifts.
 
-    python -m pignn.eval.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5] [residual=false]
+    python -m pignn.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5] [residual=false]
+
+(``python -m pignn.eval.stability`` still works: an alias of that CLI.)
 
 Elastic box scenes are the hard case: in free space bodies fly apart and stop
 colliding, so any model looks stable. Each scene is rolled out for ``frames``
@@ -9,16 +11,12 @@ which |E(k) − E(0)| / E(0) exceeds ``ENERGY_DRIFT_TOL``.
 """
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from ..cli.args import cli_main, parse_kv, positive_int
-
 from ..physics.quantities import kinetic_energy
-from ..physics.sampler import SamplerConfig, sample_scenes
+from ..physics.sampler import STREAMS, SamplerConfig, sample_scenes
 
 ENERGY_DRIFT_TOL = 0.01  # the issue's "drifts more than 1 %"
 BOX = (-5.0, -5.0, 5.0, 5.0)  # m
@@ -27,7 +25,7 @@ BOX = (-5.0, -5.0, 5.0, 5.0)  # m
 def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5, seed: int = 0) -> dict:
     """Per-scene frames before a 1 % energy drift (``frames`` if never), and a summary."""
     cfg = SamplerConfig(n_bodies=(bodies,), box=BOX, steps=frames)
-    scenes = sample_scenes(cfg, n_scenes, [seed, 11])
+    scenes = sample_scenes(cfg, n_scenes, [seed, STREAMS["stability"]])
     t0 = time.perf_counter()
     preds = model.rollout(scenes, steps=frames)
     seconds = time.perf_counter() - t0
@@ -47,25 +45,7 @@ def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5
             "diverged": int(sum(p.diverged for p in preds)), "seconds": round(seconds, 1)}
 
 
-def _boolean(raw: str) -> bool:
-    if raw.lower() not in ("true", "false"):
-        raise ValueError(f"expected true or false, got {raw!r}")
-    return raw.lower() == "true"
+if __name__ == "__main__":  # the old entry point: run the CLI (by name: eval/ does not import the CLIs above it)
+    import runpy
 
-
-@cli_main(prog="pignn.eval.stability")
-def main(argv: list[str]) -> int:
-    from ..model.checkpoint import load_model, without_residual
-
-    kv = parse_kv(argv, {"checkpoint": Path, "frames": positive_int, "scenes": positive_int,
-                         "bodies": positive_int, "residual": _boolean})
-    model = load_model(kv.get("checkpoint"))
-    if not kv.get("residual", True):
-        model = without_residual(model)
-    out = stable_frames(model, kv.get("frames", 2000), kv.get("scenes", 32), kv.get("bodies", 5))
-    print(out)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    runpy.run_module("pignn.stability", run_name="__main__", alter_sys=True)

@@ -108,6 +108,12 @@ def _sample_pileup(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
                  steps=cfg.steps, dt=cfg.dt, source="sampler:pileup")
 
 
+# Every consumer of scenes draws from its own stream, ``sample_scenes(cfg, n, [seed, STREAMS[name]])``,
+# so that no probe or suite ever scores a model on the scenes of its own training split (and the
+# same seed still gives the same scenes everywhere). pignn.eval.evaluate's suites use 7 as well.
+STREAMS = {"train": 0, "val": 1, "test": 2, "evaluate": 7, "stability": 11}
+
+
 def sample_scenes(cfg: SamplerConfig, count: int, seed: int, start: int = 0) -> list[Scene]:
     """Scenes ``start .. start+count-1`` of the stream for ``seed`` (independent of ``start``)."""
     children = np.random.SeedSequence(seed).spawn(start + count)[start:]

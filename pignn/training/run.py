@@ -1,4 +1,4 @@
-"""One training run, start to end: data, fit, test, metrics.json, report.md."""
+"""One training run, start to end: data, fit, test, metrics.json (and the report it is handed)."""
 from __future__ import annotations
 
 import json
@@ -6,6 +6,7 @@ import logging
 import os
 import time
 from pathlib import Path
+from typing import Callable
 
 import lightning as L
 import torch
@@ -15,6 +16,7 @@ from torch_geometric.loader import DataLoader
 
 from ..data.datamodule import RolloutDataModule
 from ..data.dataset import dataset_summary
+from ..eval.report import write_metrics_json
 from .config import validate_config
 from .module import PIGNNModule, state_of
 
@@ -37,8 +39,11 @@ def fit_normaliser(module: PIGNNModule, dm: RolloutDataModule) -> None:
     module.sim.fit_normaliser(states)
 
 
-def train(cfg: dict, run_dir: Path) -> dict:
-    """Fit, test and report; returns the test metrics (DESIGN §6 names)."""
+def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
+    """Fit, test and write metrics.json; returns the test metrics (DESIGN §6 names).
+
+    ``report(run_dir, cfg, metrics, datamodule, module, best_ckpt, data_summary)`` then writes the
+    run's report.md, on rank 0 only (``pignn.train`` passes ``pignn.reports.run_report.training_report``)."""
     validate_config(cfg)
     strategy = str(cfg["trainer"].get("strategy", "auto"))
     if any(word in strategy for word in ("spawn", "fork", "notebook")):
@@ -88,7 +93,7 @@ def train(cfg: dict, run_dir: Path) -> dict:
                     "train_windows_per_s": round(windows / max(fit_seconds, 1e-9), 1),
                     "parameters": sum(p.numel() for p in module.sim.parameters())})
     if trainer.is_global_zero:  # under DDP only rank 0 writes metrics.json and report.md
-        _write_outputs(run_dir, cfg, metrics, dm, module, logger, best)
+        _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report)
     return metrics
 
 
@@ -107,9 +112,7 @@ def _refuse_ddp_in_multirun(trainer) -> None:
                          "with tasks_per_node = trainer.devices (docs/scale_out.md)")
 
 
-def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best):
-    from ..eval.report import write_metrics_json
-
+def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report):
     write_metrics_json(run_dir, metrics)
     try:
         logger.log_hyperparams(_flat_hparams(cfg), {f"hparam/{k}": v for k, v in metrics.items()
@@ -117,12 +120,8 @@ def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best):
                                                              "momentum_rate", "energy_error")})
     except Exception as err:  # the HParams tab is a convenience; never lose the run over it
         log.warning("could not log hparams: %s", err)
-    try:
-        from ..eval.run_report import training_report
-
-        training_report(run_dir, cfg, metrics, dm, module, best, dataset_summary(dm.folder))
-    except ImportError:
-        log.warning("report module missing; wrote metrics.json only")
+    if report is not None:
+        report(run_dir, cfg, metrics, dm, module, best, dataset_summary(dm.folder))
     log.info("test metrics: %s", json.dumps({k: metrics[k] for k in ("accuracy", "compliance") if k in metrics}))
 
 

@@ -25,3 +25,14 @@ def _one_line_error(proc, prog, needle):
 def test_audit_bad_option_is_one_line(tmp_path):
     proc = _run("pignn.audit", "n_scenes=0", "progress=false", f"hydra.run.dir={tmp_path / 'run'}")
     _one_line_error(proc, "pignn.audit", "n_scenes")
+
+
+def test_stability_bad_key_is_one_line_under_both_names():
+    _one_line_error(_run("pignn.stability", "frames=abc"), "pignn.stability", "frames=abc")
+    _one_line_error(_run("pignn.eval.stability", "bodies=0"), "pignn.stability", "bodies=0")  # the old path
+
+
+def test_stability_old_path_runs_the_cli():
+    proc = _run("pignn.eval.stability", "frames=5", "scenes=2", "bodies=3")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.startswith("pignn.stability: ") and "'never_drifted'" in proc.stdout

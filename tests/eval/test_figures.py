@@ -95,7 +95,7 @@ def test_markdown_table():
 
 
 def test_attention_figure_draws_the_busiest_frame(tmp_path):
-    from pignn.eval.run_report import _attention_figure
+    from pignn.reports.run_report import _attention_figure
     from pignn.model.simulator import LearnedSimulator
     from pignn.physics.engines import simulate
     from pignn.physics.sampler import SamplerConfig, sample_scenes
@@ -121,7 +121,7 @@ def _overlapping_truth():
 
 def test_every_report_figure_draws_a_truth_frame_that_overlaps(tmp_path):
     """Issue 9: a truth frame is not user input; the report draws it without validating it."""
-    from pignn.eval.run_report import _attention_figure
+    from pignn.reports.run_report import _attention_figure
     from pignn.model.simulator import LearnedSimulator
 
     scene, truth = _overlapping_truth()

@@ -4,8 +4,8 @@ import types
 
 import pytest
 
-from pignn.eval import train_bench
-from pignn.eval.train_bench import VARIANTS, run_train_bench
+from pignn.reports import train_bench
+from pignn.reports.train_bench import VARIANTS, run_train_bench
 
 ROUNDS, BATCHES = 2, 2
 

@@ -1,6 +1,7 @@
 """The report at the end of a training run: figures, baselines on the same test scenes, report.md.
 
-Shared by ``pignn.train`` (after testing) and ``pignn.evaluate`` (for any checkpoint).
+``pignn.train`` hands :func:`training_report` to :func:`pignn.training.run.train`, which calls it
+on rank 0 after testing; training itself does not know the report (this room stands above it).
 """
 from __future__ import annotations
 
@@ -8,43 +9,13 @@ import logging
 import time
 from pathlib import Path
 
-from .figures import (accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram,
-                      loss_curves_plot, parameter_counts_plot, rollout_gif, trajectory_plot)
-from .metrics import aggregate
-from .report import markdown_table, write_report
+from ..eval.baselines import BASELINE_COLUMNS, baseline_rows, rollout_model
+from ..eval.figures import (accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram,
+                            loss_curves_plot, parameter_counts_plot, rollout_gif, trajectory_plot)
+from ..eval.report import markdown_table, write_report
 
 log = logging.getLogger(__name__)
 FIGURE_SCENES = 3  # test scenes drawn as trajectory plots
-BASELINE_COLUMNS = ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene")
-
-
-def rollout_model(simulator, scenes):
-    """Trajectories of a LearnedSimulator for a list of Scenes (batched), and seconds taken."""
-    from ..model.api import PretrainedModel
-
-    t0 = time.perf_counter()
-    preds = PretrainedModel.from_simulator(simulator).rollout(scenes)
-    return preds, time.perf_counter() - t0
-
-
-def baseline_rows(scenes, truths, model_preds, model_seconds) -> list[dict]:
-    """The model beside constant velocity and the 1-substep pymunk engine, on the same scenes."""
-    from ..physics.engines import simulate
-    from .baselines import constant_velocity_batch
-
-    rows = []
-
-    def add(name, preds, seconds):
-        m = aggregate(scenes, truths, preds)
-        rows.append({"method": name, **{k: m.get(k) for k in BASELINE_COLUMNS[1:-1]},
-                     "ms_per_scene": 1e3 * seconds / len(scenes)})
-
-    add("PI-GNN (this run)", model_preds, model_seconds)
-    t0 = time.perf_counter()
-    add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    add("pymunk corrected, 1 substep", simulate(scenes, None, "pymunk", substeps=1), time.perf_counter() - t0)
-    return rows
 
 
 def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) -> Path:
@@ -93,7 +64,7 @@ def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) 
 def _attention_figure(sim, scenes, truths, path, candidates: int = 50):
     """The frame with the most contact edges among the first ``candidates`` test scenes."""
     from ..model.api import state_from_scenes
-    from .figures import attention_plot
+    from ..eval.figures import attention_plot
 
     if not any(getattr(layer.conv, "heads", None) for layer in sim.network.layers):
         return None  # no attention layers (model.attention=false): nothing to draw

@@ -12,7 +12,11 @@ from pathlib import Path
 
 import torch
 
-from .report import markdown_table
+from ..data.datamodule import RolloutDataModule
+from ..eval.report import markdown_table
+from ..model.checkpoint import simulator_from_config
+from ..training import losses
+from ..training.module import state_of
 
 VARIANTS = {
     "default (attention, impulse + prior)": {},
@@ -23,11 +27,6 @@ VARIANTS = {
 
 
 def run_train_bench(cfg: dict, out_dir: Path, rounds: int = 5, batches: int = 10) -> dict:
-    from ..data.datamodule import RolloutDataModule
-    from ..model.checkpoint import simulator_from_config
-    from ..training import losses
-    from ..training.module import state_of
-
     torch.set_num_threads(int(cfg.get("threads") or 1))
     dm = RolloutDataModule(cfg["data"], margin=cfg["graph"]["contact_margin"])
     dm.setup()
