@@ -20,4 +20,5 @@ dt: 0.1                  # s
 workers: 2               # generation processes
 batch_size: 128          # training windows per batch
 unroll: 2                # frames per training window (the unrolled loss)
+quiet_share: 0.05        # share of contact-free windows kept for training (models without the contact graph must learn to leave free bodies alone)
 num_workers: 0           # DataLoader workers

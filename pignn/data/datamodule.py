@@ -37,7 +37,8 @@ class RolloutDataModule(L.LightningDataModule):
     def __init__(self, data_cfg: dict, margin: float = 0.1, seed: int = 0, quiet_share: float = 0.05):
         super().__init__()
         self.cfg = dict(data_cfg)
-        self.margin, self.seed, self.quiet_share = margin, seed, quiet_share
+        self.margin, self.seed = margin, seed
+        self.quiet_share = float(self.cfg.get("quiet_share", quiet_share))  # data.quiet_share, if set
         self.folder = None
         self._splits: dict = {}
         self._windows: dict = {}

@@ -77,6 +77,8 @@ def validate_config(cfg: dict) -> None:
     _number(cfg, "data.substeps", low=1, integer=True)
     _number(cfg, "data.unroll", low=1, high=d["steps"], integer=True)
     _number(cfg, "data.batch_size", low=1, integer=True)
+    if "quiet_share" in d:
+        _number(cfg, "data.quiet_share", low=0, high=1)
     if d["box"] is not None and (not isinstance(d["box"], (list, tuple)) or len(d["box"]) != 4
                                  or d["box"][2] <= d["box"][0] or d["box"][3] <= d["box"][1]):
         _fail("data.box", "must be null or [xmin, ymin, xmax, ymax] with xmax > xmin, ymax > ymin", d["box"])

@@ -87,7 +87,7 @@ def test_invariant_node_decoder_is_blind():
     assert torch.equal(dv, dv_rot) and not expresses_direction(sim)
 
 
-@pytest.mark.parametrize("name", ["ablation_nodedecoder"])
+@pytest.mark.parametrize("name", ["ablation_nodedecoder", "paper_model"])
 def test_node_decoder_experiments_can_express_a_direction(name):
     cfg = compose(SMALL + [f"+experiment={name}"])
     validate_config(cfg)

@@ -24,6 +24,10 @@ EXPERIMENTS = {
     "ablation_nophys": lambda c: c["loss"]["energy"] == c["loss"]["momentum"] == c["loss"]["collision"] == 0,
     "ablation_fullgraph": lambda c: c["graph"]["kind"] == "full",
     "ablation_nodedecoder": lambda c: c["model"]["decoder"] == "node" and c["model"]["prior"] is False,
+    "paper_model": lambda c: (c["graph"]["features"], c["graph"]["kind"], c["model"]["decoder"], c["model"]["prior"],
+                              c["model"]["layers"], c["model"]["hidden"], c["model"]["heads"]) ==
+                             ("paper", "full", "node", False, 3, 128, 8) and c["loss"]["noise"] > 0
+                             and min(c["loss"]["energy"], c["loss"]["momentum"], c["loss"]["collision"]) > 0,
     "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
     "pretrained": lambda c: c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
@@ -54,6 +58,7 @@ def test_experiment_changes_what_it_claims(name):
     ("data.engine=bullet", "data.engine"),
     ("graph.kind=knn", "graph.kind"),
     ("model.decoder=edge", "model.decoder"),
+    ("data.quiet_share=1.5", "data.quiet_share"),
     ("model.hidden=100", "model.hidden"),
     ("model.attention=maybe", "model.attention"),
     ("loss.energy=-1", "loss.energy"),
