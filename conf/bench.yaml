@@ -5,6 +5,7 @@ defaults:
   - data: default        # the sampler ranges (mass, radius, speed) and dt of the bench scenes
   - graph: contact       # graph and model of the untrained stand-in (no checkpoint found)
   - model: default       # and of the scale suite's network
+  - bench_scenes: free   # free | pileup | crowded_box: the scene set of the speed suite (conf/bench_scenes/)
   - _self_
 
 suite: speed             # speed | scale | train
@@ -16,7 +17,6 @@ gpu: auto                # auto: GNN rows on CUDA as well when a GPU is present;
 checkpoints: []          # GNN variants, one row block each (a path whose name holds '=' needs quotes)
 shipped: true            # also pignn/pretrained/pignn.ckpt, when it exists
 n_scenes: 256            # bench scenes (truth and accuracy over all of them)
-n_bodies: [5]            # body counts of the bench scenes
 steps: 50                # frames of dt
 batch_sizes: [1, 64, 1024]   # GNN and constant-velocity batches (scenes replicated past n_scenes)
 latency_scenes: 16       # scenes rolled one at a time: the batch-1 rows and the latency
@@ -31,6 +31,8 @@ engines:                 # name -> engine (exact | pymunk), pymunk preset and su
   pymunk-corrected-1: {engine: pymunk, preset: corrected, substeps: 1}
   pymunk-corrected-10: {engine: pymunk, preset: corrected, substeps: 10}
   pymunk-corrected-100: {engine: pymunk, preset: corrected, substeps: 100}
+  pymunk-corrected-1000: {engine: pymunk, preset: corrected, substeps: 1000}
+prior_alone: true        # also bench each checkpoint with a prior as its prior alone (residual=false: no network runs)
 
 targets:
   scene_seconds: 0.1     # one 5-body scene, 50 frames, one CPU core (50x real time)

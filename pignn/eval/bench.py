@@ -98,12 +98,25 @@ def _check(cfg: dict) -> None:
 
 
 def bench_scenes(cfg: dict) -> list:
-    """The seeded bench scenes: the sampler of DESIGN §1 in free space, ``n_bodies`` bodies."""
+    """The seeded bench scenes: the sampler of DESIGN §1 with ``n_bodies`` bodies and the scene
+    set's overrides (``sampler``: layout, box, radius, restitution, aim; conf/bench_scenes/)."""
     d = cfg.get("data", {})
-    sampler = SamplerConfig(n_bodies=tuple(cfg["n_bodies"]), mass=tuple(d.get("mass", (0.5, 5.0))),
-                            radius=tuple(d.get("radius", (0.2, 1.0))), speed=tuple(d.get("speed", (0.5, 3.0))),
-                            steps=int(cfg["steps"]), dt=float(d.get("dt", 0.1)))
+    ranges = {"mass": d.get("mass", (0.5, 5.0)), "radius": d.get("radius", (0.2, 1.0)),
+              "speed": d.get("speed", (0.5, 3.0))}
+    over = dict(cfg.get("sampler") or {})
+    for key in ("mass", "radius", "speed", "restitution", "box"):
+        if over.get(key) is not None:
+            over[key] = tuple(over[key])
+    sampler = SamplerConfig(n_bodies=tuple(cfg["n_bodies"]), steps=int(cfg["steps"]), dt=float(d.get("dt", 0.1)),
+                            **{k: tuple(v) for k, v in ranges.items()} | over)
     return sample_scenes(sampler, int(cfg["n_scenes"]), seed=int(cfg["seed"]))
+
+
+def scene_set_label(cfg: dict) -> str:
+    over = cfg.get("sampler") or {}
+    kind = "pile-up" if over.get("layout") == "pileup" else "boxed" if over.get("box") else "free-space"
+    extra = ", ".join(f"{k} {v}" for k, v in over.items() if k != "layout")
+    return f"{kind} scenes of {'/'.join(map(str, cfg['n_bodies']))} bodies" + (f" ({extra})" if extra else "")
 
 
 # --- the GNN variants -------------------------------------------------------------------
@@ -112,7 +125,7 @@ def load_variants(cfg: dict) -> tuple[list[Variant], list[str]]:
 
     Returns (variants, notes on checkpoints that could not be loaded).
     """
-    from ..model.checkpoint import load_model, simulator_from_config
+    from ..model.checkpoint import load_model, simulator_from_config, without_residual
 
     paths = [Path(p) for p in cfg.get("checkpoints") or []]
     if cfg.get("shipped", True) and SHIPPED.is_file() and SHIPPED.resolve() not in [p.resolve() for p in paths]:
@@ -129,6 +142,10 @@ def load_variants(cfg: dict) -> tuple[list[Variant], list[str]]:
             continue
         variants.append(Variant(_variant_name(path), model.simulator, True,
                                 {"checkpoint": str(path), **_describe(model.config)}))
+        if cfg.get("prior_alone", True) and model.simulator.prior and model.simulator.residual:
+            alone = without_residual(model).simulator
+            variants.append(Variant(_variant_name(path) + " prior alone", alone, True,
+                                    {"checkpoint": f"{path} (residual=false)", **_describe(model.config)}))
     if not variants:
         torch.manual_seed(int(cfg["seed"]))
         sim = simulator_from_config(cfg)
@@ -407,7 +424,7 @@ def _write(result: dict, out_dir: Path) -> None:
     left = "\n".join(f"- {x}" for x in result["not_measured"]) or "- nothing"
     text = f"""# Speed against error
 
-{cfg['n_scenes']} seeded free-space scenes of {'/'.join(map(str, cfg['n_bodies']))} bodies, {cfg['steps']} frames
+{cfg['n_scenes']} seeded {scene_set_label(cfg)}, {cfg['steps']} frames
 of dt, seed {cfg['seed']}; truth: the exact engine; torch threads: {cfg['threads']}.
 Accuracy: share of body-frames with err ≤ {HEADLINE_TAU:g} r (DESIGN §6), over all {cfg['n_scenes']} scenes.
 Batch 1 = one scene at a time ({cfg.get('latency_scenes')} scenes for the GNN and the baseline,

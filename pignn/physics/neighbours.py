@@ -45,7 +45,8 @@ def all_pairs(batch: Tensor) -> Tensor:
     device = batch.device
     if n < 2:
         return torch.zeros(2, 0, dtype=torch.long, device=device)
-    perm = torch.argsort(batch, stable=True)
+    ordered = bool((batch[1:] >= batch[:-1]).all())  # the usual case: bodies stacked scene by scene
+    perm = torch.arange(n, device=device) if ordered else torch.argsort(batch, stable=True)
     sb = batch[perm]
     counts = torch.bincount(sb)
     ends = torch.cumsum(counts, 0)[sb]  # one past the last body of my scene (sorted order)
@@ -55,6 +56,8 @@ def all_pairs(batch: Tensor) -> Tensor:
     src = torch.repeat_interleave(idx, k)
     start = torch.cumsum(k, 0) - k
     dst = src + 1 + (torch.arange(total, device=device) - torch.repeat_interleave(start, k))
+    if ordered:  # src ascending, dst ascending within each src: already canonical, no sort needed
+        return torch.stack([src, dst])
     return _canonical(perm[src], perm[dst], n)
 
 
