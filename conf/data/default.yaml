@@ -15,6 +15,8 @@ speed: [0.5, 3.0]        # m/s
 restitution: [1.0, 1.0]  # drawn uniformly per scene
 box: null                # null (free space) or [xmin, ymin, xmax, ymax]
 box_share: 1.0           # with a box: the share of scenes placed in it (the rest in free space)
+pileup_share: 0.0        # share of the free-space scenes drawn as pile-ups (all aimed at one point: chains)
+pileup_n_bodies: [8, 10] # body counts of those pile-ups
 steps: 50
 dt: 0.1                  # s
 workers: 2               # generation processes

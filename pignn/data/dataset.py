@@ -33,10 +33,11 @@ log = logging.getLogger(__name__)
 FORMAT_VERSION = 1  # bump when the on-disk layout changes
 SPLITS = ("train", "val", "test")
 GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n_bodies", "test_n_bodies",
-                  "mass", "radius", "speed", "restitution", "box", "box_share", "steps", "dt")
+                  "mass", "radius", "speed", "restitution", "box", "box_share", "steps", "dt",
+                  "pileup_share", "pileup_n_bodies")
 # options added after the first datasets: left out of the hash at their default, so adding
 # an option does not invalidate every cache made before it
-LATE_DEFAULTS = {"box_share": 1.0}
+LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": [8, 10]}
 
 
 PHYSICS_DIR = Path(__file__).resolve().parents[1] / "physics"
@@ -84,6 +85,8 @@ def sampler_config(gen: dict, split: str) -> SamplerConfig:
                          speed=tuple(gen["speed"]), restitution=tuple(gen["restitution"]),
                          box=None if gen["box"] is None else tuple(gen["box"]),
                          box_share=float(gen.get("box_share", 1.0)),
+                         pileup_share=float(gen.get("pileup_share", 0.0)),
+                         pileup_n_bodies=tuple(gen.get("pileup_n_bodies", (8, 10))),
                          steps=gen["steps"], dt=gen["dt"])
 
 

@@ -12,7 +12,7 @@ were drawn before it — which lets generation run in parallel workers.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -44,6 +44,10 @@ class SamplerConfig:
     dt: float = 0.1
     layout: str = "default"  # "default" | "pileup" (every body aimed at the square's centre; free space)
     pileup_noise: float = 0.05  # rad; pile-up aim drawn uniformly within ± this of the centre's direction
+    # training data for chains: this share of the default layout's free-space scenes is drawn as a
+    # pile-up of pileup_n_bodies disks instead (0: none, and the stream is unchanged)
+    pileup_share: float = 0.0
+    pileup_n_bodies: tuple = (8, 10)
 
     def __post_init__(self):
         object.__setattr__(self, "n_bodies", tuple(int(n) for n in self.n_bodies))
@@ -66,6 +70,11 @@ class SamplerConfig:
             raise ValueError(f"sampler: 'layout' must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
         if self.layout == "pileup" and self.box is not None:
             raise ValueError("sampler: layout 'pileup' places disks in free space; set 'box' to null")
+        object.__setattr__(self, "pileup_n_bodies", tuple(int(n) for n in self.pileup_n_bodies))
+        if not 0.0 <= self.pileup_share <= 1.0:
+            raise ValueError(f"sampler: 'pileup_share' must lie in [0, 1], got {self.pileup_share}")
+        if not self.pileup_n_bodies or min(self.pileup_n_bodies) < 1:
+            raise ValueError("sampler: 'pileup_n_bodies' must be a list of body counts >= 1")
         if not 0.0 <= self.pileup_noise < np.pi:
             raise ValueError(f"sampler: 'pileup_noise' must lie in [0, pi) rad, got {self.pileup_noise}")
 
@@ -83,6 +92,8 @@ def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     # draw only when the share is partial, so that pure-box and free-space streams are unchanged
     boxed = cfg.box is not None and (cfg.box_share >= 1.0 or rng.uniform() < cfg.box_share)
     box = cfg.box if boxed else None
+    if not boxed and cfg.pileup_share > 0 and rng.uniform() < cfg.pileup_share:
+        return _sample_pileup(replace(cfg, n_bodies=cfg.pileup_n_bodies), rng)
     masses = rng.uniform(*cfg.mass, size=n)
     radii = rng.uniform(*cfg.radius, size=n)
     positions = _place(n, radii, box, cfg.spread, rng)

@@ -113,3 +113,18 @@ def test_baselines_false_skips_them(tmp_path):
                                   test_split=False, baselines=False)
     assert "pileup_8/accuracy" in metrics
     assert not any(k.endswith(BASELINE_KEYS) for k in metrics)
+
+
+def test_pileup_share_mixes_pile_ups_into_free_space_training_data():
+    """data.pileup_share: that share of free-space scenes is a pile-up of pileup_n_bodies disks;
+    0 leaves the stream exactly as it was."""
+    from pignn.physics.sampler import SamplerConfig, sample_scenes
+
+    plain = sample_scenes(SamplerConfig(), 40, 0)
+    same = sample_scenes(SamplerConfig(pileup_share=0.0), 40, 0)
+    assert all(np.array_equal(a.positions, b.positions) for a, b in zip(plain, same))
+    mixed = sample_scenes(SamplerConfig(pileup_share=0.5, pileup_n_bodies=(8,)), 200, 0)
+    piles = [s for s in mixed if s.source == "sampler:pileup"]
+    assert 70 < len(piles) < 130 and all(s.n == 8 for s in piles)
+    with pytest.raises(ValueError, match="pileup_share"):
+        SamplerConfig(pileup_share=1.5)
