@@ -6,6 +6,8 @@ defaults:
   - loss: default
   - optim: default
   - trainer: default
+  - callbacks: default
+  - logger: tensorboard
   - _self_
 
 seed: 0

@@ -1,5 +1,5 @@
 """usage: python -m pignn.predict scene=S.json|S.jsonl out=T.json|T.jsonl [checkpoint=PATH]
-                              [steps=N] [gif=A.gif]
+                              [steps=N] [gif=A.gif] [device=cpu|cuda|cuda:N]
 
 Roll scenes out with the learned simulator (DESIGN §7) and write their trajectories.
 
@@ -10,6 +10,7 @@ Roll scenes out with the learned simulator (DESIGN §7) and write their trajecto
   checkpoint=  a .ckpt from a training run (default: the checkpoint shipped with pignn)
   steps=       frames to roll out (default: each scene's "steps", else 50)
   gif=         also draw the first scene's rollout as an animated GIF
+  device=      where the model runs (default cpu; cuda for a GPU: thousands of scenes a batch)
 
 Every input is checked before the model runs: bad input exits with status 2 and one
 line naming the file, the body and the field, and writes no output file.
@@ -21,10 +22,10 @@ import time
 import warnings
 from pathlib import Path
 
-from pignn.cli.args import cli_main, parse_kv, positive_int
+from pignn.cli.args import cli_main, device, parse_kv, positive_int
 from pignn.physics.scene import read_scenes, write_trajectories
 
-SPEC = {"scene": Path, "out": Path, "checkpoint": Path, "steps": positive_int, "gif": Path}
+SPEC = {"scene": Path, "out": Path, "checkpoint": Path, "steps": positive_int, "gif": Path, "device": device}
 REQUIRED = {"scene", "out"}
 
 
@@ -43,7 +44,7 @@ def main(argv: list[str]) -> int:
         raise ValueError(f"out={out}: {src} holds {len(scenes)} scenes; name a .jsonl output")
     from pignn.model.checkpoint import load_model
 
-    model = load_model(args.get("checkpoint"))
+    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"))
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

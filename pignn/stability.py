@@ -1,5 +1,5 @@
 """usage: python -m pignn.stability [checkpoint=PATH] [frames=N] [scenes=N] [bodies=N] [seed=N]
-                                [residual=false]
+                                [residual=false] [device=cpu|cuda|cuda:N]
 
 How long a learned rollout stays physical: elastic 5-body scenes in a 10 m box, rolled out far
 past the training horizon, each scored by the first frame at which its kinetic energy drifts
@@ -11,6 +11,7 @@ more than 1 % (``pignn.eval.stability``). Prints one summary line.
   bodies=      disks per scene (default 5)
   seed=        the scene draw (default 0)
   residual=    false: the prior alone, without the learned correction (needs model.prior=true)
+  device=      where the model runs (default cpu)
 
 Bad input exits with status 2 and one line, without a traceback.
 """
@@ -19,10 +20,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from pignn.cli.args import boolean, cli_main, parse_kv, positive_int
+from pignn.cli.args import boolean, cli_main, device, parse_kv, positive_int
 
 SPEC = {"checkpoint": Path, "frames": positive_int, "scenes": positive_int, "bodies": positive_int,
-        "seed": int, "residual": boolean}
+        "seed": int, "residual": boolean, "device": device}
 
 
 @cli_main(prog="pignn.stability")
@@ -31,7 +32,7 @@ def main(argv: list[str]) -> int:
     from pignn.model.checkpoint import load_model, without_residual
 
     args = parse_kv(argv, SPEC)
-    model = load_model(args.get("checkpoint"))
+    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"))
     if not args.get("residual", True):
         model = without_residual(model)
     out = stable_frames(model, args.get("frames", 2000), args.get("scenes", 32), args.get("bodies", 5),

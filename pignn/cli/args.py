@@ -73,6 +73,21 @@ def boolean(raw: str) -> bool:
     return raw.lower() == "true"
 
 
+def device(raw: str) -> str:
+    """A converter for ``device=``: a torch device this machine has (cpu, cuda, cuda:1, ...)."""
+    import torch  # only the CLIs that run a model take device=
+
+    try:
+        dev = torch.device(raw)
+    except (RuntimeError, ValueError):
+        raise ValueError("expected a torch device such as cpu, cuda or cuda:1") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("no CUDA device on this machine")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"this machine has {torch.cuda.device_count()} CUDA device(s)")
+    return raw
+
+
 def choice(*options: str) -> Callable[[str], str]:
     """A converter that accepts one of ``options``."""
     def convert(raw: str) -> str:

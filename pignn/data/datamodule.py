@@ -11,6 +11,13 @@ from .dataset import RolloutDataset, dataset_summary, ensure_dataset
 from .windows import WindowDataset, select_windows
 
 log = logging.getLogger(__name__)
+EPOCH_SEED_STRIDE = 100_003  # more than any run's epochs: seed·stride + epoch never repeats across (seed, epoch)
+
+
+def epoch_seed(seed: int, epoch: int) -> int:
+    """The seed of everything random in one epoch (the window order, the input noise): a function of
+    (seed, epoch) alone, so that a resumed run draws exactly what an uninterrupted one does."""
+    return int(seed) * EPOCH_SEED_STRIDE + int(epoch)
 
 
 class EpochShuffle(torch.utils.data.RandomSampler):
@@ -24,7 +31,7 @@ class EpochShuffle(torch.utils.data.RandomSampler):
         super().__init__(data_source, generator=torch.Generator().manual_seed(self.seed))
 
     def set_epoch(self, epoch: int) -> None:
-        self.generator.manual_seed(self.seed * 100_003 + int(epoch))
+        self.generator.manual_seed(epoch_seed(self.seed, epoch))
 
 
 class RolloutDataModule(L.LightningDataModule):
@@ -34,11 +41,11 @@ class RolloutDataModule(L.LightningDataModule):
     Whole rollouts (for the DESIGN §6 metrics): :meth:`scenes` of a split.
     """
 
-    def __init__(self, data_cfg: dict, margin: float = 0.1, seed: int = 0, quiet_share: float = 0.05):
+    def __init__(self, data_cfg: dict, margin: float = 0.1, seed: int = 0):
         super().__init__()
         self.cfg = dict(data_cfg)
         self.margin, self.seed = margin, seed
-        self.quiet_share = float(self.cfg.get("quiet_share", quiet_share))  # data.quiet_share, if set
+        self.quiet_share = float(self.cfg["quiet_share"])  # conf/data: its one default
         self.folder = None
         self._splits: dict = {}
         self._windows: dict = {}

@@ -15,16 +15,29 @@ from .api import PretrainedModel
 from .simulator import LearnedSimulator
 
 SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
+# Keys added to the run config after checkpoints were first written, each with the value that
+# reproduces such a checkpoint (what the code did before the key existed). Only a config read from
+# a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
+CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False}
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:
-    """The LearnedSimulator a run config describes (keys of conf/model, conf/graph, data.dt)."""
+    """The LearnedSimulator a run config describes (keys of conf/model, conf/graph, data.dt). Every
+    constructor argument comes from the config: LearnedSimulator's own defaults play no part."""
     m, g = cfg["model"], cfg["graph"]
     return LearnedSimulator(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
                             decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
                             radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
-                            dt=cfg["data"]["dt"], contact_chain=g.get("contact_chain", False),
-                            prior=m.get("prior", False), residual=m.get("residual", True))
+                            dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
+                            prior=m["prior"], residual=m["residual"])
+
+
+def upgraded(cfg: dict) -> dict:
+    """A checkpoint's run config with the keys of :data:`CHECKPOINT_UPGRADES` it predates (a new dict)."""
+    cfg = copy.deepcopy(cfg)
+    for (section, key), value in CHECKPOINT_UPGRADES.items():
+        cfg.setdefault(section, {}).setdefault(key, value)
+    return cfg
 
 
 def read_checkpoint(path) -> tuple[dict, dict]:
@@ -40,7 +53,7 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     if not isinstance(cfg, dict) or "state_dict" not in ckpt:
         raise ValueError(f"{path}: not a pignn checkpoint (no hyper_parameters.cfg / state_dict)")
     state = {k.removeprefix("sim."): v for k, v in ckpt["state_dict"].items() if k.startswith("sim.")}
-    return cfg, state
+    return upgraded(cfg), state
 
 
 def load_model(path=None, device="cpu") -> PretrainedModel:

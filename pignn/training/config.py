@@ -77,8 +77,7 @@ def validate_config(cfg: dict) -> None:
     _number(cfg, "data.substeps", low=1, integer=True)
     _number(cfg, "data.unroll", low=1, high=d["steps"], integer=True)
     _number(cfg, "data.batch_size", low=1, integer=True)
-    if "quiet_share" in d:
-        _number(cfg, "data.quiet_share", low=0, high=1)
+    _number(cfg, "data.quiet_share", low=0, high=1)
     if d["box"] is not None and (not isinstance(d["box"], (list, tuple)) or len(d["box"]) != 4
                                  or d["box"][2] <= d["box"][0] or d["box"][3] <= d["box"][1]):
         _fail("data.box", "must be null or [xmin, ymin, xmax, ymax] with xmax > xmin, ymax > ymin", d["box"])
@@ -96,8 +95,8 @@ def validate_config(cfg: dict) -> None:
     if m["attention"] and m["hidden"] % m["heads"]:
         _fail("model.hidden", f"must be a multiple of model.heads ({m['heads']})", m["hidden"])
     _choice(m["decoder"], "model.decoder", DECODERS)
-    for key, value in (("model.prior", m.get("prior", False)), ("model.residual", m.get("residual", True)),
-                       ("graph.contact_chain", cfg["graph"].get("contact_chain", False))):
+    for key, value in (("model.prior", m["prior"]), ("model.residual", m["residual"]),
+                       ("graph.contact_chain", cfg["graph"]["contact_chain"])):
         if not isinstance(value, bool):
             _fail(key, "must be true or false", value)
     if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] == "invariant":
@@ -105,15 +104,16 @@ def validate_config(cfg: dict) -> None:
         # the best such model predicts Δv ≈ 0 (issue 11, §1)
         _fail("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
               "rotation-invariant); use graph.features=paper or model.decoder=equivariant", m["decoder"])
-    if m.get("prior") and m["decoder"] != "impulse":
+    if m["prior"] and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
-    if not m.get("residual", True) and not m.get("prior"):
+    if not m["residual"] and not m["prior"]:
         _fail("model.residual", "false needs model.prior=true (nothing would be left to predict)", m["residual"])
     for term in ("energy", "momentum", "collision", "noise"):
         _number(cfg, f"loss.{term}", low=0)
     _number(cfg, "optim.lr", low=0, strict_low=True)
     _number(cfg, "optim.weight_decay", low=0)
-    _choice(cfg["optim"].get("scheduler", "cosine"), "optim.scheduler", SCHEDULERS)
+    _choice(cfg["optim"]["scheduler"], "optim.scheduler", SCHEDULERS)
+    _number(cfg, "optim.min_lr_ratio", low=0, high=1)
     _number(cfg, "data.workers", low=1, integer=True)
     _number(cfg, "data.num_workers", low=0, integer=True)
     _number(cfg, "eval.rollout_scenes", low=1, integer=True)
@@ -124,3 +124,7 @@ def validate_config(cfg: dict) -> None:
         _number(cfg, "trainer.max_epochs", low=1, integer=True)
     if t.get("gradient_clip_val") is not None:
         _number(cfg, "trainer.gradient_clip_val", low=0)
+    if "patience" in cfg:  # the old +patience= override: refuse it rather than ignore it
+        _fail("patience", "is callbacks.early_stopping.patience now", cfg["patience"])
+    if (cfg.get("callbacks") or {}).get("early_stopping"):
+        _number(cfg, "callbacks.early_stopping.patience", low=0, integer=True)

@@ -8,6 +8,7 @@ import lightning as L
 import torch
 from torch_geometric.data import Batch
 
+from ..data.datamodule import epoch_seed
 from ..model.checkpoint import simulator_from_config
 from ..model.simulator import State
 from . import losses
@@ -32,7 +33,7 @@ class PIGNNModule(L.LightningModule):
         self.sim = simulator_from_config(cfg)
         self.weights = {"pred": 1.0, "energy": cfg["loss"]["energy"], "momentum": cfg["loss"]["momentum"],
                         "collision": cfg["loss"]["collision"]}
-        self.noise = float(cfg["loss"].get("noise", 0.0))
+        self.noise = float(cfg["loss"]["noise"])
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
         self.history: dict = {}
@@ -58,16 +59,23 @@ class PIGNNModule(L.LightningModule):
             state = State(pos=out.pos, vel=out.vel, mass=state.mass, radius=state.radius,
                           restitution=state.restitution, batch=state.batch, box=state.box)
         loss = sum(self.weights[name] * value for name, value in totals.items())
+        if stage == "train":
+            self._check_finite(totals)
         for name, value in totals.items():
             value = torch.as_tensor(value, dtype=torch.float64)
-            if stage == "train" and not torch.isfinite(value):
-                raise FloatingPointError(f"step {self.global_step}: loss term '{name}' is {value.item()}; "
-                                         "lower optim.lr or check the data")
             self.log(f"{stage}/loss_{name}", value.float(), batch_size=batch.num_graphs,
                      on_step=stage == "train", on_epoch=True, sync_dist=True)
         self.log(f"{stage}/loss", loss.float(), batch_size=batch.num_graphs, prog_bar=True,
                  on_step=stage == "train", on_epoch=True, sync_dist=True)
         return loss.float()
+
+    def _check_finite(self, terms: dict) -> None:
+        """One host sync for all loss terms; the term is looked up only once one is not finite."""
+        values = torch.stack([torch.as_tensor(v, dtype=torch.float64, device=self.device) for v in terms.values()])
+        if not bool(torch.isfinite(values).all()):
+            name, value = next((n, v) for n, v in zip(terms, values.tolist()) if not math.isfinite(v))
+            raise FloatingPointError(f"step {self.global_step}: loss term '{name}' is {value}; "
+                                     "lower optim.lr or check the data")
 
     def training_step(self, batch, batch_idx):
         return self._step(batch, "train")
@@ -87,7 +95,7 @@ class PIGNNModule(L.LightningModule):
         """Everything random or scheduled in an epoch is a function of (seed, epoch) and the
         config, not of the run's history: a run resumed with ckpt_path= (also with a larger
         trainer.max_epochs) trains exactly as an uninterrupted one."""
-        self._noise_gen = torch.Generator().manual_seed(int(self.cfg["seed"]) * 100_003 + self.current_epoch)
+        self._noise_gen = torch.Generator().manual_seed(epoch_seed(self.cfg["seed"], self.current_epoch))
         self._plan_lr()
 
     def _plan_lr(self):
@@ -100,10 +108,23 @@ class PIGNNModule(L.LightningModule):
             for group, base in zip(sched.optimizer.param_groups, sched.base_lrs):
                 group["lr"] = sched.eta_min + (base - sched.eta_min) * cosine
 
-    def on_after_backward(self):
-        for name, p in self.named_parameters():
-            if p.grad is not None and not torch.isfinite(p.grad).all():
-                raise FloatingPointError(f"step {self.global_step}: gradient of '{name}' is not finite")
+    def configure_gradient_clipping(self, optimizer, gradient_clip_val=None, gradient_clip_algorithm=None):
+        """Clip to ``trainer.gradient_clip_val`` by the total norm and stop on a non-finite gradient, both
+        from one fused norm: one host sync a step instead of one per parameter. Under a loss scaler
+        (16-bit mixed precision) an inf gradient is the scaler's signal to skip the step: no stop there."""
+        if gradient_clip_algorithm == "value":  # Lightning clips by value; the norm below only checks
+            super().configure_gradient_clipping(optimizer, gradient_clip_val, gradient_clip_algorithm)
+            gradient_clip_val = None
+        scaled = getattr(self.trainer.precision_plugin, "scaler", None) is not None
+        params = [p for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
+        try:
+            torch.nn.utils.clip_grad_norm_(params, gradient_clip_val or math.inf, error_if_nonfinite=not scaled)
+        except RuntimeError:
+            name = next((n for n, p in self.named_parameters()
+                         if p.grad is not None and not torch.isfinite(p.grad).all()), None)
+            if name is None:
+                raise
+            raise FloatingPointError(f"step {self.global_step}: gradient of '{name}' is not finite") from None
 
     def on_train_epoch_end(self):
         for key, value in self.trainer.callback_metrics.items():
@@ -175,8 +196,8 @@ class PIGNNModule(L.LightningModule):
     def configure_optimizers(self):
         o = self.cfg["optim"]
         opt = torch.optim.AdamW(self.parameters(), lr=o["lr"], weight_decay=o["weight_decay"])
-        if o.get("scheduler", "cosine") == "none":
+        if o["scheduler"] == "none":
             return opt
         epochs = max(1, int(self.cfg["trainer"].get("max_epochs") or 1))
-        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=o["lr"] * 0.02)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=o["lr"] * o["min_lr_ratio"])
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

@@ -10,8 +10,7 @@ from typing import Callable
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
-from lightning.pytorch.loggers import TensorBoardLogger
+from hydra.utils import instantiate
 from torch_geometric.loader import DataLoader
 
 from ..data.datamodule import RolloutDataModule
@@ -22,6 +21,7 @@ from .module import PIGNNModule, state_of
 
 log = logging.getLogger(__name__)
 NORMALISER_BATCHES = 20  # training batches used for the feature statistics
+HPARAM_METRICS = ("accuracy", "compliance", "energy_rate", "momentum_rate", "energy_error")  # TensorBoard's HParams tab
 
 
 def route_lightning_logs() -> None:
@@ -70,19 +70,15 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     module = PIGNNModule(cfg)
     if resume is None:
         fit_normaliser(module, dm)
-    logger = TensorBoardLogger(str(run_dir), name="tensorboard", version="", default_hp_metric=False)
-    checkpoint = ModelCheckpoint(dirpath=str(ckpt_dir), filename="best-epoch{epoch:03d}", monitor="val/accuracy",
-                                 auto_insert_metric_name=False,  # no '=' in the name: Hydra overrides choke on it
-                                 mode="max", save_last=True, save_top_k=1)
-    callbacks = [checkpoint, LearningRateMonitor(logging_interval="epoch"),
-                 EarlyStopping(monitor="val/accuracy", mode="max", patience=int(cfg.get("patience", 10)),
-                               check_finite=False)]
-    trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir), logger=logger, callbacks=callbacks)
+    trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir),
+                        logger=_built(cfg.get("logger"), save_dir=str(run_dir)) or False,
+                        callbacks=_built(cfg.get("callbacks"), dirpath=str(ckpt_dir)))
     _refuse_ddp_in_multirun(trainer)
     t1 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=resume)
     fit_seconds = time.perf_counter() - t1
-    best = checkpoint.best_model_path or None
+    checkpoint = trainer.checkpoint_callback
+    best = (checkpoint.best_model_path if checkpoint is not None else None) or None
     # Rank 0 decides, so every DDP rank tests the same weights (the run folder must be shared).
     use_best = trainer.strategy.broadcast(bool(best and os.path.exists(best)))
     trainer.test(module, datamodule=dm, ckpt_path=best if use_best else None, verbose=False)
@@ -93,8 +89,21 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
                     "train_windows_per_s": round(windows / max(fit_seconds, 1e-9), 1),
                     "parameters": sum(p.numel() for p in module.sim.parameters())})
     if trainer.is_global_zero:  # under DDP only rank 0 writes metrics.json and report.md
-        _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report)
+        _write_outputs(run_dir, cfg, metrics, dm, module, trainer.logger, best, report)
     return metrics
+
+
+def _built(specs: dict | None, **paths) -> list:
+    """The objects a config group describes (``callbacks``, ``logger``: name -> ``_target_`` spec), built
+    with hydra.utils.instantiate; a null entry is left out, and a path key left null (``dirpath``,
+    ``save_dir``) is filled with the run's own folder from ``paths``."""
+    built = []
+    for spec in (specs or {}).values():
+        if spec is None:
+            continue
+        filled = {key: value for key, value in paths.items() if key in spec and spec[key] is None}
+        built.append(instantiate(spec, **filled))
+    return built
 
 
 def _refuse_ddp_in_multirun(trainer) -> None:
@@ -115,9 +124,9 @@ def _refuse_ddp_in_multirun(trainer) -> None:
 def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report):
     write_metrics_json(run_dir, metrics)
     try:
-        logger.log_hyperparams(_flat_hparams(cfg), {f"hparam/{k}": v for k, v in metrics.items()
-                                                    if k in ("accuracy", "compliance", "energy_rate",
-                                                             "momentum_rate", "energy_error")})
+        if logger is not None:
+            logger.log_hyperparams(_flat_hparams(cfg), {f"hparam/{k}": v for k, v in metrics.items()
+                                                        if k in HPARAM_METRICS})
     except Exception as err:  # the HParams tab is a convenience; never lose the run over it
         log.warning("could not log hparams: %s", err)
     if report is not None:

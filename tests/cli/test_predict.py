@@ -97,3 +97,20 @@ def test_predict_bad_checkpoint_exits_2(tmp_path):
 def test_load_model_refuses_a_missing_file(tmp_path):
     with pytest.raises(ValueError, match="no such checkpoint"):
         load_model(tmp_path / "missing.ckpt")
+
+
+def test_predict_runs_on_the_named_device(tmp_path):
+    src, out = tmp_path / "s.json", tmp_path / "t.json"
+    HEAD_ON.to_json(src)
+    r = run(f"scene={src}", f"out={out}", "device=cpu", "steps=5")
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads(out.read_text())["positions"]) == 6
+
+
+@pytest.mark.parametrize("value, needle", [("cuda:99", "device=cuda:99: "), ("banana", "expected a torch device")])
+def test_predict_refuses_a_device_it_does_not_have(tmp_path, value, needle):
+    src, out = tmp_path / "s.json", tmp_path / "t.json"
+    HEAD_ON.to_json(src)
+    r = run(f"scene={src}", f"out={out}", f"device={value}")
+    assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()

@@ -1,4 +1,6 @@
 """Every experiment composes and changes what it claims; bad values fail at start-up naming the key."""
+from pathlib import Path
+
 import pytest
 
 from pignn.training.config import validate_config
@@ -28,6 +30,8 @@ EXPERIMENTS = {
                               c["model"]["layers"], c["model"]["hidden"], c["model"]["heads"]) ==
                              ("paper", "full", "node", False, 3, 128, 8) and c["loss"]["noise"] > 0
                              and min(c["loss"]["energy"], c["loss"]["momentum"], c["loss"]["collision"]) > 0,
+    "learned": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse"
+                         and c["loss"]["energy"] >= 1.0,
     "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
     "pretrained": lambda c: c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
@@ -64,6 +68,9 @@ def test_experiment_changes_what_it_claims(name):
     ("loss.energy=-1", "loss.energy"),
     ("optim.lr=0", "optim.lr"),
     ("data.box=[0,0,-1,5]", "data.box"),
+    ("optim.min_lr_ratio=2", "optim.min_lr_ratio"),
+    ("callbacks.early_stopping.patience=-1", "callbacks.early_stopping.patience"),
+    ("+patience=3", "callbacks.early_stopping.patience"),  # the old hidden knob points to its key
 ])
 def test_bad_value_names_its_key(override, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
@@ -75,3 +82,42 @@ def test_unknown_key_is_refused_by_hydra():
 
     with pytest.raises(ConfigCompositionException, match="n_trian"):
         compose(["data.n_trian=5"])
+
+
+def test_callbacks_and_logger_are_built_from_config(tmp_path):
+    """conf/callbacks and conf/logger (hydra.utils.instantiate), with the run's folders filled in."""
+    from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
+    from lightning.pytorch.loggers import TensorBoardLogger
+
+    from pignn.training.run import _built
+
+    cfg = compose(["callbacks.early_stopping.patience=3", "callbacks.lr_monitor=null"])
+    callbacks = _built(cfg["callbacks"], dirpath=str(tmp_path / "checkpoints"))
+    assert [type(c) for c in callbacks] == [ModelCheckpoint, EarlyStopping]
+    assert callbacks[0].dirpath == str(tmp_path / "checkpoints") and callbacks[0].monitor == "val/accuracy"
+    assert callbacks[1].patience == 3
+    assert isinstance(_built(compose()["callbacks"])[2], LearningRateMonitor)
+    (logger,) = _built(cfg["logger"], save_dir=str(tmp_path))
+    assert isinstance(logger, TensorBoardLogger) and Path(logger.log_dir) == tmp_path / "tensorboard"
+
+
+def test_the_config_is_the_one_source_of_model_defaults():
+    """A composed config sets every LearnedSimulator argument; only a checkpoint written before a key
+    existed is filled in, with the value that reproduces it."""
+    from pignn.model.checkpoint import CHECKPOINT_UPGRADES, simulator_from_config, upgraded
+
+    cfg = compose(TINY_MODEL)
+    sim = simulator_from_config(cfg)
+    for key in ("prior", "residual", "attention", "decoder", "hidden"):
+        assert sim.config[key] == cfg["model"][key], key
+    assert sim.config["contact_chain"] == cfg["graph"]["contact_chain"]
+    old = compose(TINY_MODEL)
+    for section, key in CHECKPOINT_UPGRADES:
+        del old[section][key]
+    filled = upgraded(old)
+    assert filled["model"]["prior"] is False and filled["model"]["residual"] is True
+    assert "prior" not in old["model"]  # a new dict: the argument is unchanged
+    simulator_from_config(filled)
+
+
+TINY_MODEL = ["model.hidden=16", "model.heads=2", "model.layers=1"]

@@ -1,0 +1,21 @@
+# The Lightning callbacks of a training run, each built with hydra.utils.instantiate (as in
+# lightning-hydra-template). callbacks.NAME=null leaves one out; a dirpath of null is the run's
+# checkpoints/ folder (the run knows it, the config does not).
+model_checkpoint:
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: null
+  filename: "best-epoch{epoch:03d}"
+  auto_insert_metric_name: false   # no '=' in the name: Hydra overrides choke on it
+  monitor: val/accuracy
+  mode: max
+  save_last: true                  # last.ckpt: what ckpt_path= resumes from
+  save_top_k: 1                    # best-epochNNN.ckpt: what the run tests and reports
+early_stopping:
+  _target_: lightning.pytorch.callbacks.EarlyStopping
+  monitor: val/accuracy
+  mode: max
+  patience: 10                     # validation epochs without a better val/accuracy before the run stops
+  check_finite: false              # the module logs a NaN metric as -1; one bad epoch does not end the run
+lr_monitor:
+  _target_: lightning.pytorch.callbacks.LearningRateMonitor
+  logging_interval: epoch
