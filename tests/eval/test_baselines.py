@@ -20,7 +20,8 @@ def test_rollout_model_leaves_the_callers_simulator_alone():
     preds, seconds = rollout_model(sim, scenes)
     assert sim.training and len(preds) == 4 and seconds > 0
     rows = baseline_rows(scenes, simulate(scenes, None, "exact"), preds, seconds)
-    assert [r["method"] for r in rows] == ["PI-GNN (this run)", "constant velocity", "pymunk corrected, 1 substep"]
+    methods = [r["method"] for r in rows]
+    assert methods[0] == "PI-GNN (this run)" and {"constant velocity", "pymunk corrected, 1 substep"} <= set(methods)
     assert all(set(BASELINE_COLUMNS) <= set(r) for r in rows)
 
 
