@@ -1,6 +1,7 @@
 """Reference predictors that every learned model must beat, and the table that sets a model beside them."""
 from __future__ import annotations
 
+import copy
 import time
 from typing import Sequence
 
@@ -57,8 +58,10 @@ def rollout_model(simulator, scenes):
     return preds, time.perf_counter() - t0
 
 
-def baseline_rows(scenes, truths, model_preds, model_seconds) -> list[dict]:
-    """The model beside constant velocity and the 1-substep pymunk engine, on the same scenes."""
+def baseline_rows(scenes, truths, model_preds, model_seconds, simulator=None) -> list[dict]:
+    """The model beside constant velocity, the 1-substep pymunk engine and the exact engine on the
+    same scenes; with ``simulator`` (one with a prior and a residual) also its prior alone, so that
+    every report says what the learned correction adds on this truth."""
     rows = []
 
     def add(name, preds, seconds):
@@ -67,8 +70,15 @@ def baseline_rows(scenes, truths, model_preds, model_seconds) -> list[dict]:
                      "ms_per_scene": 1e3 * seconds / len(scenes)})
 
     add("PI-GNN (this run)", model_preds, model_seconds)
+    if simulator is not None and getattr(simulator, "prior", False) and getattr(simulator, "residual", False):
+        alone = copy.deepcopy(simulator)
+        alone.residual = False
+        preds, seconds = rollout_model(alone, scenes)
+        add("its prior alone (frame solver, no network)", preds, seconds)
     t0 = time.perf_counter()
     add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)
     t0 = time.perf_counter()
     add("pymunk corrected, 1 substep", simulate(scenes, None, "pymunk", substeps=1), time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    add("exact engine (hard disks)", simulate(scenes, None, "exact"), time.perf_counter() - t0)
     return rows

@@ -156,7 +156,7 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections) -> dict:
     figures["Error growth"] = error_growth_plot(scenes, truths, preds, fig / "error_growth.png")
     figures["Final error distribution"] = error_histogram(scenes, truths, preds, fig / "error_hist.png")
     sections["Against baselines (test split)"] = markdown_table(
-        baseline_rows(scenes, truths, preds, seconds),
+        baseline_rows(scenes, truths, preds, seconds, model.simulator),
         ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene"))
     return m
 

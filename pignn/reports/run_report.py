@@ -47,7 +47,7 @@ def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) 
     attention = _attention_figure(module.sim, scenes, truths, fig_dir / "attention.png")
     if attention is not None:
         figures["Attention weights at the busiest frame of the first test scenes"] = attention
-    rows = baseline_rows(scenes, truths, preds, seconds)
+    rows = baseline_rows(scenes, truths, preds, seconds, module.sim)
     sections = {
         "Against baselines (same test scenes)": markdown_table(rows, BASELINE_COLUMNS),
         "Run": markdown_table([{"key": k, "value": metrics.get(k)} for k in
