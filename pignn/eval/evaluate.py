@@ -19,6 +19,7 @@ import numpy as np
 
 from ..physics.engines import simulate
 from ..physics.sampler import SamplerConfig, sample_scenes
+from .figures import side_by_side_gif
 from .metrics import aggregate
 from .report import markdown_table, write_metrics_json, write_report
 
@@ -82,8 +83,13 @@ def suite_baselines(scenes, truths, preds, n_baseline: int, substeps: tuple) -> 
 
 
 def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: int, baselines: bool = True,
-                    baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000)) -> tuple[dict, list]:
+                    baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
+                    figures: dict | None = None, run_dir: Path | None = None) -> tuple[dict, list]:
+    """Every suite against the exact engine; with ``figures`` and ``run_dir``, the first scene of the
+    largest pile-up suite animated side by side (exact | model | pymunk 100) into ``figures``."""
     metrics, rows = {}, []
+    piles = [n for n, s in suites.items() if (s or {}).get("layout") == "pileup"]
+    animate = max(piles, key=lambda n: max(suites[n].get("n_bodies", [0]))) if piles else None
     for name, suite in suites.items():
         t0 = time.perf_counter()
         suite = suite or {}
@@ -95,6 +101,11 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
             m.update(suite_baselines(scenes, truths, preds, int(suite.get("baseline_scenes", baseline_scenes)),
                                      tuple(baseline_substeps)))
         metrics.update({f"{name}/{k}": v for k, v in m.items()})
+        if name == animate and figures is not None and run_dir is not None:
+            figures[f"Pile-up ({name}, scene 0): exact engine, this model, pymunk at 100 substeps"] = \
+                side_by_side_gif(scenes[0], {"exact engine": truths[0], "this model": preds[0],
+                                             "pymunk, 100 substeps": simulate(scenes[0], None, "pymunk")},
+                                 Path(run_dir) / "figures" / f"{name}.gif")
         rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]}})
         log.info("suite %s: accuracy %.4f (%.1f s)", name, m["accuracy"], time.perf_counter() - t0)
     return metrics, rows
@@ -124,7 +135,7 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     if test_split:
         metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections))
     suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
-                                          baseline_substeps)
+                                          baseline_substeps, figures, run_dir)
     metrics.update(suite_metrics)
     sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
     metrics["checkpoint"] = str(model.path)

@@ -145,6 +145,51 @@ def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: in
     return path
 
 
+def side_by_side_gif(scene, rollouts: dict, path, px_per_m: float = 14.0, max_frames: int = 51,
+                     fps: int = 8) -> Path:
+    """Animated GIF of one scene rolled out by several methods, one panel each, same view and clock:
+    ``rollouts`` maps a panel title to a Trajectory. Overlapping disks are drawn red-edged, so a
+    method that lets disks pass through each other shows it at once."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from ..physics.quantities import penetration
+
+    names = list(rollouts)
+    paths = [np.asarray(rollouts[n].positions) for n in names]
+    r = scene.radii
+    lo, hi, _ = _view(paths[0], np.concatenate(paths, axis=1), np.tile(r, len(paths)), scene.box, reach=0.25)
+    size = np.maximum((hi - lo) * px_per_m, 60.0)
+    fig = Figure(figsize=(len(names) * size[0] / 50.0, size[1] / 50.0 + 0.4), dpi=50)
+    FigureCanvasAgg(fig)
+    colors = _colors(scene.n)
+    frames = np.unique(np.linspace(0, len(paths[0]) - 1, min(max_frames, len(paths[0]))).round().astype(int))
+    panels = []
+    for k, (name, P) in enumerate(zip(names, paths)):
+        ax = fig.add_axes((k / len(names), 0, 1 / len(names), size[1] / (size[1] + 20)))
+        ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal")
+        ax.axis("off")
+        _draw_box(ax, scene.box)
+        disks = [ax.add_patch(Circle(P[0, i], r[i], color=c, alpha=0.7)) for i, c in enumerate(colors)]
+        title = ax.set_title(name, fontsize=16)
+        panels.append((P, disks, title, name))
+
+    def draw(f):
+        out = []
+        for P, disks, title, name in panels:
+            for i, d in enumerate(disks):
+                d.center = P[f, i] if np.isfinite(P[f, i]).all() else (np.nan, np.nan)
+            depth = float(penetration(P[f], r))
+            title.set_text(f"{name}\nt = {f * scene.dt:.1f} s, overlap {depth:.2f} r")
+            title.set_color("red" if depth > 0.05 else "black")
+            out += disks + [title]
+        return out
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FuncAnimation(fig, draw, frames=frames, blit=False).save(path, writer=PillowWriter(fps=fps), dpi=50)
+    return path
+
+
 # --- many scenes ----------------------------------------------------------------
 def _band(ax, x, values_by_k, color, label):
     """Median line and 5–95 % band of a ragged list of per-frame samples."""

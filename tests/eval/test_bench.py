@@ -86,8 +86,12 @@ def test_speed_bench_loads_a_checkpoint(tmp_path):
     torch.save({"hyper_parameters": {"cfg": cfg}, "state_dict": {f"sim.{k}": v for k, v in sim.state_dict().items()}},
                path)
     variants, notes = load_variants({**cfg, "checkpoints": [str(path)]})
-    assert [(v.name, v.trained) for v in variants] == [("gnn run/best", True)] and not notes
+    assert [(v.name, v.trained) for v in variants] == [("gnn run/best", True), ("gnn run/best prior alone", True)]
+    assert not notes
     assert variants[0].info["checkpoint"] == str(path) and variants[0].info["hidden"] == 16
+    assert variants[0].sim.residual and not variants[1].sim.residual  # the second runs no network
+    only, _ = load_variants({**cfg, "checkpoints": [str(path)], "prior_alone": False})
+    assert [v.name for v in only] == ["gnn run/best"]
 
 
 def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
