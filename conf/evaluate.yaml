@@ -2,7 +2,7 @@
 checkpoint: null        # null: the checkpoint shipped with pignn
 sweep: null             # a multirun folder: collect its jobs into one table and chart
 test_split: true        # also score the checkpoint's own test split (regenerated if missing)
-residual: true          # false: zero the learned impulse correction (the eq. 4 prior alone)
+residual: null          # null: as the checkpoint says; false: its prior alone (frame solver, no network); true: with its learned correction
 n_scenes: 200           # scenes per suite (a suite's own n_scenes overrides it)
 seed: 0
 baselines: true         # also score corrected pymunk (100 and 1,000 substeps) and the chaos floor per suite

@@ -15,11 +15,15 @@ def main(cfg: DictConfig) -> None:
         rows = collect_sweep(cfg["sweep"], run_dir())
         print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
         return
+    residual = None if cfg["residual"] is None else bool(cfg["residual"])
     metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
-                                  int(cfg["seed"]), bool(cfg["test_split"]), bool(cfg["residual"]),
+                                  int(cfg["seed"]), bool(cfg["test_split"]), residual,
                                   bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
                                   tuple(cfg["baseline_substeps"]))
-    print(f"pignn.evaluate: accuracy {metrics.get('accuracy', float('nan')):.4f}; report {run_dir() / 'report.md'}")
+    scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg["suites"] or {})]
+    if "accuracy" in metrics:
+        scores.insert(0, f"test split {metrics['accuracy']:.4f}")
+    print(f"pignn.evaluate: accuracy {', '.join(scores)}; report {run_dir() / 'report.md'}")
 
 
 if __name__ == "__main__":

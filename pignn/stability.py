@@ -10,7 +10,8 @@ more than 1 % (``pignn.eval.stability``). Prints one summary line.
   scenes=      scenes rolled out, one batch (default 32)
   bodies=      disks per scene (default 5)
   seed=        the scene draw (default 0)
-  residual=    false: the prior alone, without the learned correction (needs model.prior=true)
+  residual=    false: the prior alone, without the learned correction (needs model.prior=true);
+               true: with it; default: as the checkpoint says
   device=      where the model runs (default cpu)
 
 Bad input exits with status 2 and one line, without a traceback.
@@ -29,12 +30,10 @@ SPEC = {"checkpoint": Path, "frames": positive_int, "scenes": positive_int, "bod
 @cli_main(prog="pignn.stability")
 def main(argv: list[str]) -> int:
     from pignn.eval.stability import stable_frames
-    from pignn.model.checkpoint import load_model, without_residual
+    from pignn.model.checkpoint import load_model
 
     args = parse_kv(argv, SPEC)
-    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"))
-    if not args.get("residual", True):
-        model = without_residual(model)
+    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"), residual=args.get("residual"))
     out = stable_frames(model, args.get("frames", 2000), args.get("scenes", 32), args.get("bodies", 5),
                         args.get("seed", 0))
     print(f"pignn.stability: {out}")

@@ -56,13 +56,21 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     return upgraded(cfg), state
 
 
-def load_model(path=None, device="cpu") -> PretrainedModel:
-    """The shipped pretrained model, or the checkpoint at ``path``."""
+def load_model(path=None, device="cpu", residual: bool | None = None) -> PretrainedModel:
+    """The shipped pretrained model, or the checkpoint at ``path``.
+
+    ``residual``: None runs the model as its checkpoint says; False its prior alone (the frame
+    solver, no network); True its learned correction too (the shipped checkpoint keeps it off:
+    see the README, "The shipped model")."""
     if path is None:
         if not SHIPPED.is_file():
             raise ValueError(f"no shipped checkpoint at {SHIPPED}; pass a path")
         path = SHIPPED
     cfg, state = read_checkpoint(path)
+    if residual is not None:
+        if not cfg["model"]["prior"] and not residual:
+            raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
+        cfg["model"]["residual"] = bool(residual)
     sim = simulator_from_config(cfg)
     sim.load_state_dict(state)
     model = PretrainedModel.from_simulator(sim.eval(), device=device)
@@ -85,9 +93,12 @@ def without_residual(model: PretrainedModel) -> PretrainedModel:
     return prior
 
 
-def export_checkpoint(src, dst) -> Path:
-    """Strip a training checkpoint to what inference needs (config + simulator weights)."""
+def export_checkpoint(src, dst, residual: bool | None = None) -> Path:
+    """Strip a training checkpoint to what inference needs (config + simulator weights); ``residual``
+    (None: as trained) sets whether the exported model runs its learned correction by default."""
     cfg, state = read_checkpoint(src)
+    if residual is not None:
+        cfg["model"]["residual"] = bool(residual)
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_suffix(".tmp")

@@ -66,7 +66,7 @@ def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
 
     from pignn.model.checkpoint import load_model, without_residual
 
-    model = load_model()
+    model = load_model(residual=True)
     before = [p.detach().clone() for p in model.simulator.parameters()]
     prior = without_residual(model)
     assert prior is not model and prior.simulator is not model.simulator
