@@ -1,4 +1,8 @@
 # python -m pignn.evaluate checkpoint=PATH      (or sweep=MULTIRUN_DIR)
+defaults:
+  - test_data: own      # own | paper: which test split (conf/test_data/: overrides of the checkpoint's data config)
+  - _self_
+
 checkpoint: null        # null: the checkpoint shipped with pignn
 sweep: null             # a multirun folder: collect its jobs into one table and chart
 test_split: true        # also score the checkpoint's own test split (regenerated if missing)

@@ -122,7 +122,8 @@ def suites_section(rows: list, baselines: bool) -> str:
 
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
                         test_split: bool = True, residual: bool | None = None, baselines: bool = True,
-                        baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000)) -> dict:
+                        baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
+                        test_data: dict | None = None) -> dict:
     from ..model.checkpoint import load_model
 
     if baselines and (isinstance(baseline_scenes, bool) or int(baseline_scenes) < 1):
@@ -131,7 +132,7 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     cfg = model.config
     metrics, figures, sections = {}, {}, {}
     if test_split:
-        metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections))
+        metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections, test_data))
     suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
                                           baseline_substeps, figures, run_dir)
     metrics.update(suite_metrics)
@@ -143,13 +144,15 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     return metrics
 
 
-def _test_split_metrics(model, cfg, run_dir, figures, sections) -> dict:
-    """The checkpoint's own test split (regenerated from its config if the cache is gone)."""
+def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict | None = None) -> dict:
+    """The checkpoint's own test split, or another (``test_data``: overrides of its data config);
+    generated if the cache is not there."""
     from ..data.dataset import RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
     from .figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
     from .baselines import baseline_rows
 
-    folder = ensure_dataset(cfg["data"])
+    data_cfg = {**cfg["data"], **(test_data or {})}
+    folder = ensure_dataset(data_cfg)
     data = list(RolloutDataset(folder, "test"))
     dt = float(cfg["data"]["dt"])
     scenes = [data_to_scene(d, dt, source=f"test[{k}]") for k, d in enumerate(data)]

@@ -1,0 +1,2 @@
+# The checkpoint's own test split: no overrides of its data config.
+{}
