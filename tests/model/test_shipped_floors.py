@@ -75,7 +75,7 @@ def test_the_prior_alone_is_the_exact_engine_frame_by_frame():
     """without_residual(model) must really drop the residual: it then follows the exact engine to
     round-off on a pile-up (chains inside frames), frame by frame."""
     scenes, truths = suite("pileup_10")
-    prior = without_residual(load_model())
+    prior = without_residual(load_model(residual=True))  # from a model whose correction is on
     for s, t in zip(scenes[:2], truths[:2]):
         for k in range(0, s.steps, 5):
             one = prior.rollout(s.moved_to(t.positions[k], t.velocities[k]), steps=1)
