@@ -13,7 +13,9 @@ defaults:
 seed: 0
 ckpt_path: null          # resume: ckpt_path=outputs/.../checkpoints/last.ckpt
 name: main               # shown in reports and TensorBoard
-threads: null            # torch threads; null = torch's default (sweeps set 1 per job)
+threads: 1               # torch threads per run: the graphs are small, and on a shared 2-core machine a second
+                         # thread mostly waits (seen here, not benchmarked: 0.3 training steps/s with torch's
+                         # default beside another job, 20 with 1); null = torch's default
 eval:
   rollout_scenes: 64     # validation scenes rolled out every epoch for the §6 metrics
   figure_scene: 0        # the fixed validation scene drawn to TensorBoard each epoch
