@@ -1,0 +1,13 @@
+# @package _global_
+# python -m pignn.train +experiment=learned threads=1   (the recipe of pignn/pretrained/learned.ckpt)
+# The impulse learned without the eq. 4 prior (as ablation_noprior), trained longer: the contact graph
+# and the pair frame stay as structure (which pairs can touch within dt, t*, n), the impulse is the MLP's.
+name: learned
+model:
+  prior: false             # no frame solver: J = m_r s (a n + b tan) with (a, b) learned
+loss:
+  energy: 1.0              # compliance is limited by the energy error of each learned impulse
+data:
+  unroll: 1                # one-step windows: 1.5× the updates per second of unroll 2
+trainer:
+  max_epochs: 60           # ≈ 30 min with threads=1 on the default data (this machine, 2 shared cores)
