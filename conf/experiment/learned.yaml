@@ -7,7 +7,7 @@ model:
   prior: false             # no frame solver: J = m_r s (a n + b tan) with (a, b) learned
 loss:
   energy: 1.0              # compliance is limited by the energy error of each learned impulse
-data:
-  unroll: 1                # one-step windows: 1.5× the updates per second of unroll 2
 trainer:
-  max_epochs: 60           # ≈ 30 min with threads=1 on the default data (this machine, 2 shared cores)
+  max_epochs: 100          # ≈ 20 min with threads=1 on the default data (this machine, 2 shared cores)
+callbacks:
+  early_stopping: null     # val/accuracy on 64 scenes is noisy at lr 1e-3: patience 10 stopped a run at epoch 16
