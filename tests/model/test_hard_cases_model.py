@@ -28,8 +28,8 @@ from pignn.physics.sampler import SamplerConfig, sample_scenes
 MOMENTUM_TOL = 1e-6  # relative to Σ m|v(0)|, free space, impulse decoder
 BALLISTIC_TOL = 1e-9  # m; a body with no possible contact moves as p0 + v0 t
 WALL_TOL = 1e-9  # relative to the radius; keep_in_box clamps every body inside
-ENERGY_GAIN_TOL = 0.05  # relative; trained model, elastic scenes, over the case's own steps
-SPURIOUS_DV_TOL = 0.05  # m/s; trained model, a near miss or a resting contact
+ENERGY_GAIN_TOL = 3e-3  # relative; trained model with its correction on, elastic scenes, over the case's own
+# steps (measured: at most 1.1e-3, long_rollout; 0 for every case its correction never touches)
 NOT_TRAINED = "random weights (no shipped checkpoint): energy and contact quality need training"
 
 
@@ -42,18 +42,18 @@ class Model:
 
 @pytest.fixture(scope="module")
 def model() -> Model:
-    """pignn.load_model() if a checkpoint ships; else random weights (marked trained=False)."""
-    import pignn
+    """The shipped checkpoint with its learned correction on (the network path, trained weights;
+    the prior alone is held to the exact engine in test_shipped_floors.py); random weights, marked
+    trained=False, only when no checkpoint ships. A checkpoint that ships but fails to load fails here."""
+    from pignn.model.checkpoint import SHIPPED, load_model
 
-    try:
-        return Model(pignn.load_model(), True, "pignn.load_model()")
-    except Exception as err:  # no checkpoint yet, or no load_model: fall back, and say so
-        reason = f"{type(err).__name__}: {err}"
+    if SHIPPED.is_file():
+        return Model(load_model(residual=True), True, "load_model(residual=True)")
     torch.manual_seed(0)
     sim = LearnedSimulator(hidden=32, layers=2, heads=4)
     scenes = sample_scenes(SamplerConfig(steps=2), 64, seed=0)
     sim.fit_normaliser([state_from_scenes(scenes[k:k + 16]) for k in range(0, 64, 16)])
-    return Model(PretrainedModel.from_simulator(sim), False, f"random weights ({reason:.80})")
+    return Model(PretrainedModel.from_simulator(sim), False, "random weights (no shipped checkpoint)")
 
 
 @functools.lru_cache(maxsize=None)
@@ -145,16 +145,18 @@ def test_no_energy_gain_trained(model, case):
     if not model.trained:
         pytest.skip(NOT_TRAINED)
     scene, traj, _ = _rollout(model, case)
+    assert not traj.diverged
     energy = q.kinetic_energy(traj.velocities, scene.masses)
-    if energy[0] > 0 and not traj.diverged:
-        assert energy.max() <= energy[0] * (1 + ENERGY_GAIN_TOL)
+    assert energy.max() <= energy[0] * (1 + ENERGY_GAIN_TOL)
 
 
 @pytest.mark.parametrize("case", ["near_miss", "touching_at_rest", "touching_comoving"])
-def test_no_spurious_impulse_trained(model, case):
-    """Within the contact margin the network runs; a trained one must give (almost) nothing."""
-    if not model.trained:
-        pytest.skip(NOT_TRAINED)
+def test_no_contact_means_no_edge_and_no_impulse(model, case):
+    """A near miss and touching disks that do not approach: the frame solver sees no contact, so
+    there is no edge and Δv is exactly 0, whatever the weights. This binds the solver's contact
+    test (approach tolerance, touching pairs), not the network: a solver that fired on touching
+    disks at rest, or on a 1e-3 m miss, fails here."""
     scene, traj, _ = _rollout(model, case)
-    dv = np.linalg.norm(traj.velocities - scene.velocities, axis=-1).max()
-    assert dv <= SPURIOUS_DV_TOL
+    state = state_from_scenes([scene])
+    assert model.model.simulator(state).num_edges == 0
+    np.testing.assert_array_equal(traj.velocities, np.broadcast_to(scene.velocities, traj.velocities.shape))
