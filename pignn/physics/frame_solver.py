@@ -184,94 +184,129 @@ def _candidates(p, v, m, r, batch, dt, b, rigorous) -> tuple[Tensor, Tensor]:
 
 def _solve(p, v, m, r, e, batch, box_rows, dt, b, rigorous) -> _Solved:
     """The event loop over one set of scenes (module docstring)."""
-    dev, n = p.device, len(p)
-    p, v = p.clone(), v.clone()
-    start = p.clone()
-    pairs, budget = _candidates(p, v, m, r, batch, dt, b, rigorous)
-    i, j = pairs
-    npair = pairs.shape[1]
-    sigma, e_pair, pair_scene = r[i] + r[j], e[i], batch[i]
-    m_r = m[i] * m[j] / (m[i] + m[j])
-    impulse = torch.zeros(npair, 2, dtype=p.dtype, device=dev)
-    shift, time = torch.zeros_like(impulse), torch.full((npair,), torch.inf, dtype=p.dtype, device=dev)
-    wall_imp = torch.zeros(n, 4, dtype=p.dtype, device=dev)
-    wall_shift, wall_t = torch.zeros_like(wall_imp), torch.full_like(wall_imp, torch.inf)
-    clock = torch.zeros(b, dtype=p.dtype, device=dev)
-    count = torch.zeros(b, dtype=torch.long, device=dev)
-    excursion = torch.zeros(n, dtype=p.dtype, device=dev)
-    active = torch.ones(b, dtype=torch.bool, device=dev)
-    ap = torch.arange(npair, device=dev)  # working set: candidate pairs of scenes still running
-    ab = (torch.arange(n, device=dev) if box_rows is None  # and bodies that have a wall
-          else torch.isfinite(box_rows[:, 0]).nonzero().flatten())
-    if box_rows is None:
-        ab = ab[:0]
-    for _ in range(MAX_EVENTS_PER_FRAME):
-        tp = contact_time(p[j[ap]] - p[i[ap]], v[j[ap]] - v[i[ap]], sigma[ap])
-        tw = wall_time(p[ab], v[ab], r[ab], box_rows[ab]) if len(ab) else p.new_zeros(0, 4)
-        t_next = torch.full((b,), torch.inf, dtype=p.dtype, device=dev)
-        t_next.scatter_reduce_(0, pair_scene[ap], tp, "amin")
-        t_next.scatter_reduce_(0, batch[ab], tw.min(1).values if len(ab) else tw[:, 0], "amin")
-        has = active & (t_next <= dt - clock)
-        step = torch.where(has, t_next, dt - clock) * active
-        p.addcmul_(v, step[batch][:, None])
-        clock = torch.where(has, clock + t_next, torch.where(active, torch.full_like(clock, dt), clock))
-        if not rigorous:
-            excursion = torch.maximum(excursion, safe_norm(p - start))
-        if not bool(has.any()):
-            active = has
-            break
-        _fire(has, t_next, tp, tw, ap, ab, pair_scene, batch, i, j, p, v, m, m_r, e, e_pair, clock, impulse,
-              shift, time, wall_imp, wall_shift, wall_t, count)
-        active = has
-        ap = ap[active[pair_scene[ap]]]
-        ab = ab[active[batch[ab]]]
-    capped = active.clone()
-    if bool(capped.any()):  # the cap: the rest of the frame is ballistic
-        p.addcmul_(v, ((dt - clock) * capped)[batch][:, None])
-    overran = torch.zeros(b, dtype=torch.bool, device=dev)
-    if not rigorous:
-        overran.index_put_((batch[excursion > budget * (1 + 1e-12)],), torch.tensor(True, device=dev))
-    return _Solved(p, v, pairs, impulse, shift, time, wall_imp, wall_shift, wall_t, count, capped, overran)
+    loop = _EventLoop(p, v, m, r, e, batch, box_rows, dt, b, rigorous)
+    loop.run()
+    return loop.solved()
 
 
-def _fire(has, t_next, tp, tw, ap, ab, pair_scene, batch, i, j, p, v, m, m_r, e, e_pair, clock, impulse,
-          shift, time, wall_imp, wall_shift, wall_t, count) -> None:
-    """Apply one contact per scene in ``has``: the earliest (a pair before a wall on a tie)."""
-    dev = p.device
-    b = len(has)
-    is_next = tp == t_next[pair_scene[ap]]
-    pick = torch.full((b,), NO_EVENT, dtype=torch.long, device=dev)
-    pick.scatter_reduce_(0, pair_scene[ap][is_next], torch.arange(len(ap), device=dev)[is_next], "amin")
-    pair_scenes = has & (pick != NO_EVENT)
-    k = ap[pick[pair_scenes]]
-    if len(k):  # one contact per scene: no body is in two of them, so the updates do not collide
-        ik, jk = i[k], j[k]
-        jv = pair_impulse(p[jk] - p[ik], v[jk] - v[ik], m_r[k], e_pair[k])
-        v.index_add_(0, ik, -jv / m[ik, None])
-        v.index_add_(0, jk, jv / m[jk, None])
-        t_k = clock[pair_scene[k]]
-        impulse.index_add_(0, k, jv)
-        shift.index_add_(0, k, -t_k[:, None] * jv)
-        time[k] = torch.minimum(time[k], t_k)
-        count.index_add_(0, pair_scene[k], torch.ones_like(k))
-    wall_scenes = has & ~pair_scenes
-    if not bool(wall_scenes.any()):
-        return
-    flat = tw.flatten()
-    flat_scene = batch[ab].repeat_interleave(4)
-    is_next = (flat == t_next[flat_scene]) & wall_scenes[flat_scene]
-    pick = torch.full((b,), NO_EVENT, dtype=torch.long, device=dev)
-    pick.scatter_reduce_(0, flat_scene[is_next], torch.arange(len(flat), device=dev)[is_next], "amin")
-    chosen = pick[wall_scenes]
-    body, side = ab[chosen // 4], chosen % 4
-    axis = side % 2
-    dv = -(1.0 + e[body]) * v[body, axis]
-    v[body, axis] += dv
-    t_k = clock[batch[body]]
-    wall_imp[body, side] += m[body] * dv
-    wall_shift[body, side] -= t_k * m[body] * dv
-    wall_t[body, side] = torch.minimum(wall_t[body, side], t_k)
-    count.index_add_(0, batch[body], torch.ones_like(body))
+class _EventLoop:
+    """One frame of a set of scenes: bodies (N,), candidate pairs (P,), one clock per scene (B,).
+
+    Working sets ``ap`` (candidate pairs) and ``ab`` (bodies that have a wall) hold only the
+    scenes still running, so a finished scene costs nothing in later iterations."""
+
+    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, rigorous):
+        dev, n, f64 = p.device, len(p), p.dtype
+        self.p, self.v, self.start = p.clone(), v.clone(), p.clone()
+        self.m, self.r, self.e, self.batch, self.box = m, r, e, batch, box_rows
+        self.dt, self.b, self.rigorous = dt, b, rigorous
+        self.pairs, self.budget = _candidates(p, v, m, r, batch, dt, b, rigorous)
+        i, j = self.i, self.j = self.pairs
+        self.sigma, self.e_pair, self.pair_scene = r[i] + r[j], e[i], batch[i]
+        self.m_r = m[i] * m[j] / (m[i] + m[j])
+        npair = self.pairs.shape[1]
+        self.impulse = torch.zeros(npair, 2, dtype=f64, device=dev)  # per candidate pair
+        self.shift = torch.zeros_like(self.impulse)
+        self.time = torch.full((npair,), torch.inf, dtype=f64, device=dev)
+        self.wall_impulse = torch.zeros(n, 4, dtype=f64, device=dev)  # per body and wall, along its axis
+        self.wall_shift = torch.zeros_like(self.wall_impulse)
+        self.wall_t = torch.full_like(self.wall_impulse, torch.inf)
+        self.clock = torch.zeros(b, dtype=f64, device=dev)
+        self.count = torch.zeros(b, dtype=torch.long, device=dev)
+        self.excursion = torch.zeros(n, dtype=f64, device=dev)
+        self.active = torch.ones(b, dtype=torch.bool, device=dev)
+        self.ap = torch.arange(npair, device=dev)
+        self.ab = (torch.zeros(0, dtype=torch.long, device=dev) if box_rows is None
+                   else torch.isfinite(box_rows[:, 0]).nonzero().flatten())
+
+    def run(self) -> None:
+        for _ in range(MAX_EVENTS_PER_FRAME):
+            t_next, tp, tw = self._next_times()
+            has = self._advance(t_next)
+            if not bool(has.any()):
+                self.active = has
+                return
+            by_pair = self._fire_pairs(has, t_next, tp)
+            self._fire_walls(has & ~by_pair, t_next, tw)
+            self.active = has
+            self.ap = self.ap[has[self.pair_scene[self.ap]]]
+            self.ab = self.ab[has[self.batch[self.ab]]]
+        # the cap: what is left of the frame is ballistic, and the scene is flagged (``capped``)
+        self.p.addcmul_(self.v, ((self.dt - self.clock) * self.active)[self.batch][:, None])
+
+    def _next_times(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Per scene the time to its next contact (B,), and the times of every pair (|ap|,) and
+        wall (|ab|, 4) in the working sets, all from the scene's current clock."""
+        p, v, i, j, ap, ab = self.p, self.v, self.i, self.j, self.ap, self.ab
+        tp = contact_time(p[j[ap]] - p[i[ap]], v[j[ap]] - v[i[ap]], self.sigma[ap])
+        tw = wall_time(p[ab], v[ab], self.r[ab], self.box[ab]) if len(ab) else p.new_zeros(0, 4)
+        t_next = torch.full((self.b,), torch.inf, dtype=p.dtype, device=p.device)
+        t_next.scatter_reduce_(0, self.pair_scene[ap], tp, "amin")
+        t_next.scatter_reduce_(0, self.batch[ab], tw.min(1).values if len(ab) else tw[:, 0], "amin")
+        return t_next, tp, tw
+
+    def _advance(self, t_next: Tensor) -> Tensor:
+        """Move every running scene to its next contact, or to the end of the frame if it has none
+        before; returns the scenes that stopped at a contact (B,)."""
+        left = self.dt - self.clock
+        has = self.active & (t_next <= left)
+        self.p.addcmul_(self.v, (torch.where(has, t_next, left) * self.active)[self.batch][:, None])
+        self.clock = torch.where(has, self.clock + t_next, torch.where(self.active, self.dt, self.clock))
+        if not self.rigorous:  # the path is piecewise straight: its farthest point is an event or the end
+            self.excursion = torch.maximum(self.excursion, safe_norm(self.p - self.start))
+        return has
+
+    def _fire_pairs(self, has: Tensor, t_next: Tensor, tp: Tensor) -> Tensor:
+        """Eq. 4 on each scene's earliest pair contact; returns the scenes that had one (B,). One
+        contact per scene, so no body is in two of them and the updates never collide."""
+        ap, scene = self.ap, self.pair_scene[self.ap]
+        k = ap[_first_per_scene(tp == t_next[scene], scene, has)]
+        fired = torch.zeros_like(has)
+        if not len(k):
+            return fired
+        ik, jk, t_k = self.i[k], self.j[k], self.clock[self.pair_scene[k]]
+        jv = pair_impulse(self.p[jk] - self.p[ik], self.v[jk] - self.v[ik], self.m_r[k], self.e_pair[k])
+        self.v.index_add_(0, ik, -jv / self.m[ik, None])
+        self.v.index_add_(0, jk, jv / self.m[jk, None])
+        self.impulse.index_add_(0, k, jv)
+        self.shift.index_add_(0, k, -t_k[:, None] * jv)
+        self.time[k] = torch.minimum(self.time[k], t_k)
+        self.count.index_add_(0, self.pair_scene[k], torch.ones_like(k))
+        fired[self.pair_scene[k]] = True
+        return fired
+
+    def _fire_walls(self, scenes: Tensor, t_next: Tensor, tw: Tensor) -> None:
+        """Reflect the normal velocity (× e) of each scene's earliest wall contact, for ``scenes``."""
+        if not bool(scenes.any()):
+            return
+        flat_scene = self.batch[self.ab].repeat_interleave(4)
+        chosen = _first_per_scene(tw.flatten() == t_next[flat_scene], flat_scene, scenes)
+        body, side = self.ab[chosen // 4], chosen % 4
+        axis = side % 2
+        dv = -(1.0 + self.e[body]) * self.v[body, axis]
+        self.v[body, axis] += dv
+        t_k = self.clock[self.batch[body]]
+        self.wall_impulse[body, side] += self.m[body] * dv
+        self.wall_shift[body, side] -= t_k * self.m[body] * dv
+        self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_k)
+        self.count.index_add_(0, self.batch[body], torch.ones_like(body))
+
+    def solved(self) -> _Solved:
+        overran = torch.zeros(self.b, dtype=torch.bool, device=self.p.device)
+        if not self.rigorous:
+            outran = self.excursion > self.budget * (1 + 1e-12)  # 1e-12: round-off of the advance
+            overran[self.batch[outran]] = True
+        return _Solved(self.p, self.v, self.pairs, self.impulse, self.shift, self.time, self.wall_impulse,
+                       self.wall_shift, self.wall_t, self.count, self.active.clone(), overran)
+
+
+def _first_per_scene(is_next: Tensor, scene: Tensor, wanted: Tensor) -> Tensor:
+    """Index of the first entry with ``is_next`` in each ``wanted`` scene that has one (its scene's
+    earliest contact; the lowest index breaks a tie, as the exact engine's argmin does)."""
+    pick = torch.full((len(wanted),), NO_EVENT, dtype=torch.long, device=scene.device)
+    keep = is_next & wanted[scene]
+    pick.scatter_reduce_(0, scene[keep], torch.arange(len(scene), device=scene.device)[keep], "amin")
+    return pick[wanted & (pick != NO_EVENT)]
 
 
 def _merge(first: _Solved, second: _Solved, bodies: Tensor, scene_ids: Tensor, overran: Tensor,
