@@ -28,8 +28,11 @@ SUITES = {  # name -> (sampler, scenes)
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus 0.01
 FLOORS = {
-    "pignn.ckpt": {"free": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.99},
+    "pignn.ckpt": {"free": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.99},  # measured 1.0 each
+    # the paper's own model, no prior (issue 11); measured 0.7035, 0.527, 0.2723, 0.1288
+    "paper.ckpt": {"free": 0.69, "box": 0.51, "pileup_10": 0.26, "crowded_box": 0.11},
 }
+PRETRAINED = SHIPPED.parent
 MAX_PENETRATION = 0.05  # of the smaller radius (DESIGN §6 compliance bound), every suite, every frame
 
 
@@ -51,13 +54,16 @@ def _score(model, name):
 needs_shipped = pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint in this checkout")
 
 
-@needs_shipped
-@pytest.mark.parametrize("name", list(SUITES))
-def test_shipped_model_meets_its_floor_against_the_exact_engine(name):
-    metrics, scenes, preds = _score(load_model(), name)
-    assert metrics["accuracy"] >= FLOORS["pignn.ckpt"][name], metrics["accuracy"]
-    worst = max(float(q.penetration(p.positions, s.radii).max()) for s, p in zip(scenes, preds))
-    assert worst <= MAX_PENETRATION, worst
+@pytest.mark.parametrize("checkpoint, name", [(c, n) for c in FLOORS for n in SUITES])
+def test_every_shipped_checkpoint_meets_its_floor_against_the_exact_engine(checkpoint, name):
+    path = PRETRAINED / checkpoint
+    if not path.is_file():
+        pytest.skip(f"{checkpoint} is not shipped in this checkout")
+    metrics, scenes, preds = _score(load_model(path), name)
+    assert metrics["accuracy"] >= FLOORS[checkpoint][name], metrics["accuracy"]
+    if checkpoint == "pignn.ckpt":  # the frame solver never lets disks overlap
+        worst = max(float(q.penetration(p.positions, s.radii).max()) for s, p in zip(scenes, preds))
+        assert worst <= MAX_PENETRATION, worst
 
 
 @needs_shipped
