@@ -2,6 +2,7 @@
 # python -m pignn.train +experiment=learned threads=1   (the recipe of pignn/pretrained/learned.ckpt)
 # The impulse learned without the eq. 4 prior (as ablation_noprior), trained longer: the contact graph
 # and the pair frame stay as structure (which pairs can touch within dt, t*, n), the impulse is the MLP's.
+# Measured (issue 11, seed 0, 100 epochs, 1,140 s fit): test accuracy 0.9575, compliance 0.889.
 name: learned
 model:
   prior: false             # no frame solver: J = m_r s (a n + b tan) with (a, b) learned
