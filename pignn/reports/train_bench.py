@@ -21,9 +21,10 @@ from ..training.module import state_of
 VARIANTS = {
     "default (attention, impulse + prior)": {},
     "no attention": {"attention": False},
-    "node decoder": {"decoder": "node", "prior": False},
+    "node decoder (paper features)": {"decoder": "node", "prior": False, "features": "paper"},
     "full graph": {"graph_kind": "full"},
 }
+GRAPH_KEYS = ("graph_kind", "features")  # a variant's keys that live in conf/graph, not conf/model
 
 
 def run_train_bench(cfg: dict, out_dir: Path, rounds: int = 5, batches: int = 10) -> dict:
@@ -34,8 +35,9 @@ def run_train_bench(cfg: dict, out_dir: Path, rounds: int = 5, batches: int = 10
     data = [b for _, b in zip(range(batches), loader)]
     sims = {}
     for name, change in VARIANTS.items():
-        c = {**cfg, "model": {**cfg["model"], **{k: v for k, v in change.items() if k != "graph_kind"}},
-             "graph": {**cfg["graph"], "kind": change.get("graph_kind", cfg["graph"]["kind"])}}
+        c = {**cfg, "model": {**cfg["model"], **{k: v for k, v in change.items() if k not in GRAPH_KEYS}},
+             "graph": {**cfg["graph"], "kind": change.get("graph_kind", cfg["graph"]["kind"]),
+                       "features": change.get("features", cfg["graph"]["features"])}}
         sim = simulator_from_config(c)
         sim.fit_normaliser([state_of(b, 0) for b in data[:2]])
         sims[name] = (sim, torch.optim.AdamW(sim.parameters(), lr=1e-4))
