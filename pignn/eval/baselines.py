@@ -1,7 +1,6 @@
 """Reference predictors that every learned model must beat, and the table that sets a model beside them."""
 from __future__ import annotations
 
-import copy
 import time
 from typing import Sequence
 
@@ -71,9 +70,7 @@ def baseline_rows(scenes, truths, model_preds, model_seconds, simulator=None) ->
 
     add("PI-GNN (this run)", model_preds, model_seconds)
     if simulator is not None and getattr(simulator, "prior", False) and getattr(simulator, "residual", False):
-        alone = copy.deepcopy(simulator)
-        alone.residual = False
-        preds, seconds = rollout_model(alone, scenes)
+        preds, seconds = rollout_model(simulator.without_residual(), scenes)
         add("its prior alone (frame solver, no network)", preds, seconds)
     t0 = time.perf_counter()
     add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)

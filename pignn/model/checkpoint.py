@@ -84,10 +84,7 @@ def without_residual(model: PretrainedModel) -> PretrainedModel:
 
     For measuring what training adds on top of the prior (``residual=false`` in evaluate and
     the stability probe). Returns a new model: the argument keeps its trained weights."""
-    if not getattr(model.simulator.decoder, "prior", False):
-        raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
-    simulator = copy.deepcopy(model.simulator)
-    simulator.residual = False  # the frame solver alone: no network runs
+    simulator = model.simulator.without_residual()
     prior = copy.copy(model)  # keeps what load_model attached (config, path)
     prior.simulator = simulator.eval()
     return prior

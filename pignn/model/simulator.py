@@ -23,6 +23,7 @@ impulse, so the centre of mass stays exactly ballistic. Chains inside one frame
 """
 from __future__ import annotations
 
+import copy
 import warnings
 from dataclasses import dataclass, replace
 from typing import Iterable
@@ -207,6 +208,14 @@ class LearnedSimulator(nn.Module):
                                self.dt)
         return _Graph(ei, pairs, body_pairs.shape[1], wb, ws, active, lp, frame, inv_mass, node_x,
                       edge_x, e[lp[0]])
+
+    def without_residual(self) -> "LearnedSimulator":
+        """A copy that runs the prior (the frame solver) alone and no network; this one is unchanged."""
+        if not self.prior:
+            raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
+        alone = copy.deepcopy(self)
+        alone.residual = False
+        return alone
 
     # --- one frame ------------------------------------------------------------------------
     def forward(self, state: State) -> StepOutput:
