@@ -4,7 +4,9 @@ defaults:
   - _self_
 
 checkpoint: null        # null: the checkpoint shipped with pignn
-sweep: null             # a multirun folder: collect its jobs into one table and chart
+sweep: null             # a multirun folder, or a list of them: collect their jobs into one table and chart
+sweep_suites: []        # with sweep: also score every job's tested checkpoint on these suites (names below), exact engine, e.g. [pileup_10]
+sweep_n_scenes: 100     # scenes per suite of sweep_suites
 test_split: true        # also score the checkpoint's own test split (regenerated if missing)
 residual: null          # null: as the checkpoint says; false: its prior alone (frame solver, no network); true: with its learned correction
 n_scenes: 200           # scenes per suite (a suite's own n_scenes overrides it)

@@ -1,4 +1,4 @@
-"""python -m pignn.evaluate checkpoint=PATH | sweep=MULTIRUN_DIR: metrics, figures, report."""
+"""python -m pignn.evaluate checkpoint=PATH | sweep=MULTIRUN_DIR (or [DIR, ...]): metrics, figures, report."""
 import hydra
 from omegaconf import DictConfig
 
@@ -12,7 +12,12 @@ def main(cfg: DictConfig) -> None:
 
     cfg = plain(cfg)
     if cfg["sweep"]:
-        rows = collect_sweep(cfg["sweep"], run_dir())
+        suites = cfg["suites"] or {}
+        unknown = [n for n in cfg["sweep_suites"] or [] if n not in suites]
+        if unknown:
+            raise ValueError(f"sweep_suites: '{unknown[0]}' is not a suite (known: {', '.join(suites)})")
+        rows = collect_sweep(cfg["sweep"], run_dir(), {n: suites[n] or {} for n in cfg["sweep_suites"] or []},
+                             int(cfg["sweep_n_scenes"]), int(cfg["seed"]))
         print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
         return
     residual = None if cfg["residual"] is None else bool(cfg["residual"])

@@ -7,3 +7,4 @@ decoder: impulse         # impulse (momentum-conserving by construction) | node 
 prior: true              # the frame solver (every contact of the frame, chains included, paper eq. 4) is the prior; the network learns the rest; false: no prior (ablation_noprior)
 residual: true           # false: the prior alone, no network runs (needs prior: true)
 
+impulse_scale: global     # units of the pair decoders' outputs: global (the fitted RMS speed) | pair (each pair's |dv|: dimensionless coefficients, see model/decoders.py)

@@ -176,52 +176,109 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict 
 # --- sweeps ------------------------------------------------------------------------------
 
 SWEEP_METRICS = ("accuracy", "compliance", "energy_rate", "momentum_error", "accuracy_5body")
+SWEEP_SUITE_METRICS = ("accuracy", "compliance")  # per suite of sweep_suites, as SUITE/accuracy ...
+SWEEP_CACHE = "sweep_suites.json"  # a job's suite scores, beside its metrics.json
 
 
-def collect_sweep(sweep_dir: Path, run_dir: Path) -> list[dict]:
-    """One row per variant of a multirun folder (jobs that differ only in seed are pooled)."""
+def job_checkpoint(job: Path) -> Path:
+    """The checkpoint a training job tested (checkpoints/best-*.ckpt), else its last.ckpt."""
+    best = sorted((job / "checkpoints").glob("best-*.ckpt"))
+    path = best[-1] if best else job / "checkpoints" / "last.ckpt"
+    if not path.is_file():
+        raise ValueError(f"sweep: job {job} holds no checkpoint to score on the suites (checkpoints/)")
+    return path
+
+
+def job_suite_metrics(job: Path, suites: dict, n_scenes: int, seed: int) -> dict:
+    """``SUITE/metric`` of the job's checkpoint on each suite (exact engine, no baselines), cached in
+    the job folder under a key of everything the numbers depend on (rewritten atomically)."""
+    from ..model.checkpoint import load_model
+    from ..physics.scene import atomic_write_text
+
+    ckpt = job_checkpoint(job)
+    key = {"suites": suites, "n_scenes": n_scenes, "seed": seed, "checkpoint": ckpt.name,
+           "checkpoint_mtime_ns": ckpt.stat().st_mtime_ns}
+    cache = job / SWEEP_CACHE
+    if cache.is_file():
+        try:
+            saved = json.loads(cache.read_text())
+            if saved.get("key") == key:
+                return saved["metrics"]
+        except (ValueError, KeyError, TypeError):
+            pass  # unreadable or stale: score again
+    model = load_model(ckpt)
+    metrics, _ = evaluate_suites(model, model.config, suites, n_scenes, seed, baselines=False)
+    atomic_write_text(cache, json.dumps({"key": key, "metrics": metrics}, indent=1))
+    return metrics
+
+
+def collect_sweep(sweep_dirs, run_dir: Path, suites: dict | None = None, n_scenes: int = 100,
+                  seed: int = 0) -> list[dict]:
+    """One row per variant of one or more multirun folders (jobs that differ only in seed are pooled).
+
+    With ``suites`` every job's tested checkpoint is also scored on each suite against the exact
+    engine (pile-ups: where the issue-11 ablations can matter), ``n_scenes`` scenes each."""
     import yaml
 
+    dirs = [sweep_dirs] if isinstance(sweep_dirs, (str, Path)) else list(sweep_dirs)
+    suites = suites or {}
     jobs = []
-    for metrics_path in sorted(Path(sweep_dir).glob("*/metrics.json")):
-        job = metrics_path.parent
-        overrides_file = job / ".hydra" / "overrides.yaml"
-        overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.exists() else [job.name]
-        overrides = [o for o in overrides if not o.startswith(("seed=", "hydra", "name="))]
-        jobs.append((overrides, json.loads(metrics_path.read_text())))
+    for sweep_dir in dirs:
+        if not Path(sweep_dir).is_dir():
+            raise ValueError(f"sweep={sweep_dir}: no such folder")
+        for metrics_path in sorted(Path(sweep_dir).glob("*/metrics.json")):
+            job = metrics_path.parent
+            overrides_file = job / ".hydra" / "overrides.yaml"
+            overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.exists() else [job.name]
+            overrides = [o for o in overrides if not o.startswith(("seed=", "hydra", "name="))]
+            metrics = json.loads(metrics_path.read_text())
+            if suites:
+                metrics.update(job_suite_metrics(job, suites, n_scenes, seed))
+            jobs.append((overrides, metrics))
     common = set.intersection(*(set(o) for o, _ in jobs)) if len(jobs) > 1 else set()
     groups: dict[str, list[dict]] = {}
     for overrides, metrics in jobs:  # a variant is named by what sets it apart from the rest
         variant = ", ".join(o for o in overrides if o not in common) or "default"
         groups.setdefault(variant, []).append(metrics)
     if not groups:
-        raise ValueError(f"sweep={sweep_dir}: holds no job folder with a metrics.json")
+        raise ValueError(f"sweep={', '.join(map(str, dirs))}: holds no job folder with a metrics.json")
+    columns = SWEEP_METRICS + tuple(f"{name}/{k}" for name in suites for k in SWEEP_SUITE_METRICS)
     rows = []
     for variant, runs in groups.items():
         row = {"variant": variant, "seeds": len(runs)}
-        for key in SWEEP_METRICS:
+        for key in columns:
             values = [r[key] for r in runs if isinstance(r.get(key), (int, float))]
             if values:
                 mean, spread = float(np.mean(values)), float(np.std(values))
                 row[key] = f"{mean:.4g} ± {spread:.2g}" if len(values) > 1 else f"{mean:.4g}"
                 row[f"_{key}"] = (mean, spread)
         rows.append(row)
-    _sweep_chart(rows, Path(run_dir) / "sweep.png")
-    table = markdown_table(rows, ("variant", "seeds") + SWEEP_METRICS)
-    (Path(run_dir) / "sweep.md").write_text(f"# Sweep {sweep_dir}\n\n{table}\n\n![accuracy](sweep.png)\n")
+    _sweep_chart(rows, list(suites), Path(run_dir) / "sweep.png")
+    table = markdown_table(rows, ("variant", "seeds") + columns)
+    where = ", ".join(map(str, dirs))
+    note = (f"\n`SUITE/*`: each job's tested checkpoint on {n_scenes} scenes of the suite, exact engine "
+            "as truth.\n") if suites else ""
+    (Path(run_dir) / "sweep.md").write_text(f"# Sweep {where}\n\n{table}\n{note}\n![accuracy](sweep.png)\n")
     return rows
 
 
-def _sweep_chart(rows, path):
+def _sweep_chart(rows, suite_names, path):
+    """Accuracy (test split, then each suite) and compliance per variant, mean ± std over seeds."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(7, 0.5 + 0.45 * len(rows)))
-    ax = fig.add_subplot()
+    panels = [("accuracy", "test accuracy@0.5r")] + [(f"{n}/accuracy", f"{n} accuracy@0.5r (exact)")
+                                                      for n in suite_names]
+    panels.append(("compliance", "test physics compliance"))
+    fig = Figure(figsize=(3.2 * len(panels) + 2.5, 0.8 + 0.45 * len(rows)))
     names = [r["variant"] for r in rows]
-    means = [r.get("_accuracy", (math.nan, 0))[0] for r in rows]
-    spreads = [r.get("_accuracy", (math.nan, 0))[1] for r in rows]
-    ax.barh(names, means, xerr=spreads, color="#4c72b0")
-    ax.set_xlabel("test accuracy@0.5r (mean ± std over seeds)")
-    ax.set_xlim(0, 1)
+    for k, (key, label) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        means = [r.get(f"_{key}", (math.nan, 0))[0] for r in rows]
+        spreads = [r.get(f"_{key}", (math.nan, 0))[1] for r in rows]
+        ax.barh(range(len(rows)), means, xerr=spreads, color=f"C{k}")
+        ax.set_yticks(range(len(rows)), names if k == 0 else [""] * len(rows))
+        ax.set_xlabel(label)
+        ax.set_xlim(0, 1)
+        ax.invert_yaxis()
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -18,7 +18,8 @@ SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
 # Keys added to the run config after checkpoints were first written, each with the value that
 # reproduces such a checkpoint (what the code did before the key existed). Only a config read from
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
-CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False}
+CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False,
+                       ("model", "impulse_scale"): "global"}
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:
@@ -29,7 +30,8 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
                             decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
                             radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
                             dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
-                            prior=m["prior"], residual=m["residual"])
+                            prior=m["prior"], residual=m["residual"],
+                            impulse_scale=m["impulse_scale"])
 
 
 def upgraded(cfg: dict) -> dict:

@@ -22,6 +22,13 @@ with t₀ the pair's first contact time. The correction is gated by the solver: 
 did not touch inside the frame gets exactly zero impulse (measured before, an ungated
 residual put small spurious impulses on near misses and cost accuracy on larger scenes).
 
+``scale="pair"`` replaces the fitted velocity scale s by each pair's own relative speed |dv|
+(floored at PAIR_SCALE_FLOOR · s), so the coefficients are dimensionless and O(1) for slow and fast
+contacts alike: an elastic head-on contact needs a = −2 cos φ whatever the speed, where with a
+global s a 0.5 m/s contact needs a coefficient six times smaller, and as precise in relative terms,
+as a 3 m/s one (energy error ∝ relative error of a). It is a choice of units, not eq. 4: the MLP
+still has to learn a and b (issue 11, ``+experiment=learned``).
+
 ``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
 global frame. With invariant features this is NOT rotation-equivariant (a rotated
 scene gives the same, unrotated Δv) and it does not conserve momentum: it is the
@@ -36,6 +43,14 @@ from torch import Tensor, nn
 
 from ..graphs.features import PairFrame
 from .layers import mlp
+
+SCALES = ("global", "pair")
+PAIR_SCALE_FLOOR = 1e-3  # × the fitted scale: keeps a pair at rest relative to each other finite
+
+
+def pair_speed_scale(frame: PairFrame, vel_scale: Tensor) -> Tensor:
+    """|dv| of each pair, floored at PAIR_SCALE_FLOOR · s; (P,)."""
+    return torch.maximum(frame.speed, PAIR_SCALE_FLOOR * vel_scale)
 
 
 @dataclass
@@ -56,10 +71,11 @@ class PairPrior:
 class ImpulseDecoder(nn.Module):
     """h (N', H), e (2P, H) in the builders' layout, pairs (2, P) → Δv (N', 2), Δp (N', 2), J (P, 2)."""
 
-    def __init__(self, hidden: int, prior: bool = False):
+    def __init__(self, hidden: int, prior: bool = False, scale: str = "global"):
         super().__init__()
         self.mlp = mlp(2 * hidden, hidden, 4)
         self.prior = prior
+        self.pair_scale = _pair_scale(scale)
         if prior:  # start as the pure prior: training then learns corrections from zero
             nn.init.zeros_(self.mlp[-1].weight)
             nn.init.zeros_(self.mlp[-1].bias)
@@ -76,7 +92,8 @@ class ImpulseDecoder(nn.Module):
         i, j = pairs
         out = self.coefficients(h, e, pairs, frame)
         inv_i, inv_j = inv_mass[i], inv_mass[j]
-        scale = (vel_scale / (inv_i + inv_j))[:, None]  # m_r · s
+        speed = pair_speed_scale(frame, vel_scale) if self.pair_scale else vel_scale
+        scale = (speed / (inv_i + inv_j))[:, None]  # m_r · s
         n, tan = frame.n, frame.tan
         learned_shift = scale * dt * (out[:, 2:3] * n + out[:, 3:4] * tan)
         if self.prior:
@@ -95,6 +112,12 @@ class ImpulseDecoder(nn.Module):
         return dv, dp, impulse
 
 
+def _pair_scale(scale: str) -> bool:
+    if scale not in SCALES:
+        raise ValueError(f"model.impulse_scale must be one of {', '.join(SCALES)}, got {scale!r}")
+    return scale == "pair"
+
+
 def _apply(vec: Tensor, i: Tensor, j: Tensor, inv_i: Tensor, inv_j: Tensor, n: int) -> Tensor:
     """+vec/m_j on j and −vec/m_i on i, summed per node; (n, 2)."""
     out = vec.new_zeros(n, 2)
@@ -106,10 +129,12 @@ def _apply(vec: Tensor, i: Tensor, j: Tensor, inv_i: Tensor, inv_j: Tensor, n: i
 class NodeDecoder(nn.Module):
     """h (N', H) → Δv (N', 2), Δp (N', 2) in the global frame (the paper's decoder)."""
 
-    def __init__(self, hidden: int, prior: bool = False):
+    def __init__(self, hidden: int, prior: bool = False, scale: str = "global"):
         super().__init__()
         if prior:
             raise ValueError("model.prior=true needs model.decoder=impulse (the prior is a pair impulse)")
+        if _pair_scale(scale):
+            raise ValueError("model.impulse_scale=pair needs a pair-frame decoder (impulse or equivariant)")
         self.mlp = mlp(hidden, hidden, 4)
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
@@ -139,10 +164,11 @@ class EquivariantNodeDecoder(nn.Module):
     Δv (N', 2), Δp (N', 2) float64, and None (no pair impulse).
     """
 
-    def __init__(self, hidden: int, prior: bool = False):
+    def __init__(self, hidden: int, prior: bool = False, scale: str = "global"):
         super().__init__()
         if prior:
             raise ValueError("model.prior=true needs model.decoder=impulse (the prior is a pair impulse)")
+        self.pair_scale = _pair_scale(scale)
         self.mlp = mlp(3 * hidden, hidden, 4)
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
@@ -156,8 +182,9 @@ class EquivariantNodeDecoder(nn.Module):
         u = torch.cat([frame.n, -frame.n])  # towards the other body, seen from the target
         w = torch.stack([-u[:, 1], u[:, 0]], dim=1)
         t_star = torch.cat([frame.t_star, frame.t_star])[:, None]
-        dv_edge = vel_scale * (out[:, :1] * u + out[:, 1:2] * w)
-        dp_edge = -t_star * dv_edge + vel_scale * dt * (out[:, 2:3] * u + out[:, 3:4] * w)
+        speed = pair_speed_scale(frame, vel_scale).repeat(2)[:, None] if self.pair_scale else vel_scale
+        dv_edge = speed * (out[:, :1] * u + out[:, 1:2] * w)
+        dp_edge = -t_star * dv_edge + speed * dt * (out[:, 2:3] * u + out[:, 3:4] * w)
         dv = dv_edge.new_zeros(len(h), 2).index_add_(0, target, dv_edge)
         dp = dv_edge.new_zeros(len(h), 2).index_add_(0, target, dp_edge)
         return dv, dp, None

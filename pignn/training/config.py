@@ -5,11 +5,12 @@ cover types and ranges, which YAML cannot express.
 """
 from __future__ import annotations
 
-from ..model.decoders import DECODERS as _DECODERS
+from ..graphs.features import FEATURE_KINDS, ROTATION_INVARIANT
+from ..model.decoders import DECODERS as _DECODERS, SCALES
 
 ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
-FEATURES = ("invariant", "paper")
+FEATURES = FEATURE_KINDS  # invariant, dimensionless, paper
 SCHEDULERS = ("cosine", "none")
 DECODERS = tuple(_DECODERS)  # impulse, node, equivariant: the model's own registry
 # decoders whose output can follow the scene's orientation only if the node features carry it
@@ -95,15 +96,20 @@ def validate_config(cfg: dict) -> None:
     if m["attention"] and m["hidden"] % m["heads"]:
         _fail("model.hidden", f"must be a multiple of model.heads ({m['heads']})", m["hidden"])
     _choice(m["decoder"], "model.decoder", DECODERS)
+    _choice(m["impulse_scale"], "model.impulse_scale", SCALES)
+    if m["impulse_scale"] == "pair" and m["decoder"] in GLOBAL_FRAME_DECODERS:
+        _fail("model.impulse_scale", "=pair needs a pair-frame decoder (model.decoder=impulse or equivariant)",
+              m["impulse_scale"])
     for key, value in (("model.prior", m["prior"]), ("model.residual", m["residual"]),
                        ("graph.contact_chain", cfg["graph"]["contact_chain"])):
         if not isinstance(value, bool):
             _fail(key, "must be true or false", value)
-    if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] == "invariant":
+    if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] in ROTATION_INVARIANT:
         # invariant node and edge features + a global-frame Δv: a rotated scene gets the same Δv, so
         # the best such model predicts Δv ≈ 0 (issue 11, §1)
-        _fail("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
-              "rotation-invariant); use graph.features=paper or model.decoder=equivariant", m["decoder"])
+        _fail("model.decoder", f"=node cannot express a direction with graph.features={cfg['graph']['features']} "
+              "(every input is rotation-invariant); use graph.features=paper or model.decoder=equivariant",
+              m["decoder"])
     if m["prior"] and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
     if not m["residual"] and not m["prior"]:

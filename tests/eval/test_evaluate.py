@@ -46,6 +46,47 @@ def test_collect_sweep_pools_seeds_and_names_variants(tmp_path):
     assert (tmp_path / "sweep.png").stat().st_size > 0
 
 
+def test_collect_sweep_scores_each_jobs_checkpoint_on_suites_and_caches(tmp_path, monkeypatch):
+    """sweep_suites: every job's tested checkpoint is rolled out on the suite against the exact
+    engine; its seeds are pooled; a second collection reads the job's cache instead of the model."""
+    import shutil
+
+    import pignn.model.checkpoint as checkpoint
+    from pignn.eval.evaluate import evaluate_suites
+
+    learned = SHIPPED.parent / "learned.ckpt"
+
+    sweep, suite = tmp_path / "sweep", {"pile": {"layout": "pileup", "n_bodies": [10], "steps": 30}}
+    for k in range(2):
+        fake_job(sweep, str(k), ["+experiment=learned", f"seed={k}"], 0.9)
+        (sweep / str(k) / "checkpoints").mkdir()
+        shutil.copy(learned, sweep / str(k) / "checkpoints" / "best-epoch003.ckpt")
+    rows = collect_sweep(sweep, tmp_path, suite, n_scenes=3, seed=0)
+    model = checkpoint.load_model(learned)
+    direct = evaluate_suites(model, model.config, suite, 3, 0, baselines=False)[0]["pile/accuracy"]
+    (row,) = rows
+    assert row["seeds"] == 2 and row["_pile/accuracy"] == (pytest.approx(direct), 0.0)
+    assert 0.0 < direct < 1.0  # the learned model misses pile-ups: a real score, not a default
+    assert "pile/accuracy" in (tmp_path / "sweep.md").read_text()
+
+    def no_model(*args, **kwargs):
+        raise AssertionError("the cached suite scores were not used")
+
+    monkeypatch.setattr(checkpoint, "load_model", no_model)
+    assert collect_sweep(sweep, tmp_path, suite, n_scenes=3, seed=0)[0]["_pile/accuracy"][0] == pytest.approx(direct)
+    with pytest.raises(AssertionError, match="cached"):  # another scene count is another key
+        collect_sweep(sweep, tmp_path, suite, n_scenes=2, seed=0)
+
+
+def test_evaluate_cli_refuses_an_unknown_sweep_suite(tmp_path):
+    fake_job(tmp_path / "sweep", "0", ["seed=0"], 0.9)
+    r = subprocess.run([sys.executable, "-m", "pignn.evaluate", f"sweep={tmp_path / 'sweep'}",
+                        "sweep_suites=[pileup_7]", f"hydra.run.dir={tmp_path / 'run'}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "sweep_suites: 'pileup_7' is not a suite" in r.stderr
+
+
 def test_evaluate_cli_on_an_empty_sweep_exits_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pignn.evaluate", f"sweep={tmp_path}",
                         f"hydra.run.dir={tmp_path / 'run'}"], capture_output=True, text=True, timeout=120)

@@ -153,3 +153,62 @@ def test_equivariant_decoder_is_in_the_config_choices():
     validate_config(cfg)
     with pytest.raises(ValueError, match="model.prior"):
         validate_config(compose(["model.decoder=equivariant", "model.prior=true"]))
+
+
+# --- model.impulse_scale=pair: coefficients in units of each pair's own |dv| (issue 11, §3) -------
+@pytest.mark.parametrize("decoder", ["impulse", "equivariant"])
+def test_pair_scale_multiplies_the_coefficients_by_each_pairs_speed(decoder, monkeypatch):
+    """With the same weights, pair scale = global scale × |dv| / s, pair by pair: a decoder that
+    ignored the option (or used one speed for all pairs) fails."""
+    import pignn.model.decoders as decoders
+
+    cfg = compose(SMALL + [f"model.decoder={decoder}", "model.prior=false"])
+    sim = shake_weights(simulator_from_config(cfg)).eval()
+    state = scenes_state()
+    seen = {}
+    real_frame = decoders.pair_speed_scale
+
+    def spy(frame, vel_scale):
+        seen["speed"], seen["s"] = frame.speed, vel_scale
+        return real_frame(frame, vel_scale)
+
+    monkeypatch.setattr(decoders, "pair_speed_scale", spy)
+    with torch.no_grad():
+        base = sim(state).dv
+        sim.decoder.pair_scale = True
+        paired = sim(state).dv
+    assert "speed" in seen and float(seen["speed"].max() / seen["speed"].min()) > 1.5  # speeds differ
+    assert float(base.abs().max()) > MIN_DV and not torch.allclose(paired, base, atol=1e-6)
+    if decoder == "impulse":  # the units changed, not the structure: momentum stays exact
+        dp = torch.zeros(3, 2, dtype=torch.float64).index_add_(0, state.batch, state.mass[:, None] * paired)
+        assert float(dp.abs().max()) < 1e-9  # still exact by construction
+
+
+def test_pair_scale_impulse_is_speed_times_the_learned_coefficients():
+    """J = m_r |dv| (a n + b tan) for every pair, to round-off."""
+    from pignn.graphs.features import pair_frame
+
+    dec = DECODERS["impulse"](8, scale="pair")
+    torch.manual_seed(0)
+    n_nodes, pairs = 4, torch.tensor([[0, 1, 2], [1, 2, 3]])
+    pos = torch.tensor([[0.0, 0.0], [1.1, 0.2], [2.0, 1.5], [3.5, 1.0]], dtype=torch.float64)
+    vel = torch.tensor([[1.0, 0.0], [-0.5, 0.3], [0.1, -2.0], [-3.0, 0.0]], dtype=torch.float64)
+    radius = torch.full((n_nodes,), 0.5, dtype=torch.float64)
+    frame = pair_frame(pos, vel, radius, pairs[0], pairs[1], 0.1)
+    h, e = torch.randn(n_nodes, 8), torch.randn(2 * pairs.shape[1], 8)
+    inv_mass = torch.tensor([1.0, 0.5, 2.0, 0.25], dtype=torch.float64)
+    s = torch.tensor(1.7, dtype=torch.float64)
+    _, _, impulse = dec(h, e, pairs, frame, inv_mass, s, 0.1)
+    coef = dec.coefficients(h, e, pairs, frame)
+    m_r = 1.0 / (inv_mass[pairs[0]] + inv_mass[pairs[1]])
+    expected = (m_r * frame.speed)[:, None] * (coef[:, :1] * frame.n + coef[:, 1:2] * frame.tan)
+    assert torch.allclose(impulse, expected, atol=1e-12, rtol=0)
+    assert not torch.allclose(impulse, (m_r * s)[:, None] * (coef[:, :1] * frame.n + coef[:, 1:2] * frame.tan))
+
+
+def test_pair_scale_needs_a_pair_frame_decoder():
+    cfg = compose(["model.decoder=node", "graph.features=paper", "model.prior=false", "model.impulse_scale=pair"])
+    with pytest.raises(ValueError, match=r"model\.impulse_scale.*=pair needs a pair-frame decoder"):
+        validate_config(cfg)
+    with pytest.raises(ValueError, match="impulse_scale"):
+        DECODERS["node"](8, scale="pair")

@@ -71,6 +71,7 @@ def test_experiment_changes_what_it_claims(name):
     ("optim.min_lr_ratio=2", "optim.min_lr_ratio"),
     ("callbacks.early_stopping.patience=-1", "callbacks.early_stopping.patience"),
     ("+patience=3", "callbacks.early_stopping.patience"),  # the old hidden knob points to its key
+    ("model.impulse_scale=local", "model.impulse_scale"),
 ])
 def test_bad_value_names_its_key(override, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
