@@ -19,7 +19,7 @@ SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
 # reproduces such a checkpoint (what the code did before the key existed). Only a config read from
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
 CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False,
-                       ("model", "impulse_scale"): "global"}
+                       ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear"}
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:
@@ -31,7 +31,7 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
                             radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
                             dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
                             prior=m["prior"], residual=m["residual"],
-                            impulse_scale=m["impulse_scale"])
+                            impulse_scale=m["impulse_scale"], impulse_form=m["impulse_form"])
 
 
 def upgraded(cfg: dict) -> dict:

@@ -115,7 +115,8 @@ class LearnedSimulator(nn.Module):
 
     def __init__(self, hidden=128, layers=3, heads=8, attention=True, decoder="impulse",
                  graph_kind="contact", features="invariant", radius_cutoff=2.0, contact_margin=0.1,
-                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False, residual=True, impulse_scale="global"):
+                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False, residual=True, impulse_scale="global",
+                 impulse_form="linear"):
         super().__init__()
         if graph_kind not in KINDS:
             raise ValueError(f"graph.kind must be one of {', '.join(KINDS)}, got {graph_kind!r}")
@@ -127,7 +128,7 @@ class LearnedSimulator(nn.Module):
                            decoder=decoder, graph_kind=graph_kind, features=features,
                            radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt,
                            contact_chain=contact_chain, prior=prior, residual=residual,
-                           impulse_scale=impulse_scale)
+                           impulse_scale=impulse_scale, impulse_form=impulse_form)
         self.graph_kind, self.features, self.dt = graph_kind, features, float(dt)
         self.radius_cutoff, self.contact_margin = float(radius_cutoff), float(contact_margin)
         self.contact_chain = bool(contact_chain)
@@ -139,7 +140,8 @@ class LearnedSimulator(nn.Module):
         self.normaliser = Normaliser(NODE_DIM[features], EDGE_DIM[features])
         self.network = EncodeProcess(NODE_DIM[features], EDGE_DIM[features], hidden, layers, heads,
                                      attention)
-        self.decoder = DECODERS[decoder](hidden, prior=prior, scale=impulse_scale)
+        decoder_args = {"form": impulse_form} if decoder == "impulse" else {}
+        self.decoder = DECODERS[decoder](hidden, prior=prior, scale=impulse_scale, **decoder_args)
 
     # --- graph and features (no weights involved) ---------------------------------------
     @torch.no_grad()  # integer outputs: the float tests inside need no autograd graph

@@ -6,7 +6,7 @@ cover types and ranges, which YAML cannot express.
 from __future__ import annotations
 
 from ..graphs.features import FEATURE_KINDS, ROTATION_INVARIANT
-from ..model.decoders import DECODERS as _DECODERS, SCALES
+from ..model.decoders import DECODERS as _DECODERS, FORMS, SCALES
 
 ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
@@ -97,6 +97,10 @@ def validate_config(cfg: dict) -> None:
         _fail("model.hidden", f"must be a multiple of model.heads ({m['heads']})", m["hidden"])
     _choice(m["decoder"], "model.decoder", DECODERS)
     _choice(m["impulse_scale"], "model.impulse_scale", SCALES)
+    _choice(m["impulse_form"], "model.impulse_form", FORMS)
+    if m["impulse_form"] != "linear" and (m["decoder"] != "impulse" or m["prior"]):
+        _fail("model.impulse_form", f"={m['impulse_form']} needs model.decoder=impulse and model.prior=false",
+              m["impulse_form"])
     if m["impulse_scale"] == "pair" and m["decoder"] in GLOBAL_FRAME_DECODERS:
         _fail("model.impulse_scale", "=pair needs a pair-frame decoder (model.decoder=impulse or equivariant)",
               m["impulse_scale"])

@@ -5,6 +5,7 @@ rotated scene, so the best such model predicted Δv ≈ 0. These tests fail on a
 choice the config accepts that cannot express a direction, and on a node decoder that returns zeros.
 """
 import itertools
+import math
 
 import pytest
 import torch
@@ -212,3 +213,87 @@ def test_pair_scale_needs_a_pair_frame_decoder():
         validate_config(cfg)
     with pytest.raises(ValueError, match="impulse_scale"):
         DECODERS["node"](8, scale="pair")
+
+
+# --- model.impulse_form=rotation: J = m_r (e^ℓ R(θ) u − u) (issue 11, §3) ---------------------------
+def contact_pairs():
+    """Three body pairs, each placed exactly at contact (t* = 0), with masses and velocities."""
+    from pignn.graphs.features import pair_frame
+
+    pos = torch.tensor([[0.0, 0.0], [0.9, 0.3], [5.0, 5.0], [5.4, 4.3], [-3.0, 2.0], [-2.2, 2.0]],
+                       dtype=torch.float64)
+    radius = torch.tensor([0.5, 0.45, 0.4, 0.41, 0.3, 0.5], dtype=torch.float64)
+    vel = torch.tensor([[1.5, 0.2], [-0.7, 0.4], [0.3, -0.9], [-0.2, 1.1], [2.0, 1.0], [-1.0, -0.5]],
+                       dtype=torch.float64)
+    pairs = torch.tensor([[0, 2, 4], [1, 3, 5]])
+    # place each pair exactly at contact along its centre line
+    for a, b in pairs.T.tolist():
+        d = pos[b] - pos[a]
+        pos[b] = pos[a] + d / d.norm() * (radius[a] + radius[b])
+    inv_mass = torch.tensor([1.0, 0.4, 2.0, 1.0, 0.25, 0.8], dtype=torch.float64)
+    return pos, vel, radius, pairs, inv_mass, pair_frame(pos, vel, radius, pairs[0], pairs[1], 0.1)
+
+
+def rotation_impulse(theta, log_ratio, frame, inv_i, inv_j):
+    out = torch.stack([theta, log_ratio, torch.zeros_like(theta), torch.zeros_like(theta)], 1)
+    return DECODERS["impulse"]._rotation_impulse(out, frame, inv_i, inv_j)
+
+
+def test_rotation_form_reproduces_eq4_for_the_reflection_angle():
+    """u reflected about the contact tangent is a turn by θ = π − 2α (α the angle of u from n) at
+    ratio e: the form can express the exact elastic and inelastic impulse, to round-off."""
+    from pignn.physics.frame_solver import pair_impulse
+
+    pos, vel, radius, pairs, inv_mass, frame = contact_pairs()
+    i, j = pairs
+    m_r = 1.0 / (inv_mass[i] + inv_mass[j])
+    alpha = torch.atan2(frame.dvt, frame.dvn)
+    for e in (1.0, 0.6):
+        u = vel[j] - vel[i]
+        reflected = u - (1 + e) * frame.dvn[:, None] * frame.n
+        ratio = reflected.norm(dim=1) / u.norm(dim=1)
+        theta = torch.atan2(reflected @ frame.tan.T, reflected @ frame.n.T).diagonal() - alpha
+        got = rotation_impulse(theta, ratio.log(), frame, inv_mass[i], inv_mass[j])
+        want = pair_impulse(pos[j] - pos[i], u, m_r, torch.full_like(m_r, e))
+        assert torch.allclose(got, want, atol=1e-12, rtol=0), e
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rotation_form_at_ratio_one_keeps_the_energy_for_any_turn(seed):
+    """ℓ = 0: the kinetic energy of every pair is unchanged to round-off, whatever θ; ℓ ≠ 0 changes it."""
+    _, vel, _, pairs, inv_mass, frame = contact_pairs()
+    i, j = pairs
+    theta = torch.rand(3, generator=torch.Generator().manual_seed(seed), dtype=torch.float64) * 6.0 - 3.0
+
+    def energy_change(log_ratio):
+        J = rotation_impulse(theta, torch.full_like(theta, log_ratio), frame, inv_mass[i], inv_mass[j])
+        vi, vj = vel[i] - J * inv_mass[i][:, None], vel[j] + J * inv_mass[j][:, None]
+        before = (vel[i] ** 2).sum(1) / inv_mass[i] + (vel[j] ** 2).sum(1) / inv_mass[j]
+        after = (vi ** 2).sum(1) / inv_mass[i] + (vj ** 2).sum(1) / inv_mass[j]
+        return (after - before).abs() / before, J
+
+    change, J = energy_change(0.0)
+    assert float(J.abs().min()) > 1e-3 and float(change.max()) < 1e-13
+    assert float(energy_change(0.05)[0].min()) > 1e-3
+
+
+def test_rotation_form_bounces_a_body_off_its_wall_ghost():
+    """A wall pair (ghost: mirrored, 1/m = 0): θ = π, ℓ = 0 is the elastic bounce, v = (vx, vy) → (−vx, vy)."""
+    from pignn.graphs.features import pair_frame
+
+    wall, r, v = 2.0, 0.5, torch.tensor([1.3, -0.4], dtype=torch.float64)
+    pos = torch.tensor([[wall - r, 0.0], [wall + r, 0.0]], dtype=torch.float64)
+    vel = torch.stack([v, v * torch.tensor([-1.0, 1.0], dtype=torch.float64)])
+    pairs, inv_mass = torch.tensor([[0], [1]]), torch.tensor([0.7, 0.0], dtype=torch.float64)
+    frame = pair_frame(pos, vel, torch.full((2,), r, dtype=torch.float64), pairs[0], pairs[1], 0.1)
+    J = rotation_impulse(torch.tensor([math.pi], dtype=torch.float64), torch.zeros(1, dtype=torch.float64),
+                         frame, inv_mass[:1], inv_mass[1:])
+    assert torch.allclose(v - J[0] * inv_mass[0], torch.tensor([-1.3, -0.4], dtype=torch.float64), atol=1e-12)
+
+
+def test_rotation_form_is_refused_with_the_prior_or_another_decoder():
+    for overrides in (["model.impulse_form=rotation"],  # the default model has the prior
+                      ["model.impulse_form=rotation", "model.prior=false", "model.decoder=equivariant"]):
+        with pytest.raises(ValueError, match=r"model\.impulse_form.*needs model\.decoder=impulse and model\.prior=false"):
+            validate_config(compose(overrides))
+    validate_config(compose(["model.impulse_form=rotation", "model.prior=false"]))

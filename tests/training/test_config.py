@@ -122,3 +122,39 @@ def test_the_config_is_the_one_source_of_model_defaults():
 
 
 TINY_MODEL = ["model.hidden=16", "model.heads=2", "model.layers=1"]
+
+
+# The issue-11 ablation arms (conf/ablation/), each on top of +experiment=learned: exactly these keys change.
+ABLATIONS = {
+    "base": {},
+    "no_attention": {"model.attention": False},
+    "no_physics_loss": {"loss.energy": 0.0, "loss.momentum": 0.0, "loss.collision": 0.0},
+    "graph_full": {"graph.kind": "full"},
+    "graph_radius": {"graph.kind": "radius"},
+    "decoder_equivariant": {"model.decoder": "equivariant"},
+    "decoder_node": {"model.decoder": "node", "graph.features": "paper", "model.impulse_scale": "global"},
+}
+
+
+def flat(cfg: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in cfg.items():
+        if isinstance(value, dict):
+            out.update(flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def test_every_ablation_file_is_covered():
+    assert {p.stem for p in (CONF / "ablation").glob("*.yaml")} == set(ABLATIONS)
+
+
+@pytest.mark.parametrize("name", sorted(ABLATIONS))
+def test_ablation_changes_only_what_it_names(name):
+    base, cfg = flat(compose(["+experiment=learned"])), compose(["+experiment=learned", f"+ablation={name}"])
+    validate_config(cfg)
+    changed = {k: v for k, v in flat(cfg).items() if base.get(k) != v}
+    expected = {k: v for k, v in ABLATIONS[name].items() if base[k] != v}
+    assert changed == expected
+    assert name == "base" or expected  # every other arm really changes the recipe
