@@ -8,4 +8,4 @@ prior: true              # the frame solver (every contact of the frame, chains 
 residual: true           # false: the prior alone, no network runs (needs prior: true)
 
 impulse_scale: global     # units of the pair decoders' outputs: global (the fitted RMS speed) | pair (each pair's |dv|: dimensionless coefficients, see model/decoders.py)
-impulse_form: linear      # how the impulse decoder parametrises J: linear (J = m_r s (a n + b tan)) | rotation (no prior: turns the pair's relative velocity by a learned angle and scales it by a learned ratio; energy exact at ratio 1)
+impulse_form: linear      # how the impulse decoder parametrises J: linear (J = m_r s (a n + b tan)) | polar (no prior: the pair's relative velocity after the frame has the linear form's direction and a learned length ratio; energy exact at ratio 1)

@@ -29,15 +29,17 @@ global s a 0.5 m/s contact needs a coefficient six times smaller, and as precise
 as a 3 m/s one (energy error ∝ relative error of a). It is a choice of units, not eq. 4: the MLP
 still has to learn a and b (issue 11, ``+experiment=learned``).
 
-``form="rotation"`` (no prior) parametrises the same pair impulse by what it does to the pair's
-relative velocity u (dv; dv/2 for a wall pair, whose ghost mirrors the body): the MLP gives an
-angle θ and a log speed ratio ℓ, u' = e^ℓ R(θ) u, and J = m_r (u' − u). The pair's kinetic energy
-in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when ℓ = 0, whatever θ: an
-elastic contact asks the network for a constant (ℓ = 0) and the geometry (θ), where the linear
-form asks for two coefficients each to ~0.1 % (measured: one learned 2-body contact was off by
-more than 1 % in energy in 9–13 % of contact frames). θ = ℓ = 0 is J = 0, the zero-initialised
-start. Still learned, not eq. 4: which pairs touch, the turn and the speed ratio (e < 1, chains)
-come from the MLP. Momentum stays exact by the same ±J/m structure.
+``form="polar"`` (no prior) writes the pair's relative velocity after the frame, u' (u = dv; dv/2
+for a wall pair, whose ghost mirrors the body), in polar form: its direction is the linear form's,
+unit(u + s (a n + b tan)), and its length e^ℓ |u| with ℓ a fifth output; J = m_r (u' − u). The
+pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when ℓ = 0
+whatever (a, b): an elastic contact asks the network for a constant (ℓ = 0) and a direction,
+where the linear form asks for (a, b) each to ~0.1 % (measured: one learned 2-body contact was off
+by more than 1 % in energy in 9–13 % of contact frames). a = b = ℓ = 0 is J = 0, the zero-initialised
+start. Still learned, not eq. 4: which pairs touch, the direction and the speed ratio (e < 1,
+chains) come from the MLP; momentum stays exact by the same ±J/m structure. (A turn of u by a
+learned angle kept energy as well but learned the direction worse: val accuracy 0.85 against 0.96
+at 20 epochs, so the direction comes from the linear head.)
 
 ``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
 global frame. With invariant features this is NOT rotation-equivariant (a rotated
@@ -55,7 +57,8 @@ from ..graphs.features import PairFrame
 from .layers import mlp
 
 SCALES = ("global", "pair")
-FORMS = ("linear", "rotation")
+FORMS = ("linear", "polar")
+POLAR_FLOOR = 1e-12  # m/s: |u + s(a n + b tan)| below this keeps the direction of u (a full stop has no direction)
 PAIR_SCALE_FLOOR = 1e-3  # × the fitted scale: keeps a pair at rest relative to each other finite
 
 
@@ -84,15 +87,15 @@ class ImpulseDecoder(nn.Module):
 
     def __init__(self, hidden: int, prior: bool = False, scale: str = "global", form: str = "linear"):
         super().__init__()
-        self.mlp = mlp(2 * hidden, hidden, 4)
-        self.prior = prior
-        self.pair_scale = _pair_scale(scale)
         if form not in FORMS:
             raise ValueError(f"model.impulse_form must be one of {', '.join(FORMS)}, got {form!r}")
         if prior and form != "linear":
-            raise ValueError("model.impulse_form=rotation needs model.prior=false (the prior's correction is linear)")
-        self.rotation = form == "rotation"
-        if prior or self.rotation:  # start as the pure prior, or as J = 0: training learns from zero
+            raise ValueError("model.impulse_form=polar needs model.prior=false (the prior's correction is linear)")
+        self.polar = form == "polar"
+        self.mlp = mlp(2 * hidden, hidden, 5 if self.polar else 4)  # polar: (a, b, c, d, ℓ)
+        self.prior = prior
+        self.pair_scale = _pair_scale(scale)
+        if prior or self.polar:  # start as the pure prior, or as J = 0: training learns from zero
             nn.init.zeros_(self.mlp[-1].weight)
             nn.init.zeros_(self.mlp[-1].bias)
 
@@ -121,7 +124,7 @@ class ImpulseDecoder(nn.Module):
             impulse = prior.impulse + residual
             corr = prior.shift - t0 * residual + torch.where(touched, learned_shift, 0.0)
         else:
-            impulse = self._rotation_impulse(out, frame, inv_i, inv_j) if self.rotation \
+            impulse = self._polar_impulse(out, frame, speed, inv_i, inv_j) if self.polar \
                 else scale * (out[:, :1] * n + out[:, 1:2] * tan)
             corr = -frame.t_star[:, None] * impulse + learned_shift
         dv = _apply(impulse, i, j, inv_i, inv_j, len(h))
@@ -130,14 +133,18 @@ class ImpulseDecoder(nn.Module):
 
 
     @staticmethod
-    def _rotation_impulse(out: Tensor, frame: PairFrame, inv_i: Tensor, inv_j: Tensor) -> Tensor:
-        """J = m_r (e^ℓ R(θ) u − u), (θ, ℓ) = out[:, :2]; see the module docstring."""
+    def _polar_impulse(out: Tensor, frame: PairFrame, speed: Tensor, inv_i: Tensor, inv_j: Tensor) -> Tensor:
+        """J = m_r (e^ℓ |u| unit(u + s (a n + b tan)) − u), (a, b, ℓ) = out[:, (0, 1, 4)]; see the module docstring."""
         u = frame.dvn[:, None] * frame.n + frame.dvt[:, None] * frame.tan  # dv, rebuilt in the pair frame
         wall = (inv_i == 0) | (inv_j == 0)
         u = torch.where(wall[:, None], 0.5 * u, u)  # the ghost doubles the approach speed
-        cos, sin, ratio = out[:, 0].cos(), out[:, 0].sin(), out[:, 1].exp()
-        turned = ratio[:, None] * torch.stack([cos * u[:, 0] - sin * u[:, 1], sin * u[:, 0] + cos * u[:, 1]], 1)
-        return (turned - u) / (inv_i + inv_j)[:, None]
+        s = speed[:, None] if speed.dim() else speed
+        aim = u + s * (out[:, :1] * frame.n + out[:, 1:2] * frame.tan)
+        length = aim.norm(dim=1, keepdim=True)
+        keep = u / u.norm(dim=1, keepdim=True).clamp_min(POLAR_FLOOR)
+        direction = torch.where(length > POLAR_FLOOR, aim / length.clamp_min(POLAR_FLOOR), keep)
+        after = out[:, 4:5].exp() * u.norm(dim=1, keepdim=True) * direction
+        return (after - u) / (inv_i + inv_j)[:, None]
 
 
 def _pair_scale(scale: str) -> bool:

@@ -5,7 +5,6 @@ rotated scene, so the best such model predicted Δv ≈ 0. These tests fail on a
 choice the config accepts that cannot express a direction, and on a node decoder that returns zeros.
 """
 import itertools
-import math
 
 import pytest
 import torch
@@ -215,7 +214,7 @@ def test_pair_scale_needs_a_pair_frame_decoder():
         DECODERS["node"](8, scale="pair")
 
 
-# --- model.impulse_form=rotation: J = m_r (e^ℓ R(θ) u − u) (issue 11, §3) ---------------------------
+# --- model.impulse_form=polar: u' = e^ℓ |u| unit(u + s (a n + b tan)), J = m_r (u' − u) (issue 11) -------
 def contact_pairs():
     """Three body pairs, each placed exactly at contact (t* = 0), with masses and velocities."""
     from pignn.graphs.features import pair_frame
@@ -226,47 +225,47 @@ def contact_pairs():
     vel = torch.tensor([[1.5, 0.2], [-0.7, 0.4], [0.3, -0.9], [-0.2, 1.1], [2.0, 1.0], [-1.0, -0.5]],
                        dtype=torch.float64)
     pairs = torch.tensor([[0, 2, 4], [1, 3, 5]])
-    # place each pair exactly at contact along its centre line
-    for a, b in pairs.T.tolist():
+    for a, b in pairs.T.tolist():  # place each pair exactly at contact along its centre line
         d = pos[b] - pos[a]
         pos[b] = pos[a] + d / d.norm() * (radius[a] + radius[b])
     inv_mass = torch.tensor([1.0, 0.4, 2.0, 1.0, 0.25, 0.8], dtype=torch.float64)
     return pos, vel, radius, pairs, inv_mass, pair_frame(pos, vel, radius, pairs[0], pairs[1], 0.1)
 
 
-def rotation_impulse(theta, log_ratio, frame, inv_i, inv_j):
-    out = torch.stack([theta, log_ratio, torch.zeros_like(theta), torch.zeros_like(theta)], 1)
-    return DECODERS["impulse"]._rotation_impulse(out, frame, inv_i, inv_j)
+def polar_impulse(a, b, log_ratio, frame, inv_i, inv_j):
+    zero = torch.zeros_like(a)
+    out = torch.stack([a, b, zero, zero, log_ratio], 1)
+    return DECODERS["impulse"]._polar_impulse(out, frame, frame.speed, inv_i, inv_j)
 
 
-def test_rotation_form_reproduces_eq4_for_the_reflection_angle():
-    """u reflected about the contact tangent is a turn by θ = π − 2α (α the angle of u from n) at
-    ratio e: the form can express the exact elastic and inelastic impulse, to round-off."""
+def test_polar_form_reproduces_eq4():
+    """The elastic and an inelastic eq. 4 impulse are expressible: (a, b) aim u at its eq. 4 value and
+    ℓ is the log of its speed ratio; the form then gives eq. 4 to round-off."""
     from pignn.physics.frame_solver import pair_impulse
 
     pos, vel, radius, pairs, inv_mass, frame = contact_pairs()
     i, j = pairs
     m_r = 1.0 / (inv_mass[i] + inv_mass[j])
-    alpha = torch.atan2(frame.dvt, frame.dvn)
+    u = vel[j] - vel[i]
     for e in (1.0, 0.6):
-        u = vel[j] - vel[i]
-        reflected = u - (1 + e) * frame.dvn[:, None] * frame.n
-        ratio = reflected.norm(dim=1) / u.norm(dim=1)
-        theta = torch.atan2(reflected @ frame.tan.T, reflected @ frame.n.T).diagonal() - alpha
-        got = rotation_impulse(theta, ratio.log(), frame, inv_mass[i], inv_mass[j])
         want = pair_impulse(pos[j] - pos[i], u, m_r, torch.full_like(m_r, e))
+        a = (want * frame.n).sum(1) / (m_r * frame.speed)
+        b = (want * frame.tan).sum(1) / (m_r * frame.speed)
+        ratio = (u + want / m_r[:, None]).norm(dim=1) / u.norm(dim=1)
+        got = polar_impulse(a, b, ratio.log(), frame, inv_mass[i], inv_mass[j])
         assert torch.allclose(got, want, atol=1e-12, rtol=0), e
+        assert (e == 1.0) == bool(torch.allclose(ratio, torch.ones_like(ratio), atol=1e-12))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_rotation_form_at_ratio_one_keeps_the_energy_for_any_turn(seed):
-    """ℓ = 0: the kinetic energy of every pair is unchanged to round-off, whatever θ; ℓ ≠ 0 changes it."""
+def test_polar_form_at_ratio_one_keeps_the_energy_whatever_the_direction(seed):
+    """ℓ = 0: the kinetic energy of every pair is unchanged to round-off for any (a, b); ℓ ≠ 0 changes it."""
     _, vel, _, pairs, inv_mass, frame = contact_pairs()
     i, j = pairs
-    theta = torch.rand(3, generator=torch.Generator().manual_seed(seed), dtype=torch.float64) * 6.0 - 3.0
+    a, b = torch.rand(2, 3, generator=torch.Generator().manual_seed(seed), dtype=torch.float64) * 4.0 - 2.0
 
     def energy_change(log_ratio):
-        J = rotation_impulse(theta, torch.full_like(theta, log_ratio), frame, inv_mass[i], inv_mass[j])
+        J = polar_impulse(a, b, torch.full_like(a, log_ratio), frame, inv_mass[i], inv_mass[j])
         vi, vj = vel[i] - J * inv_mass[i][:, None], vel[j] + J * inv_mass[j][:, None]
         before = (vel[i] ** 2).sum(1) / inv_mass[i] + (vel[j] ** 2).sum(1) / inv_mass[j]
         after = (vi ** 2).sum(1) / inv_mass[i] + (vj ** 2).sum(1) / inv_mass[j]
@@ -277,8 +276,15 @@ def test_rotation_form_at_ratio_one_keeps_the_energy_for_any_turn(seed):
     assert float(energy_change(0.05)[0].min()) > 1e-3
 
 
-def test_rotation_form_bounces_a_body_off_its_wall_ghost():
-    """A wall pair (ghost: mirrored, 1/m = 0): θ = π, ℓ = 0 is the elastic bounce, v = (vx, vy) → (−vx, vy)."""
+def test_polar_form_is_zero_at_zero_outputs():
+    _, _, _, pairs, inv_mass, frame = contact_pairs()
+    zero = torch.zeros(3, dtype=torch.float64)
+    assert float(polar_impulse(zero, zero, zero, frame, inv_mass[pairs[0]], inv_mass[pairs[1]]).abs().max()) < 1e-15
+
+
+def test_polar_form_bounces_a_body_off_its_wall_ghost():
+    """A wall pair (ghost: mirrored, 1/m = 0) uses u = dv/2: aimed back along n at ℓ = 0, the body
+    bounces elastically, v = (vx, vy) → (−vx, vy)."""
     from pignn.graphs.features import pair_frame
 
     wall, r, v = 2.0, 0.5, torch.tensor([1.3, -0.4], dtype=torch.float64)
@@ -286,14 +292,15 @@ def test_rotation_form_bounces_a_body_off_its_wall_ghost():
     vel = torch.stack([v, v * torch.tensor([-1.0, 1.0], dtype=torch.float64)])
     pairs, inv_mass = torch.tensor([[0], [1]]), torch.tensor([0.7, 0.0], dtype=torch.float64)
     frame = pair_frame(pos, vel, torch.full((2,), r, dtype=torch.float64), pairs[0], pairs[1], 0.1)
-    J = rotation_impulse(torch.tensor([math.pi], dtype=torch.float64), torch.zeros(1, dtype=torch.float64),
-                         frame, inv_mass[:1], inv_mass[1:])
+    a = 2 * v[:1] / frame.speed  # aim u = (−vx, 0) to (+vx, 0)
+    J = polar_impulse(a, torch.zeros(1, dtype=torch.float64), torch.zeros(1, dtype=torch.float64),
+                      frame, inv_mass[:1], inv_mass[1:])
     assert torch.allclose(v - J[0] * inv_mass[0], torch.tensor([-1.3, -0.4], dtype=torch.float64), atol=1e-12)
 
 
-def test_rotation_form_is_refused_with_the_prior_or_another_decoder():
-    for overrides in (["model.impulse_form=rotation"],  # the default model has the prior
-                      ["model.impulse_form=rotation", "model.prior=false", "model.decoder=equivariant"]):
+def test_polar_form_is_refused_with_the_prior_or_another_decoder():
+    for overrides in (["model.impulse_form=polar"],  # the default model has the prior
+                      ["model.impulse_form=polar", "model.prior=false", "model.decoder=equivariant"]):
         with pytest.raises(ValueError, match=r"model\.impulse_form.*needs model\.decoder=impulse and model\.prior=false"):
             validate_config(compose(overrides))
-    validate_config(compose(["model.impulse_form=rotation", "model.prior=false"]))
+    validate_config(compose(["model.impulse_form=polar", "model.prior=false"]))
