@@ -30,16 +30,18 @@ as a 3 m/s one (energy error ∝ relative error of a). It is a choice of units, 
 still has to learn a and b (issue 11, ``+experiment=learned``).
 
 ``form="polar"`` (no prior) writes the pair's relative velocity after the frame, u' (u = dv; dv/2
-for a wall pair, whose ghost mirrors the body), in polar form: its direction is the linear form's,
-unit(u + s (a n + b tan)), and its length e^ℓ |u| with ℓ a fifth output; J = m_r (u' − u). The
-pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when ℓ = 0
-whatever (a, b): an elastic contact asks the network for a constant (ℓ = 0) and a direction,
-where the linear form asks for (a, b) each to ~0.1 % (measured: one learned 2-body contact was off
-by more than 1 % in energy in 9–13 % of contact frames). a = b = ℓ = 0 is J = 0, the zero-initialised
-start. Still learned, not eq. 4: which pairs touch, the direction and the speed ratio (e < 1,
-chains) come from the MLP; momentum stays exact by the same ±J/m structure. (A turn of u by a
-learned angle kept energy as well but learned the direction worse: val accuracy 0.85 against 0.96
-at 20 epochs, so the direction comes from the linear head.)
+for a wall pair, whose ghost mirrors the body), as a direction and a length. The linear form's
+aim = u + s (a n + b tan) gives the direction; a fifth output ℓ gives the length e^ℓ |u|:
+    u' = aim · e^ℓ |u| / max(|aim|, κ |u|),   J = m_r (u' − u),   κ = POLAR_CORE.
+The pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when
+ℓ = 0 and |aim| ≥ κ|u| (an elastic contact aims at |aim| = |u|): the network has to learn a
+constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured: one
+learned 2-body contact was off by more than 1 % in energy in 9–13 % of contact frames). Inside
+the core |aim| < κ|u| the map is linear in aim: without it a head-on contact's direction jumps
+from +u to −u as aim passes through 0, with no gradient on the way (measured: 2-body accuracy
+0.96–0.978 against 0.99 for linear at 20 epochs). a = b = ℓ = 0 is J = 0, the zero-initialised start.
+Still learned, not eq. 4: which pairs touch, the direction and the speed ratio (e < 1, chains)
+come from the MLP; momentum stays exact by the same ±J/m structure.
 
 ``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
 global frame. With invariant features this is NOT rotation-equivariant (a rotated
@@ -58,7 +60,8 @@ from .layers import mlp
 
 SCALES = ("global", "pair")
 FORMS = ("linear", "polar")
-POLAR_FLOOR = 1e-12  # m/s: |u + s(a n + b tan)| below this keeps the direction of u (a full stop has no direction)
+POLAR_CORE = 0.5  # κ: |aim| below κ|u| is scaled linearly (see the module docstring); elastic contacts aim at |u|
+POLAR_FLOOR = 1e-12  # m/s: guards |u| of a pair at rest relative to each other
 PAIR_SCALE_FLOOR = 1e-3  # × the fitted scale: keeps a pair at rest relative to each other finite
 
 
@@ -134,16 +137,16 @@ class ImpulseDecoder(nn.Module):
 
     @staticmethod
     def _polar_impulse(out: Tensor, frame: PairFrame, speed: Tensor, inv_i: Tensor, inv_j: Tensor) -> Tensor:
-        """J = m_r (e^ℓ |u| unit(u + s (a n + b tan)) − u), (a, b, ℓ) = out[:, (0, 1, 4)]; see the module docstring."""
+        """J = m_r (u' − u), u' = aim e^ℓ |u| / max(|aim|, κ|u|), aim = u + s (a n + b tan), (a, b, ℓ) =
+        out[:, (0, 1, 4)]; see the module docstring."""
         u = frame.dvn[:, None] * frame.n + frame.dvt[:, None] * frame.tan  # dv, rebuilt in the pair frame
         wall = (inv_i == 0) | (inv_j == 0)
         u = torch.where(wall[:, None], 0.5 * u, u)  # the ghost doubles the approach speed
         s = speed[:, None] if speed.dim() else speed
         aim = u + s * (out[:, :1] * frame.n + out[:, 1:2] * frame.tan)
-        length = aim.norm(dim=1, keepdim=True)
-        keep = u / u.norm(dim=1, keepdim=True).clamp_min(POLAR_FLOOR)
-        direction = torch.where(length > POLAR_FLOOR, aim / length.clamp_min(POLAR_FLOOR), keep)
-        after = out[:, 4:5].exp() * u.norm(dim=1, keepdim=True) * direction
+        length = u.norm(dim=1, keepdim=True)
+        reach = torch.maximum(aim.norm(dim=1, keepdim=True), POLAR_CORE * length).clamp_min(POLAR_FLOOR)
+        after = aim * (out[:, 4:5].exp() * length / reach)
         return (after - u) / (inv_i + inv_j)[:, None]
 
 

@@ -259,10 +259,20 @@ def test_polar_form_reproduces_eq4():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_polar_form_at_ratio_one_keeps_the_energy_whatever_the_direction(seed):
-    """ℓ = 0: the kinetic energy of every pair is unchanged to round-off for any (a, b); ℓ ≠ 0 changes it."""
+    """ℓ = 0: the kinetic energy of every pair is unchanged to round-off for any aim outside the core
+    (|aim| ≥ κ|u|); ℓ ≠ 0 changes it."""
+    from pignn.model.decoders import POLAR_CORE
+
     _, vel, _, pairs, inv_mass, frame = contact_pairs()
     i, j = pairs
-    a, b = torch.rand(2, 3, generator=torch.Generator().manual_seed(seed), dtype=torch.float64) * 4.0 - 2.0
+    gen = torch.Generator().manual_seed(seed)
+    a, b = torch.rand(2, 3, generator=gen, dtype=torch.float64) * 4.0 - 2.0
+    u = vel[j] - vel[i]
+    aim = u + frame.speed[:, None] * (a[:, None] * frame.n + b[:, None] * frame.tan)
+    outside = aim.norm(dim=1) >= POLAR_CORE * u.norm(dim=1)
+    a, b = torch.where(outside, a, 2 * a), torch.where(outside, b, 2 * b)  # push the rest out of the core
+    aim = u + frame.speed[:, None] * (a[:, None] * frame.n + b[:, None] * frame.tan)
+    assert bool((aim.norm(dim=1) >= POLAR_CORE * u.norm(dim=1)).all())
 
     def energy_change(log_ratio):
         J = polar_impulse(a, b, torch.full_like(a, log_ratio), frame, inv_mass[i], inv_mass[j])
@@ -274,6 +284,32 @@ def test_polar_form_at_ratio_one_keeps_the_energy_whatever_the_direction(seed):
     change, J = energy_change(0.0)
     assert float(J.abs().min()) > 1e-3 and float(change.max()) < 1e-13
     assert float(energy_change(0.05)[0].min()) > 1e-3
+
+
+def test_polar_form_is_continuous_through_a_head_on_aim():
+    """Inside the core the map is linear in aim: a head-on contact's u' goes from +u to −u smoothly
+    as a goes from 0 to 2 (u = dv = (−2, 0), n = (1, 0), s = |u|), through 0 at a = 1 (no jump, so the
+    gradient never vanishes); at a = 2 it is the elastic bounce."""
+    from pignn.graphs.features import pair_frame
+
+    pos = torch.tensor([[0.0, 0.0], [1.0, 0.0]], dtype=torch.float64)
+    vel = torch.tensor([[1.0, 0.0], [-1.0, 0.0]], dtype=torch.float64)
+    frame = pair_frame(pos, vel, torch.full((2,), 0.5, dtype=torch.float64), torch.tensor([0]),
+                       torch.tensor([1]), 0.1)
+    a = torch.linspace(0.0, 2.0, 201, dtype=torch.float64)
+    one = torch.ones_like(a)
+    J = DECODERS["impulse"]._polar_impulse(torch.stack([a, 0 * a, 0 * a, 0 * a, 0 * a], 1),
+                                           _repeat(frame, len(a)), _repeat(frame, len(a)).speed, one, one)
+    jn = J[:, 0]
+    assert float(jn[0]) == 0.0 and jn[-1].item() == pytest.approx(2.0, abs=1e-12)  # m_r (u' − u) = ½ (2 + 2)
+    assert float(jn.diff().abs().max()) < 0.05  # 201 steps: no jump anywhere
+
+
+def _repeat(frame, k):
+    from dataclasses import fields, replace
+
+    return replace(frame, **{f.name: getattr(frame, f.name).repeat(k, *[1] * (getattr(frame, f.name).dim() - 1))
+                             for f in fields(frame)})
 
 
 def test_polar_form_is_zero_at_zero_outputs():
