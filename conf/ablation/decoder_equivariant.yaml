@@ -5,4 +5,5 @@
 #     seed=0,1,2 trainer.max_epochs=20 hydra.sweep.dir=outputs/multirun/ablations
 #   python -m pignn.evaluate sweep=outputs/multirun/ablations sweep_suites=[pileup_10]
 model:
+  impulse_form: linear      # the polar form is the impulse decoder's
   decoder: equivariant      # per-node dv from edge coefficients x (n, tan): momentum not exact

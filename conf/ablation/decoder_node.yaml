@@ -5,6 +5,7 @@
 #     seed=0,1,2 trainer.max_epochs=20 hydra.sweep.dir=outputs/multirun/ablations
 #   python -m pignn.evaluate sweep=outputs/multirun/ablations sweep_suites=[pileup_10]
 model:
+  impulse_form: linear       # the polar form is the impulse decoder's
   decoder: node              # the paper's per-node dv in the global frame ...
   impulse_scale: global      # ... which has no pair to take a speed from
 graph:

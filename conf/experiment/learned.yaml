@@ -2,10 +2,16 @@
 # python -m pignn.train +experiment=learned threads=1   (the recipe of pignn/pretrained/learned.ckpt)
 # The impulse learned without the eq. 4 prior (as ablation_noprior), trained longer: the contact graph
 # and the pair frame stay as structure (which pairs can touch within dt, t*, n), the impulse is the MLP's.
-# Measured (issue 11, seed 0, 100 epochs, 1,140 s fit): test accuracy 0.9575, compliance 0.889.
+# It is written in polar form (model/decoders.py): the pair's relative velocity after the contact gets
+# the linear head's direction and a learned length ratio, so an elastic contact keeps its energy
+# whenever the ratio is learned as 1; outputs are in units of each pair's own |dv|.
+# Measured (issue 11, seed 0, 20 epochs, README): linear form 0.952 accuracy / 0.846 compliance,
+# polar 0.935 / 0.976.
 name: learned
 model:
-  prior: false             # no frame solver: J = m_r s (a n + b tan) with (a, b) learned
+  prior: false             # no frame solver: J from the MLP (see above)
+  impulse_form: polar
+  impulse_scale: pair
 loss:
   energy: 1.0              # compliance is limited by the energy error of each learned impulse
 trainer:

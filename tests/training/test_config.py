@@ -31,7 +31,7 @@ EXPERIMENTS = {
                              ("paper", "full", "node", False, 3, 128, 8) and c["loss"]["noise"] > 0
                              and min(c["loss"]["energy"], c["loss"]["momentum"], c["loss"]["collision"]) > 0,
     "learned": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse"
-                         and c["loss"]["energy"] >= 1.0,
+                         and c["loss"]["energy"] >= 1.0 and c["model"]["impulse_form"] == "polar",
     "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
     "pretrained": lambda c: c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
@@ -131,8 +131,9 @@ ABLATIONS = {
     "no_physics_loss": {"loss.energy": 0.0, "loss.momentum": 0.0, "loss.collision": 0.0},
     "graph_full": {"graph.kind": "full"},
     "graph_radius": {"graph.kind": "radius"},
-    "decoder_equivariant": {"model.decoder": "equivariant"},
-    "decoder_node": {"model.decoder": "node", "graph.features": "paper", "model.impulse_scale": "global"},
+    "decoder_equivariant": {"model.decoder": "equivariant", "model.impulse_form": "linear"},
+    "decoder_node": {"model.decoder": "node", "graph.features": "paper", "model.impulse_scale": "global",
+                     "model.impulse_form": "linear"},
 }
 
 
