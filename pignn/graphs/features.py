@@ -29,12 +29,9 @@ from torch import Tensor
 from .builders import closest_approach, safe_norm
 
 EPS_LEN = 1e-12  # m; guards unit() when two centres coincide
-EPS_SPEED = 1e-9  # m/s; guards the speed ratios of a pair at rest relative to each other
-FEATURE_KINDS = ("invariant", "dimensionless", "paper")
-NODE_DIM = {"invariant": 5, "dimensionless": 5, "paper": 7}
-EDGE_DIM = {"invariant": 12, "dimensionless": 15, "paper": 4}
-# invariant node/edge features that cannot express a direction with a global-frame decoder
-ROTATION_INVARIANT = ("invariant", "dimensionless")
+FEATURE_KINDS = ("invariant", "paper")
+NODE_DIM = {"invariant": 5, "paper": 7}
+EDGE_DIM = {"invariant": 12, "paper": 4}
 
 
 @dataclass
@@ -115,12 +112,7 @@ def edge_features(kind: str, frame: PairFrame, pos: Tensor, i: Tensor, j: Tensor
 
     ``invariant`` (12): gap*/R, t*/dt, dv·n, dv·tan, gap_now/R, closing speed, |dv|, R,
     reduced mass, source mass fraction, e, is_wall. All but the mass fraction are the
-    same in both directions. ``dimensionless`` (15): those, then the approach direction as speed
-    ratios dv·n/|dv|, dv·tan/|dv|, closing/|dv| (0 for a pair at rest relative to each other): with
-    ``model.impulse_scale=pair`` an elastic impulse coefficient is a function of these alone, which
-    the MLP otherwise has to build by dividing two of its inputs (measured on 2-body contacts: the
-    energy error of one learned contact, issue 11). ``paper`` (4): d, θ of the source seen from the
-    target, is_wall, e.
+    same in both directions. ``paper`` (4): d, θ of the source seen from the target, is_wall, e.
     """
     if kind == "paper":
         d_ij = (pos[i] - pos[j]).double()  # source i seen from target j
@@ -134,19 +126,14 @@ def edge_features(kind: str, frame: PairFrame, pos: Tensor, i: Tensor, j: Tensor
     f = frame
     sym = [f.gap_star / f.R, f.t_star / dt, f.dvn, f.dvt, f.gap_now / f.R, f.closing, f.speed,
            f.R, m_r]
-    ratios = []
-    if kind == "dimensionless":
-        speed = f.speed.clamp_min(EPS_SPEED)
-        ratios = [f.dvn / speed, f.dvt / speed, f.closing / speed]
-    fwd = torch.stack(sym + [frac_i, e, is_wall] + ratios, dim=1)  # edge i→j: source i
-    bwd = torch.stack(sym + [1.0 - frac_i, e, is_wall] + ratios, dim=1)
+    fwd = torch.stack(sym + [frac_i, e, is_wall], dim=1)  # edge i→j: source i
+    bwd = torch.stack(sym + [1.0 - frac_i, e, is_wall], dim=1)
     return torch.cat([fwd, bwd])
 
 
 def node_features(kind: str, pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, e: Tensor,
                   is_ghost: Tensor) -> Tensor:
-    """``invariant`` and ``dimensionless`` (5): |v|, m, r, e, is_ghost. ``paper`` (7): p, v, m, r,
-    is_ghost; (N', F)."""
+    """``invariant`` (5): |v|, m, r, e, is_ghost. ``paper`` (7): p, v, m, r, is_ghost; (N', F)."""
     if kind == "paper":
         return torch.cat([pos.double(), vel.double(),
                           torch.stack([mass, radius, is_ghost], dim=1).double()], dim=1)

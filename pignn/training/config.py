@@ -5,12 +5,12 @@ cover types and ranges, which YAML cannot express.
 """
 from __future__ import annotations
 
-from ..graphs.features import FEATURE_KINDS, ROTATION_INVARIANT
+from ..graphs.features import FEATURE_KINDS
 from ..model.decoders import DECODERS as _DECODERS, FORMS, SCALES
 
 ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
-FEATURES = FEATURE_KINDS  # invariant, dimensionless, paper
+FEATURES = FEATURE_KINDS  # invariant, paper
 SCHEDULERS = ("cosine", "none")
 DECODERS = tuple(_DECODERS)  # impulse, node, equivariant: the model's own registry
 # decoders whose output can follow the scene's orientation only if the node features carry it
@@ -108,12 +108,11 @@ def validate_config(cfg: dict) -> None:
                        ("graph.contact_chain", cfg["graph"]["contact_chain"])):
         if not isinstance(value, bool):
             _fail(key, "must be true or false", value)
-    if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] in ROTATION_INVARIANT:
+    if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] == "invariant":
         # invariant node and edge features + a global-frame Δv: a rotated scene gets the same Δv, so
         # the best such model predicts Δv ≈ 0 (issue 11, §1)
-        _fail("model.decoder", f"=node cannot express a direction with graph.features={cfg['graph']['features']} "
-              "(every input is rotation-invariant); use graph.features=paper or model.decoder=equivariant",
-              m["decoder"])
+        _fail("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
+              "rotation-invariant); use graph.features=paper or model.decoder=equivariant", m["decoder"])
     if m["prior"] and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
     if not m["residual"] and not m["prior"]:
