@@ -37,11 +37,12 @@ The pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is 
 ℓ = 0 and |aim| ≥ κ|u| (an elastic contact aims at |aim| = |u|): the network has to learn a
 constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured: one
 learned 2-body contact was off by more than 1 % in energy in 9–13 % of contact frames). Inside
-the core |aim| < κ|u| the map is linear in aim: without it a head-on contact's direction jumps
-from +u to −u as aim passes through 0, with no gradient on the way (measured: 2-body accuracy
-0.96–0.978 against 0.99 for linear at 20 epochs). a = b = ℓ = 0 is J = 0, the zero-initialised start.
-Still learned, not eq. 4: which pairs touch, the direction and the speed ratio (e < 1, chains)
-come from the MLP; momentum stays exact by the same ±J/m structure.
+the core |aim| < κ|u| the map is linear in aim, so a head-on contact's u' moves continuously from
+u to −u as training carries aim through 0 (a pure direction would jump there, with no gradient on
+the way). a = b = ℓ = 0 is J = 0, the zero-initialised start. Still learned, not eq. 4: which
+pairs touch, the direction and the speed ratio (e < 1, chains) come from the MLP; momentum stays
+exact by the same ±J/m structure. Measured (seed 0, 20 epochs, issue 11): compliance 0.976 against
+0.846 for the linear form, accuracy 0.935 against 0.952 (2 bodies 0.97 against 0.99).
 
 ``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
 global frame. With invariant features this is NOT rotation-equivariant (a rotated
