@@ -19,7 +19,8 @@ SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
 # reproduces such a checkpoint (what the code did before the key existed). Only a config read from
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
 CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False,
-                       ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear"}
+                       ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear",
+                       ("loss", "velocity_l1"): 0.0}
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:

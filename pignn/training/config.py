@@ -117,7 +117,7 @@ def validate_config(cfg: dict) -> None:
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
     if not m["residual"] and not m["prior"]:
         _fail("model.residual", "false needs model.prior=true (nothing would be left to predict)", m["residual"])
-    for term in ("energy", "momentum", "collision", "noise"):
+    for term in ("velocity_l1", "energy", "momentum", "collision", "noise"):
         _number(cfg, f"loss.{term}", low=0)
     _number(cfg, "optim.lr", low=0, strict_low=True)
     _number(cfg, "optim.weight_decay", low=0)

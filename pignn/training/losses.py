@@ -4,6 +4,10 @@ Each term is dimensionless so that the λ weights in ``conf/loss`` mean the
 same thing whatever the units:
 
 - pred: |v̂ − v|² / v_scale² + |p̂ − p|² / r², per body;
+- velocity_l1: |v̂ − v| / v_scale per body, not squared: its gradient keeps its size as the error
+  shrinks, so it keeps pushing a learned contact towards ~0.1 % where the squared term has faded
+  (the linear impulse form gets that push from the energy term; the polar form, whose energy is
+  exact, does not: issue 11);
 - energy: |E(v̂) − E(v)| / E_scale per scene (E_scale: the window's initial energy);
 - momentum: |P̂ − P| / Σ m|v| per scene (zero by construction with the impulse decoder);
 - collision: Σ over contact edges of ((r_i + r_j − d_ij)⁺ / min r)², plus wall excursions.
@@ -14,7 +18,8 @@ import torch
 from torch_geometric.utils import scatter
 
 VELOCITY_SCALE = 1.0  # m/s: speeds in the default data are 0.5–3 m/s
-TERMS = ("pred", "energy", "momentum", "collision")
+TERMS = ("pred", "velocity_l1", "energy", "momentum", "collision")
+L1_SMOOTH = 1e-6  # m/s: √(|x|² + ε²) − ε has a finite gradient at a zero error
 
 
 def kinetic_energy(vel, mass, batch, num_graphs):
@@ -54,10 +59,12 @@ def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_
     """Every loss term for one predicted frame, each a scalar tensor."""
     pred = ((pred_vel - true_vel) ** 2).sum(-1) / VELOCITY_SCALE**2 \
         + ((pred_pos - true_pos) ** 2).sum(-1) / radius**2
+    miss = ((pred_vel - true_vel) ** 2).sum(-1) / VELOCITY_SCALE**2
+    velocity_l1 = (miss + L1_SMOOTH**2).sqrt() - L1_SMOOTH
     d_energy = (kinetic_energy(pred_vel, mass, batch, num_graphs)
                 - kinetic_energy(true_vel, mass, batch, num_graphs)).abs() / energy_scale
     d_mom = (momentum(pred_vel, mass, batch, num_graphs)
              - momentum(true_vel, mass, batch, num_graphs)).norm(dim=-1) / momentum_scale
     pen = pair_penetration(pred_pos, radius, edge_index)
     collision = (pen**2).sum() / num_graphs + (wall_penetration(pred_pos, radius, box, batch) ** 2).sum() / num_graphs
-    return {"pred": pred.mean(), "energy": d_energy.mean(), "momentum": d_mom.mean(), "collision": collision}
+    return {"pred": pred.mean(), "velocity_l1": velocity_l1.mean(), "energy": d_energy.mean(), "momentum": d_mom.mean(), "collision": collision}

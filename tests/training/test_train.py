@@ -66,7 +66,7 @@ def test_tensorboard_holds_every_loss_term_metric_and_figure(cli_run):
     acc = EventAccumulator(str(run_dir / "tensorboard"), size_guidance={"images": 0, "scalars": 0})
     acc.Reload()
     scalars = set(acc.Tags()["scalars"])
-    for term in ("pred", "energy", "momentum", "collision"):
+    for term in ("pred", "velocity_l1", "energy", "momentum", "collision"):
         assert f"train/loss_{term}_epoch" in scalars and f"val/loss_{term}" in scalars
     for metric in ("val/accuracy", "val/compliance", "val/energy_error", "val/momentum_error", "lr-AdamW"):
         assert metric in scalars, metric
@@ -99,3 +99,24 @@ def test_mixed_free_and_box_batches_have_finite_gradients():
                               state.batch, 16, out.edge_index, state.box, e, e)
     sum(terms.values()).backward()
     assert all(torch.isfinite(p.grad).all() for p in sim.parameters() if p.grad is not None)
+
+
+def test_velocity_l1_is_the_mean_speed_error_and_keeps_its_gradient_as_the_error_shrinks():
+    """|v̂ − v| / v_scale per body, not squared: for an error δ the term is δ (to ε) and its gradient
+    is 1 whatever δ, where the squared term's gradient 2δ fades (issue 11)."""
+    import torch
+
+    from pignn.training import losses
+
+    for delta in (1e-1, 1e-3):
+        vel = torch.tensor([[1.0, 0.0], [0.0, -2.0]], dtype=torch.float64)
+        pred = (vel + torch.tensor([[delta, 0.0], [0.0, 0.0]], dtype=torch.float64)).requires_grad_()
+        pos = torch.zeros(2, 2, dtype=torch.float64)
+        mass, radius = torch.ones(2, dtype=torch.float64), torch.full((2,), 0.5, dtype=torch.float64)
+        batch = torch.zeros(2, dtype=torch.long)
+        scale = torch.ones(1, dtype=torch.float64)
+        terms = losses.step_terms(pos, pred, pos, vel, mass, radius, batch, 1, torch.zeros(2, 0, dtype=torch.long),
+                                  None, scale, scale)
+        assert float(terms["velocity_l1"]) == pytest.approx(delta / 2, abs=1e-6)  # mean of two bodies; ε = 1e-6
+        (grad,) = torch.autograd.grad(terms["velocity_l1"], pred)
+        assert float(grad[0, 0]) == pytest.approx(0.5, rel=1e-3) and float(grad[1].abs().max()) < 1e-6
