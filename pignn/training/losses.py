@@ -67,4 +67,5 @@ def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_
              - momentum(true_vel, mass, batch, num_graphs)).norm(dim=-1) / momentum_scale
     pen = pair_penetration(pred_pos, radius, edge_index)
     collision = (pen**2).sum() / num_graphs + (wall_penetration(pred_pos, radius, box, batch) ** 2).sum() / num_graphs
-    return {"pred": pred.mean(), "velocity_l1": velocity_l1.mean(), "energy": d_energy.mean(), "momentum": d_mom.mean(), "collision": collision}
+    return {"pred": pred.mean(), "velocity_l1": velocity_l1.mean(), "energy": d_energy.mean(),
+            "momentum": d_mom.mean(), "collision": collision}

@@ -337,6 +337,7 @@ def test_polar_form_bounces_a_body_off_its_wall_ghost():
 def test_polar_form_is_refused_with_the_prior_or_another_decoder():
     for overrides in (["model.impulse_form=polar"],  # the default model has the prior
                       ["model.impulse_form=polar", "model.prior=false", "model.decoder=equivariant"]):
-        with pytest.raises(ValueError, match=r"model\.impulse_form.*needs model\.decoder=impulse and model\.prior=false"):
+        with pytest.raises(ValueError,
+                           match=r"model\.impulse_form.*needs model\.decoder=impulse and model\.prior=false"):
             validate_config(compose(overrides))
     validate_config(compose(["model.impulse_form=polar", "model.prior=false"]))
