@@ -31,7 +31,8 @@ EXPERIMENTS = {
                              ("paper", "full", "node", False, 3, 128, 8) and c["loss"]["noise"] > 0
                              and min(c["loss"]["energy"], c["loss"]["momentum"], c["loss"]["collision"]) > 0,
     "learned": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse"
-                         and c["loss"]["energy"] >= 1.0 and c["model"]["impulse_form"] == "polar",
+                         and c["loss"]["energy"] >= 1.0 and c["model"]["impulse_form"] == "polar"
+                         and c["loss"]["velocity_l1"] > 0,
     "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
     "pretrained": lambda c: c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
