@@ -17,6 +17,6 @@ loss:
   velocity_l1: 1.0
   energy: 1.0              # compliance is limited by the energy error of each learned impulse
 trainer:
-  max_epochs: 100          # ≈ 20 min with threads=1 on the default data (this machine, 2 shared cores)
+  max_epochs: 50           # ≈ 10 min with threads=1 on the default data alone (this machine, 2 shared cores)
 callbacks:
   early_stopping: null     # val/accuracy on 64 scenes is noisy at lr 1e-3: patience 10 stopped a run at epoch 16
