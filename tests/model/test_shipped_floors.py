@@ -31,8 +31,9 @@ FLOORS = {
     "pignn.ckpt": {"free": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.99},  # measured 1.0 each
     # the paper's own model, no prior (issue 11); measured 0.7035, 0.527, 0.2723, 0.1288
     "paper.ckpt": {"free": 0.69, "box": 0.51, "pileup_10": 0.26, "crowded_box": 0.11},
-    # the impulse learned without the formula (issue 11); measured 0.9931, 0.4815, 0.327, 0.1535
-    "learned.ckpt": {"free": 0.98, "box": 0.47, "pileup_10": 0.31, "crowded_box": 0.14},
+    # the impulse learned without the formula (issue 11: polar form, velocity_l1); measured 0.995, 0.8655,
+    # 0.5287, 0.2425
+    "learned.ckpt": {"free": 0.98, "box": 0.85, "pileup_10": 0.51, "crowded_box": 0.23},
 }
 PRETRAINED = SHIPPED.parent
 MAX_PENETRATION = 0.05  # of the smaller radius (DESIGN §6 compliance bound), every suite, every frame
