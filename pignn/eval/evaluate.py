@@ -263,8 +263,10 @@ def collect_sweep(sweep_dirs, run_dir: Path, suites: dict | None = None, n_scene
 
 
 def _sweep_chart(rows, suite_names, path):
-    """Accuracy (test split, then each suite) and compliance per variant, mean ± std over seeds."""
+    """Accuracy (test split, then each suite) and compliance per variant: mean ± std over seeds as a
+    point with a bar, each panel zoomed to its data (ablations differ by 0.01, not by 0.5)."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     panels = [("accuracy", "test accuracy@0.5r")] + [(f"{n}/accuracy", f"{n} accuracy@0.5r (exact)")
                                                       for n in suite_names]
@@ -273,12 +275,17 @@ def _sweep_chart(rows, suite_names, path):
     names = [r["variant"] for r in rows]
     for k, (key, label) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), k + 1)
-        means = [r.get(f"_{key}", (math.nan, 0))[0] for r in rows]
-        spreads = [r.get(f"_{key}", (math.nan, 0))[1] for r in rows]
-        ax.barh(range(len(rows)), means, xerr=spreads, color=f"C{k}")
+        means = np.array([r.get(f"_{key}", (math.nan, 0))[0] for r in rows])
+        spreads = np.array([r.get(f"_{key}", (math.nan, 0))[1] for r in rows])
+        ax.errorbar(means, range(len(rows)), xerr=spreads, fmt="o", color=f"C{k}", capsize=3)
         ax.set_yticks(range(len(rows)), names if k == 0 else [""] * len(rows))
         ax.set_xlabel(label)
-        ax.set_xlim(0, 1)
-        ax.invert_yaxis()
+        ax.set_ylim(len(rows) - 0.5, -0.5)
+        ax.grid(axis="x", alpha=0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        if np.isfinite(means).any():
+            lo, hi = np.nanmin(means - spreads), np.nanmax(means + spreads)
+            pad = max(0.1 * (hi - lo), 0.005)
+            ax.set_xlim(max(0.0, lo - pad), min(1.0, hi + pad))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
