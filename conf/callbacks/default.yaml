@@ -11,7 +11,7 @@ model_checkpoint:
   save_last: true                  # last.ckpt: what ckpt_path= resumes from
   save_top_k: 1                    # best-epochNNN.ckpt: what the run tests and reports
 early_stopping:
-  _target_: lightning.pytorch.callbacks.EarlyStopping
+  _target_: pignn.training.callbacks.ResumableEarlyStopping   # Lightning's, but a resumed run takes this patience
   monitor: val/accuracy
   mode: max
   patience: 10                     # validation epochs without a better val/accuracy before the run stops

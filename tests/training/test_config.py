@@ -88,19 +88,38 @@ def test_unknown_key_is_refused_by_hydra():
 
 def test_callbacks_and_logger_are_built_from_config(tmp_path):
     """conf/callbacks and conf/logger (hydra.utils.instantiate), with the run's folders filled in."""
-    from lightning.pytorch.callbacks import EarlyStopping, LearningRateMonitor, ModelCheckpoint
+    from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
     from lightning.pytorch.loggers import TensorBoardLogger
 
+    from pignn.training.callbacks import ResumableEarlyStopping
     from pignn.training.run import _built
 
     cfg = compose(["callbacks.early_stopping.patience=3", "callbacks.lr_monitor=null"])
     callbacks = _built(cfg["callbacks"], dirpath=str(tmp_path / "checkpoints"))
-    assert [type(c) for c in callbacks] == [ModelCheckpoint, EarlyStopping]
+    assert [type(c) for c in callbacks] == [ModelCheckpoint, ResumableEarlyStopping]
     assert callbacks[0].dirpath == str(tmp_path / "checkpoints") and callbacks[0].monitor == "val/accuracy"
     assert callbacks[1].patience == 3
     assert isinstance(_built(compose()["callbacks"])[2], LearningRateMonitor)
     (logger,) = _built(cfg["logger"], save_dir=str(tmp_path))
     assert isinstance(logger, TensorBoardLogger) and Path(logger.log_dir) == tmp_path / "tensorboard"
+
+
+def test_a_resumed_run_takes_the_configured_patience_and_keeps_its_counters():
+    """The known gap of the last round: Lightning restored patience from the checkpoint, so
+    callbacks.early_stopping.patience on a resuming command changed nothing."""
+    from lightning.pytorch.callbacks import EarlyStopping
+
+    from pignn.training.run import _built
+
+    saved = EarlyStopping(monitor="val/accuracy", mode="max", patience=3)
+    saved.wait_count, saved.best_score = 3, saved.best_score.new_tensor(0.91)
+    (resumed,) = _built(compose(["callbacks.early_stopping.patience=20", "callbacks.lr_monitor=null",
+                                 "callbacks.model_checkpoint=null"])["callbacks"])
+    resumed.load_state_dict(saved.state_dict())
+    assert resumed.patience == 20 and resumed.wait_count == 3 and float(resumed.best_score) == pytest.approx(0.91)
+    plain = EarlyStopping(monitor="val/accuracy", mode="max", patience=20)
+    plain.load_state_dict(saved.state_dict())
+    assert plain.patience == 3  # what Lightning alone does: the reason for the subclass
 
 
 def test_the_config_is_the_one_source_of_model_defaults():
