@@ -212,6 +212,12 @@ def job_suite_metrics(job: Path, suites: dict, n_scenes: int, seed: int) -> dict
     return metrics
 
 
+def _job_order(metrics_path: Path) -> tuple:
+    """Hydra's numbered job folders in launch order (2 before 10), other names after, by name."""
+    name = metrics_path.parent.name
+    return (0, int(name), "") if name.isdigit() else (1, 0, name)
+
+
 def collect_sweep(sweep_dirs, run_dir: Path, suites: dict | None = None, n_scenes: int = 100,
                   seed: int = 0) -> list[dict]:
     """One row per variant of one or more multirun folders (jobs that differ only in seed are pooled).
@@ -226,7 +232,7 @@ def collect_sweep(sweep_dirs, run_dir: Path, suites: dict | None = None, n_scene
     for sweep_dir in dirs:
         if not Path(sweep_dir).is_dir():
             raise ValueError(f"sweep={sweep_dir}: no such folder")
-        for metrics_path in sorted(Path(sweep_dir).glob("*/metrics.json")):
+        for metrics_path in sorted(Path(sweep_dir).glob("*/metrics.json"), key=_job_order):
             job = metrics_path.parent
             overrides_file = job / ".hydra" / "overrides.yaml"
             overrides = yaml.safe_load(overrides_file.read_text()) if overrides_file.exists() else [job.name]
