@@ -319,8 +319,8 @@ def test_polar_form_is_zero_at_zero_outputs():
 
 
 def test_polar_form_bounces_a_body_off_its_wall_ghost():
-    """A wall pair (ghost: mirrored, 1/m = 0) uses u = dv/2: aimed back along n at ℓ = 0, the body
-    bounces elastically, v = (vx, vy) → (−vx, vy)."""
+    """A wall pair (ghost: mirrored, 1/m = 0) uses u = dv/2, the body's own approach: aimed back along n
+    at ℓ = 0, the body bounces elastically, v = (vx, vy) → (−vx, vy) (with u = dv it would leave at 3 vx)."""
     from pignn.graphs.features import pair_frame
 
     wall, r, v = 2.0, 0.5, torch.tensor([1.3, -0.4], dtype=torch.float64)
@@ -328,10 +328,10 @@ def test_polar_form_bounces_a_body_off_its_wall_ghost():
     vel = torch.stack([v, v * torch.tensor([-1.0, 1.0], dtype=torch.float64)])
     pairs, inv_mass = torch.tensor([[0], [1]]), torch.tensor([0.7, 0.0], dtype=torch.float64)
     frame = pair_frame(pos, vel, torch.full((2,), r, dtype=torch.float64), pairs[0], pairs[1], 0.1)
-    a = 2 * v[:1] / frame.speed  # aim u = (−vx, 0) to (+vx, 0)
-    J = polar_impulse(a, torch.zeros(1, dtype=torch.float64), torch.zeros(1, dtype=torch.float64),
-                      frame, inv_mass[:1], inv_mass[1:])
-    assert torch.allclose(v - J[0] * inv_mass[0], torch.tensor([-1.3, -0.4], dtype=torch.float64), atol=1e-12)
+    for a in (1.5, 3.0):  # any aim back along n, outside the core: ℓ = 0 gives the length |u| = vx
+        J = polar_impulse(torch.tensor([a], dtype=torch.float64), torch.zeros(1, dtype=torch.float64),
+                          torch.zeros(1, dtype=torch.float64), frame, inv_mass[:1], inv_mass[1:])
+        assert torch.allclose(v - J[0] * inv_mass[0], torch.tensor([-1.3, -0.4], dtype=torch.float64), atol=1e-12)
 
 
 def test_polar_form_is_refused_with_the_prior_or_another_decoder():
