@@ -70,9 +70,7 @@ def load_model(path=None, device="cpu", residual: bool | None = None) -> Pretrai
             raise ValueError(f"no shipped checkpoint at {SHIPPED}; pass a path")
         path = SHIPPED
     cfg, state = read_checkpoint(path)
-    if residual is not None:
-        if not cfg["model"]["prior"] and not residual:
-            raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
+    if residual is not None:  # residual=false without a prior: LearnedSimulator refuses it, naming the key
         cfg["model"]["residual"] = bool(residual)
     sim = simulator_from_config(cfg)
     sim.load_state_dict(state)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from ..graphs.features import FEATURE_KINDS
 from ..model.decoders import DECODERS as _DECODERS, FORMS, SCALES
+from .losses import WEIGHTED_TERMS
 
 ENGINES = ("pymunk", "exact")
 GRAPH_KINDS = ("full", "radius", "contact")
@@ -117,7 +118,7 @@ def validate_config(cfg: dict) -> None:
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
     if not m["residual"] and not m["prior"]:
         _fail("model.residual", "false needs model.prior=true (nothing would be left to predict)", m["residual"])
-    for term in ("velocity_l1", "energy", "momentum", "collision", "noise"):
+    for term in (*WEIGHTED_TERMS, "noise"):
         _number(cfg, f"loss.{term}", low=0)
     _number(cfg, "optim.lr", low=0, strict_low=True)
     _number(cfg, "optim.weight_decay", low=0)

@@ -19,6 +19,7 @@ from torch_geometric.utils import scatter
 
 VELOCITY_SCALE = 1.0  # m/s: speeds in the default data are 0.5–3 m/s
 TERMS = ("pred", "velocity_l1", "energy", "momentum", "collision")
+WEIGHTED_TERMS = TERMS[1:]  # each weighted by conf/loss/<term>; pred has weight 1
 L1_SMOOTH = 1e-6  # m/s: √(|x|² + ε²) − ε has a finite gradient at a zero error
 
 
@@ -57,9 +58,8 @@ def wall_penetration(pos, radius, box, batch):
 def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_graphs,
                edge_index, box, energy_scale, momentum_scale) -> dict:
     """Every loss term for one predicted frame, each a scalar tensor."""
-    pred = ((pred_vel - true_vel) ** 2).sum(-1) / VELOCITY_SCALE**2 \
-        + ((pred_pos - true_pos) ** 2).sum(-1) / radius**2
     miss = ((pred_vel - true_vel) ** 2).sum(-1) / VELOCITY_SCALE**2
+    pred = miss + ((pred_pos - true_pos) ** 2).sum(-1) / radius**2
     velocity_l1 = (miss + L1_SMOOTH**2).sqrt() - L1_SMOOTH
     d_energy = (kinetic_energy(pred_vel, mass, batch, num_graphs)
                 - kinetic_energy(true_vel, mass, batch, num_graphs)).abs() / energy_scale

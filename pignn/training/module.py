@@ -31,8 +31,7 @@ class PIGNNModule(L.LightningModule):
         self.save_hyperparameters({"cfg": cfg})
         self.cfg = cfg
         self.sim = simulator_from_config(cfg)
-        self.weights = {"pred": 1.0, "velocity_l1": cfg["loss"]["velocity_l1"], "energy": cfg["loss"]["energy"],
-                        "momentum": cfg["loss"]["momentum"], "collision": cfg["loss"]["collision"]}
+        self.weights = {"pred": 1.0, **{term: cfg["loss"][term] for term in losses.WEIGHTED_TERMS}}
         self.noise = float(cfg["loss"]["noise"])
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
