@@ -35,8 +35,8 @@ aim = u + s (a n + b tan) gives the direction; a fifth output ℓ gives the leng
     u' = aim · e^ℓ |u| / max(|aim|, κ |u|),   J = m_r (u' − u),   κ = POLAR_CORE.
 The pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when
 ℓ = 0 and |aim| ≥ κ|u| (an elastic contact aims at |aim| = |u|): the network has to learn a
-constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured: one
-learned 2-body contact was off by more than 1 % in energy in 9–13 % of contact frames). Inside
+constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured once,
+README issue 11: a learned 2-body contact was off by more than 1 % in energy in 9–13 % of contact frames). Inside
 the core |aim| < κ|u| the map is linear in aim, so a head-on contact's u' moves continuously from
 u to −u as training carries aim through 0 (a pure direction would jump there, with no gradient on
 the way). a = b = ℓ = 0 is J = 0, the zero-initialised start. Still learned, not eq. 4: which
