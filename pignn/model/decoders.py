@@ -35,8 +35,9 @@ aim = u + s (a n + b tan) gives the direction; a fifth output ℓ gives the leng
     u' = aim · e^ℓ |u| / max(|aim|, κ |u|),   J = m_r (u' − u),   κ = POLAR_CORE.
 The pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when
 ℓ = 0 and |aim| ≥ κ|u| (an elastic contact aims at |aim| = |u|): the network has to learn a
-constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured once,
-README issue 11: a learned 2-body contact was off by more than 1 % in energy in 9–13 % of contact frames). Inside
+constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured
+once, README issue 11: a learned 2-body contact was off by more than 1 % in energy in 9–13 % of
+contact frames). Inside
 the core |aim| < κ|u| the map is linear in aim, so a head-on contact's u' moves continuously from
 u to −u as training carries aim through 0 (a pure direction would jump there, with no gradient on
 the way). a = b = ℓ = 0 is J = 0, the zero-initialised start. Still learned, not eq. 4: which
@@ -61,7 +62,7 @@ from .layers import mlp
 
 SCALES = ("global", "pair")
 FORMS = ("linear", "polar")
-POLAR_CORE = 0.5  # κ: |aim| below κ|u| is scaled linearly (see the module docstring); elastic contacts aim at |u|
+POLAR_CORE = 0.5  # κ: |aim| below κ|u| is scaled linearly (module docstring); elastic contacts aim at |u|
 POLAR_FLOOR = 1e-12  # m/s: guards |u| of a pair at rest relative to each other
 PAIR_SCALE_FLOOR = 1e-3  # × the fitted scale: keeps a pair at rest relative to each other finite
 
@@ -94,7 +95,8 @@ class ImpulseDecoder(nn.Module):
         if form not in FORMS:
             raise ValueError(f"model.impulse_form must be one of {', '.join(FORMS)}, got {form!r}")
         if prior and form != "linear":
-            raise ValueError("model.impulse_form=polar needs model.prior=false (the prior's correction is linear)")
+            raise ValueError("model.impulse_form=polar needs model.prior=false "
+                             "(the prior's correction is linear)")
         self.polar = form == "polar"
         self.mlp = mlp(2 * hidden, hidden, 5 if self.polar else 4)  # polar: (a, b, c, d, ℓ)
         self.prior = prior
@@ -137,7 +139,8 @@ class ImpulseDecoder(nn.Module):
 
 
     @staticmethod
-    def _polar_impulse(out: Tensor, frame: PairFrame, speed: Tensor, inv_i: Tensor, inv_j: Tensor) -> Tensor:
+    def _polar_impulse(out: Tensor, frame: PairFrame, speed: Tensor, inv_i: Tensor,
+                       inv_j: Tensor) -> Tensor:
         """J = m_r (u' − u), u' = aim e^ℓ |u| / max(|aim|, κ|u|), aim = u + s (a n + b tan), (a, b, ℓ) =
         out[:, (0, 1, 4)]; see the module docstring."""
         u = frame.dvn[:, None] * frame.n + frame.dvt[:, None] * frame.tan  # dv, rebuilt in the pair frame
