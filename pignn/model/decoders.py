@@ -137,7 +137,6 @@ class ImpulseDecoder(nn.Module):
         dp = _apply(corr, i, j, inv_i, inv_j, len(h))
         return dv, dp, impulse
 
-
     @staticmethod
     def _polar_impulse(out: Tensor, frame: PairFrame, speed: Tensor, inv_i: Tensor,
                        inv_j: Tensor) -> Tensor:
