@@ -34,6 +34,7 @@ centre of mass of a free scene moves exactly ballistically).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import torch
 from torch import Tensor
@@ -58,7 +59,9 @@ def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
     disc = a * sigma**2 - cross**2
     c = (dist - sigma) * (dist + sigma)
     hit = (b < -APPROACH_TOL * dist) & ((disc >= 0) | (c <= 0))
-    denom = torch.where(hit, disc.clamp_min(0.0).sqrt() - b, torch.ones_like(b))
+    # every branch torch.where leaves out still gets a finite value, so no NaN reaches a gradient
+    root = torch.where(disc > 0, torch.where(disc > 0, disc, torch.ones_like(disc)).sqrt(), torch.zeros_like(disc))
+    denom = torch.where(hit, root - b, torch.ones_like(b))
     t = torch.where(c <= 0, torch.zeros_like(c), c / denom)  # the smaller root, in its stable form
     return torch.where(hit, t, torch.full_like(t, torch.inf))
 
@@ -68,8 +71,10 @@ def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
     inf where it does not move at that wall or has no box (NaN row). Twin of ``exact.wall_times``."""
     lo, hi = box[:, :2] + radius[:, None], box[:, 2:] - radius[:, None]
     inf = torch.full_like(pos, torch.inf)
-    t_lo = torch.where(vel < -APPROACH_TOL, ((lo - pos) / vel).clamp_min(0.0), inf)
-    t_hi = torch.where(vel > APPROACH_TOL, ((hi - pos) / vel).clamp_min(0.0), inf)
+    to_lo, to_hi = vel < -APPROACH_TOL, vel > APPROACH_TOL
+    moving = torch.where(to_lo | to_hi, vel, torch.ones_like(vel))  # no 1/0 in a branch left out
+    t_lo = torch.where(to_lo, ((lo - pos) / moving).clamp_min(0.0), inf)
+    t_hi = torch.where(to_hi, ((hi - pos) / moving).clamp_min(0.0), inf)
     t = torch.cat([t_lo, t_hi], dim=1)
     return torch.where(torch.isnan(t), torch.inf, t)  # NaN: a free-space body (no box)
 
@@ -78,6 +83,45 @@ def pair_impulse(dp: Tensor, dv: Tensor, m_r: Tensor, restitution: Tensor) -> Te
     """Paper eq. 4 at contact: the impulse on body j (−it on i), (P, 2); dp = p_j − p_i, dv = v_j − v_i."""
     n = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
     return (-(1.0 + restitution) * m_r * (dv * n).sum(-1))[:, None] * n
+
+
+# Unit normal from each wall into the box, sides 0..3 = xmin, ymin, xmax, ymax.
+WALL_NORMALS = ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))
+
+
+@dataclass
+class Contacts:
+    """The contacts a loop iteration resolves, one per scene, (K,) each, handed to a ``response``.
+
+    normal (K, 2) unit, from the first body to the second; rel_vel (K, 2) = v_second − v_first at
+    contact (approaching: rel_vel · normal < 0); m_first, m_second, restitution (K,); first,
+    second (K,) body indices, first = −1 for a wall (infinite mass: m_first = inf); scene (K,).
+    A response returns the impulse on the second body (K, 2) (−it on the first), so the pair's
+    momentum is conserved whatever it returns.
+    """
+
+    normal: Tensor
+    rel_vel: Tensor
+    m_first: Tensor
+    m_second: Tensor
+    restitution: Tensor
+    first: Tensor
+    second: Tensor
+    scene: Tensor
+
+    @property
+    def is_wall(self) -> Tensor:
+        return self.first < 0
+
+    @property
+    def reduced_mass(self) -> Tensor:
+        """m_r = m₁m₂/(m₁+m₂), written so that a wall (m₁ = inf) gives m₂."""
+        return self.m_second / (1.0 + self.m_second / self.m_first)
+
+
+def eq4_response(c: Contacts) -> Tensor:
+    """Paper eq. 4, J = −(1+e) m_r (u·n) n: the hard-disk answer, and the solver's default."""
+    return (-(1.0 + c.restitution) * c.reduced_mass * (c.rel_vel * c.normal).sum(-1))[:, None] * c.normal
 
 
 @dataclass
@@ -108,20 +152,27 @@ class FrameEvents:
     resolved: Tensor
 
 
-@torch.no_grad()  # no weights here; the learned residual carries the gradient
 def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restitution: Tensor,
-                  batch: Tensor, box: Tensor | None, dt: float, num_scenes: int | None = None) -> FrameEvents:
+                  batch: Tensor, box: Tensor | None, dt: float, num_scenes: int | None = None,
+                  response: Callable[[Contacts], Tensor] | None = None) -> FrameEvents:
     """Every contact of the frame [0, dt] of each scene, in time order (see the module docstring).
 
     pos, vel (N, 2); mass, radius, restitution (N,) (restitution: the scene's e per body);
-    batch (N,) long; box (B, 4) with NaN rows for free space, or None.
+    batch (N,) long; box (B, 4) with NaN rows for free space, or None. ``response`` gives each
+    contact's impulse (default :func:`eq4_response`, the exact engine); a learned model passes its
+    network here, so the kinematics (which contact, when, along which normal) stay exact.
+
+    Differentiable: out.pos and out.vel carry gradients w.r.t. pos, vel, mass and restitution
+    (contact times included) and w.r.t. whatever the response computes; the discrete choices
+    (which contact comes next) are constant pieces, as in any event-driven model.
     """
+    response = eq4_response if response is None else response
     p, v = pos.double(), vel.double()
     m, r, e = mass.double(), radius.double(), restitution.double()
     b = int(num_scenes if num_scenes is not None else (len(box) if box is not None
                                                       else int(batch.max()) + 1 if len(batch) else 0))
     box_rows = None if box is None else box.double()[batch]
-    first = _solve(p, v, m, r, e, batch, box_rows, dt, b, rigorous=False)
+    first = _solve(p, v, m, r, e, batch, box_rows, dt, b, response, rigorous=False)
     overran = first.overran
     if not bool(overran.any()):
         return first.events(overran)
@@ -131,7 +182,8 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
     local_scene = torch.full((b,), -1, dtype=torch.long, device=p.device)
     local_scene[scene_ids] = torch.arange(len(scene_ids), device=p.device)
     second = _solve(p[bodies], v[bodies], m[bodies], r[bodies], e[bodies], local_scene[batch[bodies]],
-                    None if box_rows is None else box_rows[bodies], dt, len(scene_ids), rigorous=True)
+                    None if box_rows is None else box_rows[bodies], dt, len(scene_ids), response,
+                    rigorous=True)
     return _merge(first, second, bodies, scene_ids, overran, batch)
 
 
@@ -143,7 +195,7 @@ class _Solved:
     impulse: Tensor  # (P, 2) over candidate pairs
     shift: Tensor
     time: Tensor
-    wall_impulse: Tensor  # (N, 4) along the wall's axis
+    wall_impulse: Tensor  # (N, 4, 2) per body and wall
     wall_shift: Tensor
     wall_time: Tensor
     count: Tensor  # (B,)
@@ -154,18 +206,11 @@ class _Solved:
         hit = torch.isfinite(self.time)
         wb, ws = torch.isfinite(self.wall_time).nonzero(as_tuple=True)
         return FrameEvents(self.pos, self.vel, self.pairs[:, hit], self.impulse[hit], self.shift[hit],
-                           self.time[hit], wb, ws, _axis_vector(self.wall_impulse[wb, ws], ws),
-                           _axis_vector(self.wall_shift[wb, ws], ws), self.wall_time[wb, ws],
-                           self.count, self.capped, resolved)
+                           self.time[hit], wb, ws, self.wall_impulse[wb, ws], self.wall_shift[wb, ws],
+                           self.wall_time[wb, ws], self.count, self.capped, resolved)
 
 
-def _axis_vector(value: Tensor, side: Tensor) -> Tensor:
-    """(K,) components along each wall's axis (x for sides 0, 2; y for 1, 3) → (K, 2) vectors."""
-    out = value.new_zeros(len(value), 2)
-    out[torch.arange(len(value), device=value.device), side % 2] = value
-    return out
-
-
+@torch.no_grad()  # which pairs to watch is a discrete choice: no gradient
 def _candidates(p, v, m, r, batch, dt, b, rigorous) -> tuple[Tensor, Tensor]:
     """Candidate pairs (2, P) and each body's reach budget (N,) in m; see the module docstring."""
     speed = safe_norm(v)
@@ -182,9 +227,9 @@ def _candidates(p, v, m, r, batch, dt, b, rigorous) -> tuple[Tensor, Tensor]:
     return pairs[:, gap <= budget[i] + budget[j]], budget
 
 
-def _solve(p, v, m, r, e, batch, box_rows, dt, b, rigorous) -> _Solved:
+def _solve(p, v, m, r, e, batch, box_rows, dt, b, response, rigorous) -> _Solved:
     """The event loop over one set of scenes (module docstring)."""
-    loop = _EventLoop(p, v, m, r, e, batch, box_rows, dt, b, rigorous)
+    loop = _EventLoop(p, v, m, r, e, batch, box_rows, dt, b, response, rigorous)
     loop.run()
     return loop.solved()
 
@@ -193,13 +238,14 @@ class _EventLoop:
     """One frame of a set of scenes: bodies (N,), candidate pairs (P,), one clock per scene (B,).
 
     Working sets ``ap`` (candidate pairs) and ``ab`` (bodies that have a wall) hold only the
-    scenes still running, so a finished scene costs nothing in later iterations."""
+    scenes still running, so a finished scene costs nothing in later iterations. State updates
+    are out of place, so autograd can follow them through every event."""
 
-    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, rigorous):
+    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response, rigorous):
         dev, n, f64 = p.device, len(p), p.dtype
         self.p, self.v, self.start = p.clone(), v.clone(), p.clone()
         self.m, self.r, self.e, self.batch, self.box = m, r, e, batch, box_rows
-        self.dt, self.b, self.rigorous = dt, b, rigorous
+        self.dt, self.b, self.rigorous, self.response = dt, b, rigorous, response
         self.pairs, self.budget = _candidates(p, v, m, r, batch, dt, b, rigorous)
         i, j = self.i, self.j = self.pairs
         self.sigma, self.e_pair, self.pair_scene = r[i] + r[j], e[i], batch[i]
@@ -208,9 +254,10 @@ class _EventLoop:
         self.impulse = torch.zeros(npair, 2, dtype=f64, device=dev)  # per candidate pair
         self.shift = torch.zeros_like(self.impulse)
         self.time = torch.full((npair,), torch.inf, dtype=f64, device=dev)
-        self.wall_impulse = torch.zeros(n, 4, dtype=f64, device=dev)  # per body and wall, along its axis
+        self.wall_impulse = torch.zeros(n, 4, 2, dtype=f64, device=dev)  # per body and wall
         self.wall_shift = torch.zeros_like(self.wall_impulse)
-        self.wall_t = torch.full_like(self.wall_impulse, torch.inf)
+        self.wall_t = torch.full((n, 4), torch.inf, dtype=f64, device=dev)
+        self.normals = torch.tensor(WALL_NORMALS, dtype=f64, device=dev)
         self.clock = torch.zeros(b, dtype=f64, device=dev)
         self.count = torch.zeros(b, dtype=torch.long, device=dev)
         self.excursion = torch.zeros(n, dtype=f64, device=dev)
@@ -232,7 +279,7 @@ class _EventLoop:
             self.ap = self.ap[has[self.pair_scene[self.ap]]]
             self.ab = self.ab[has[self.batch[self.ab]]]
         # the cap: what is left of the frame is ballistic, and the scene is flagged (``capped``)
-        self.p.addcmul_(self.v, ((self.dt - self.clock) * self.active)[self.batch][:, None])
+        self.p = self.p + self.v * ((self.dt - self.clock) * self.active)[self.batch][:, None]
 
     def _next_times(self) -> tuple[Tensor, Tensor, Tensor]:
         """Per scene the time to its next contact (B,), and the times of every pair (|ap|,) and
@@ -241,8 +288,8 @@ class _EventLoop:
         tp = contact_time(p[j[ap]] - p[i[ap]], v[j[ap]] - v[i[ap]], self.sigma[ap])
         tw = wall_time(p[ab], v[ab], self.r[ab], self.box[ab]) if len(ab) else p.new_zeros(0, 4)
         t_next = torch.full((self.b,), torch.inf, dtype=p.dtype, device=p.device)
-        t_next.scatter_reduce_(0, self.pair_scene[ap], tp, "amin")
-        t_next.scatter_reduce_(0, self.batch[ab], tw.min(1).values if len(ab) else tw[:, 0], "amin")
+        t_next = t_next.scatter_reduce(0, self.pair_scene[ap], tp, "amin")
+        t_next = t_next.scatter_reduce(0, self.batch[ab], tw.min(1).values if len(ab) else tw[:, 0], "amin")
         return t_next, tp, tw
 
     def _advance(self, t_next: Tensor) -> Tensor:
@@ -250,10 +297,11 @@ class _EventLoop:
         before; returns the scenes that stopped at a contact (B,)."""
         left = self.dt - self.clock
         has = self.active & (t_next <= left)
-        self.p.addcmul_(self.v, (torch.where(has, t_next, left) * self.active)[self.batch][:, None])
+        step = torch.where(has, t_next, left) * self.active  # t_next is inf only where has is False
+        self.p = self.p + self.v * step[self.batch][:, None]
         self.clock = torch.where(has, self.clock + t_next, torch.where(self.active, self.dt, self.clock))
         if not self.rigorous:  # the path is piecewise straight: its farthest point is an event or the end
-            self.excursion = torch.maximum(self.excursion, safe_norm(self.p - self.start))
+            self.excursion = torch.maximum(self.excursion, safe_norm(self.p.detach() - self.start.detach()))
         return has
 
     def _fire_pairs(self, has: Tensor, t_next: Tensor, tp: Tensor) -> Tensor:
@@ -265,12 +313,13 @@ class _EventLoop:
         if not len(k):
             return fired
         ik, jk, t_k = self.i[k], self.j[k], self.clock[self.pair_scene[k]]
-        jv = pair_impulse(self.p[jk] - self.p[ik], self.v[jk] - self.v[ik], self.m_r[k], self.e_pair[k])
-        self.v.index_add_(0, ik, -jv / self.m[ik, None])
-        self.v.index_add_(0, jk, jv / self.m[jk, None])
-        self.impulse.index_add_(0, k, jv)
-        self.shift.index_add_(0, k, -t_k[:, None] * jv)
-        self.time[k] = torch.minimum(self.time[k], t_k)
+        dp = self.p[jk] - self.p[ik]
+        jv = self.response(Contacts(dp / safe_norm(dp).clamp_min(1e-300)[:, None], self.v[jk] - self.v[ik],
+                                    self.m[ik], self.m[jk], self.e_pair[k], ik, jk, self.pair_scene[k]))
+        self.v = self.v.index_add(0, ik, -jv / self.m[ik, None]).index_add(0, jk, jv / self.m[jk, None])
+        self.impulse = self.impulse.index_add(0, k, jv)
+        self.shift = self.shift.index_add(0, k, -t_k[:, None] * jv)
+        self.time[k] = torch.minimum(self.time[k], t_k.detach())
         self.count.index_add_(0, self.pair_scene[k], torch.ones_like(k))
         fired[self.pair_scene[k]] = True
         return fired
@@ -282,13 +331,14 @@ class _EventLoop:
         flat_scene = self.batch[self.ab].repeat_interleave(4)
         chosen = _first_per_scene(tw.flatten() == t_next[flat_scene], flat_scene, scenes)
         body, side = self.ab[chosen // 4], chosen % 4
-        axis = side % 2
-        dv = -(1.0 + self.e[body]) * self.v[body, axis]
-        self.v[body, axis] += dv
+        mass = self.m[body]
+        jv = self.response(Contacts(self.normals[side], self.v[body], torch.full_like(mass, torch.inf), mass,
+                                    self.e[body], torch.full_like(body, -1), body, self.batch[body]))
+        self.v = self.v.index_add(0, body, jv / mass[:, None])
         t_k = self.clock[self.batch[body]]
-        self.wall_impulse[body, side] += self.m[body] * dv
-        self.wall_shift[body, side] -= t_k * self.m[body] * dv
-        self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_k)
+        self.wall_impulse = self.wall_impulse.index_put((body, side), jv, accumulate=True)
+        self.wall_shift = self.wall_shift.index_put((body, side), -t_k[:, None] * jv, accumulate=True)
+        self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_k.detach())
         self.count.index_add_(0, self.batch[body], torch.ones_like(body))
 
     def solved(self) -> _Solved:
