@@ -98,3 +98,22 @@ def safe_norm(x: Tensor) -> Tensor:
     sq = (x * x).sum(-1)
     pos = sq > 0
     return torch.where(pos, torch.where(pos, sq, torch.ones_like(sq)).sqrt(), torch.zeros_like(sq))
+
+
+def clusters(n: int, pairs: Tensor) -> Tensor:
+    """Connected components of the graph of ``n`` bodies and ``pairs`` (2, P): label (n,), the
+    smallest body index of each body's component.
+
+    Min-label propagation with pointer jumping, in torch (a few large kernels per pass, no
+    Python loop over bodies): each label names a body of the same component with an index no
+    larger, so ``label[label]`` is one too; at the fixed point every pair has one label.
+    """
+    label = torch.arange(n, device=pairs.device)
+    i, j = pairs
+    while True:
+        low = torch.minimum(label[i], label[j])
+        new = label.scatter_reduce(0, i, low, "amin").scatter_reduce(0, j, low, "amin")
+        new = new[new]
+        if torch.equal(new, label):
+            return label
+        label = new

@@ -1,0 +1,167 @@
+"""The frame solver's event loop: every contact of a time window, in time order, for a set of units.
+
+A *unit* is a set of bodies that nothing outside it can touch before the window ends (a whole
+small scene, or a cluster of a big scene's bodies; ``frame_solver.py`` decides). Each unit has
+its own clock; each loop iteration takes the next event of *every* unit that still has one
+before the window ends and hands them all to the response in one call, so the loop runs as
+many times as the busiest unit has events, and units leave the working set once done::
+
+    loop:  t_next = earliest contact (pairs, walls) from now, per unit
+           advance every body of the unit by min(t_next, span − clock)
+           one response call for the earliest contact of every unit   J = −(1+e) m_r (v_rel·n) n
+    until no unit has a contact left before the window ends
+
+State updates are out of place, so autograd follows them through every event.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from .contact_kernel import WALL_NORMALS, Contacts, contact_time, wall_time
+from .neighbours import safe_norm
+
+NO_EVENT = torch.iinfo(torch.long).max  # "no candidate" in the per-unit argmin
+
+
+@dataclass
+class LoopResult:
+    """A window solved for n bodies: pos, vel (n, 2) at its end; per candidate pair (P,) the
+    impulse on the second body and the shift C = −Σ t_k J_k (t_k from the frame's start) and the
+    first contact time; per body and wall (n, 4) the same; per unit (U,) events and capped; per
+    body its peak speed (n,) over the window (the frame solver checks it against its bound)."""
+
+    pos: Tensor
+    vel: Tensor
+    impulse: Tensor
+    shift: Tensor
+    time: Tensor
+    wall_impulse: Tensor
+    wall_shift: Tensor
+    wall_time: Tensor
+    count: Tensor
+    capped: Tensor
+    peak: Tensor
+
+
+class EventLoop:
+    """One window [t0, t0 + span] of a set of units: bodies (n,), candidate pairs (P,) inside
+    units, one clock per unit (U,).
+
+    p, v (n, 2) at t0; m, r, e (n,); unit (n,) long; unit_scene (U,) the scene of each unit (what
+    ``Contacts.scene`` reports); box_rows (n, 4) or None; pairs (2, P) local body indices;
+    walls (W,) the bodies that may reach a wall in the window. Working sets ``ap`` (pairs) and
+    ``ab`` (wall bodies) hold only the units still running, so a finished unit costs nothing."""
+
+    def __init__(self, p, v, m, r, e, unit, unit_scene, box_rows, pairs, walls, t0, span, response,
+                 max_iterations):
+        dev, n, f64 = p.device, len(p), p.dtype
+        self.p, self.v = p, v
+        self.m, self.r, self.e, self.unit, self.unit_scene, self.box = m, r, e, unit, unit_scene, box_rows
+        self.t0, self.span, self.response, self.max_iterations = t0, span, response, max_iterations
+        u = self.u = len(unit_scene)
+        self.i, self.j = pairs
+        self.sigma, self.e_pair, self.pair_unit = r[self.i] + r[self.j], e[self.i], unit[self.i]
+        npair = pairs.shape[1]
+        self.impulse = torch.zeros(npair, 2, dtype=f64, device=dev)
+        self.shift = torch.zeros_like(self.impulse)
+        self.time = torch.full((npair,), torch.inf, dtype=f64, device=dev)
+        self.wall_impulse = torch.zeros(n, 4, 2, dtype=f64, device=dev)
+        self.wall_shift = torch.zeros_like(self.wall_impulse)
+        self.wall_t = torch.full((n, 4), torch.inf, dtype=f64, device=dev)
+        self.normals = torch.tensor(WALL_NORMALS, dtype=f64, device=dev)
+        self.clock = torch.zeros(u, dtype=f64, device=dev)
+        self.count = torch.zeros(u, dtype=torch.long, device=dev)
+        self.peak = safe_norm(v.detach())
+        self.active = torch.ones(u, dtype=torch.bool, device=dev)
+        self.ap = torch.arange(npair, device=dev)
+        self.ab = walls
+
+    def run(self) -> LoopResult:
+        for _ in range(self.max_iterations):
+            t_next, tp, tw = self._next_times()
+            has = self._advance(t_next)
+            if not bool(has.any()):
+                self.active = has
+                return self._result()
+            self._fire(has, t_next, tp, tw)
+            self.active = has
+            self.ap = self.ap[has[self.pair_unit[self.ap]]]
+            self.ab = self.ab[has[self.unit[self.ab]]]
+        # the cap: what is left of the window is ballistic, and the unit is flagged (``capped``)
+        self.p = self.p + self.v * ((self.span - self.clock) * self.active)[self.unit][:, None]
+        return self._result()
+
+    def _next_times(self) -> tuple[Tensor, Tensor, Tensor]:
+        """Per unit the time to its next contact (U,), and the times of every pair (|ap|,) and
+        wall (|ab|, 4) in the working sets, all from the unit's current clock."""
+        p, v, i, j, ap, ab = self.p, self.v, self.i, self.j, self.ap, self.ab
+        tp = contact_time(p[j[ap]] - p[i[ap]], v[j[ap]] - v[i[ap]], self.sigma[ap])
+        t_next = torch.full((self.u,), torch.inf, dtype=p.dtype, device=p.device)
+        t_next = t_next.scatter_reduce(0, self.pair_unit[ap], tp, "amin")
+        if not len(ab):
+            return t_next, tp, p.new_zeros(0, 4)
+        tw = wall_time(p[ab], v[ab], self.r[ab], self.box[ab])
+        return t_next.scatter_reduce(0, self.unit[ab], tw.min(1).values, "amin"), tp, tw
+
+    def _advance(self, t_next: Tensor) -> Tensor:
+        """Move every running unit to its next contact, or to the end of the window if it has none
+        before; returns the units that stopped at a contact (U,)."""
+        left = self.span - self.clock
+        has = self.active & (t_next <= left)
+        step = torch.where(has, t_next, left) * self.active  # t_next is inf only where has is False
+        self.p = self.p + self.v * step[self.unit][:, None]
+        self.clock = torch.where(has, self.clock + t_next, torch.where(self.active, self.span, self.clock))
+        return has
+
+    def _fire(self, has: Tensor, t_next: Tensor, tp: Tensor, tw: Tensor) -> None:
+        """Each stopped unit's earliest contact (a pair wins a tie with a wall, as in the exact
+        engine), all handed to the response in one call; one contact per unit, so no body is in
+        two of them and the updates never collide."""
+        ap, ab = self.ap, self.ab
+        k = ap[_first_per_unit(tp == t_next[self.pair_unit[ap]], self.pair_unit[ap], has)]
+        by_pair = torch.zeros_like(has)
+        by_pair[self.pair_unit[k]] = True
+        wall_units = has & ~by_pair
+        flat_unit = self.unit[ab].repeat_interleave(4)
+        chosen = _first_per_unit(tw.flatten() == t_next[flat_unit], flat_unit, wall_units)
+        body, side = ab[chosen // 4], chosen % 4
+        ik, jk = self.i[k], self.j[k]
+        dp = self.p[jk] - self.p[ik]
+        m_wall = self.m[body]
+        first, second = torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body])
+        c = Contacts(torch.cat([dp / safe_norm(dp).clamp_min(1e-300)[:, None], self.normals[side]]),
+                     torch.cat([self.v[jk] - self.v[ik], self.v[body]]),
+                     torch.cat([self.m[ik], torch.full_like(m_wall, torch.inf)]), self.m[second],
+                     torch.cat([self.e_pair[k], self.e[body]]), first, second,
+                     self.unit_scene[self.unit[second]])
+        jv = self.response(c)
+        jp, jw = jv[: len(k)], jv[len(k):]
+        self.v = (self.v.index_add(0, ik, -jp / self.m[ik, None]).index_add(0, jk, jp / self.m[jk, None])
+                  .index_add(0, body, jw / m_wall[:, None]))
+        t_abs = self.t0 + self.clock
+        t_k, t_w = t_abs[self.pair_unit[k]], t_abs[self.unit[body]]
+        self.impulse = self.impulse.index_add(0, k, jp)
+        self.shift = self.shift.index_add(0, k, -t_k[:, None] * jp)
+        self.time[k] = torch.minimum(self.time[k], t_k.detach())
+        self.wall_impulse = self.wall_impulse.index_put((body, side), jw, accumulate=True)
+        self.wall_shift = self.wall_shift.index_put((body, side), -t_w[:, None] * jw, accumulate=True)
+        self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_w.detach())
+        self.count.index_add_(0, self.unit[second], torch.ones_like(second))
+        moved = torch.cat([ik, second])
+        self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach()[moved]), "amax")
+
+    def _result(self) -> LoopResult:
+        return LoopResult(self.p, self.v, self.impulse, self.shift, self.time, self.wall_impulse,
+                          self.wall_shift, self.wall_t, self.count, self.active.clone(), self.peak)
+
+
+def _first_per_unit(is_next: Tensor, unit: Tensor, wanted: Tensor) -> Tensor:
+    """Index of the first entry with ``is_next`` in each ``wanted`` unit that has one (its unit's
+    earliest contact; the lowest index breaks a tie, as the exact engine's argmin does)."""
+    pick = torch.full((len(wanted),), NO_EVENT, dtype=torch.long, device=unit.device)
+    keep = is_next & wanted[unit]
+    pick.scatter_reduce_(0, unit[keep], torch.arange(len(unit), device=unit.device)[keep], "amin")
+    return pick[wanted & (pick != NO_EVENT)]
