@@ -120,38 +120,46 @@ class EventLoop:
         """Each stopped unit's earliest contact (a pair wins a tie with a wall, as in the exact
         engine), all handed to the response in one call; one contact per unit, so no body is in
         two of them and the updates never collide."""
-        ap, ab = self.ap, self.ab
+        ap = self.ap
         k = ap[_first_per_unit(tp == t_next[self.pair_unit[ap]], self.pair_unit[ap], has)]
-        by_pair = torch.zeros_like(has)
-        by_pair[self.pair_unit[k]] = True
-        wall_units = has & ~by_pair
-        flat_unit = self.unit[ab].repeat_interleave(4)
-        chosen = _first_per_unit(tw.flatten() == t_next[flat_unit], flat_unit, wall_units)
-        body, side = ab[chosen // 4], chosen % 4
-        ik, jk = self.i[k], self.j[k]
+        body, side = self._walls_to_fire(has, k, t_next, tw)
+        ik, jk, t_abs = self.i[k], self.j[k], self.t0 + self.clock
         dp = self.p[jk] - self.p[ik]
-        m_wall = self.m[body]
-        first, second = torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body])
-        c = Contacts(torch.cat([dp / safe_norm(dp).clamp_min(1e-300)[:, None], self.normals[side]]),
-                     torch.cat([self.v[jk] - self.v[ik], self.v[body]]),
-                     torch.cat([self.m[ik], torch.full_like(m_wall, torch.inf)]), self.m[second],
-                     torch.cat([self.e_pair[k], self.e[body]]), first, second,
-                     self.unit_scene[self.unit[second]])
-        jv = self.response(c)
-        jp, jw = jv[: len(k)], jv[len(k):]
-        self.v = (self.v.index_add(0, ik, -jp / self.m[ik, None]).index_add(0, jk, jp / self.m[jk, None])
-                  .index_add(0, body, jw / m_wall[:, None]))
-        t_abs = self.t0 + self.clock
-        t_k, t_w = t_abs[self.pair_unit[k]], t_abs[self.unit[body]]
+        normal, rel_vel = dp / safe_norm(dp).clamp_min(1e-300)[:, None], self.v[jk] - self.v[ik]
+        first, second, m_first, e = ik, jk, self.m[ik], self.e_pair[k]
+        if len(body):  # walls are rare: the concatenation only when a unit has one
+            first, second = torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body])
+            normal, rel_vel = torch.cat([normal, self.normals[side]]), torch.cat([rel_vel, self.v[body]])
+            m_first = torch.cat([m_first, torch.full_like(self.m[body], torch.inf)])
+            e = torch.cat([e, self.e[body]])
+        jv = self.response(Contacts(normal, rel_vel, m_first, self.m[second], e, first, second,
+                                    self.unit_scene[self.unit[second]]))
+        jp = jv[: len(k)]
+        self.v = self.v.index_add(0, ik, -jp / self.m[ik, None]).index_add(0, jk, jp / self.m[jk, None])
+        t_k = t_abs[self.pair_unit[k]]
         self.impulse = self.impulse.index_add(0, k, jp)
         self.shift = self.shift.index_add(0, k, -t_k[:, None] * jp)
         self.time[k] = torch.minimum(self.time[k], t_k.detach())
-        self.wall_impulse = self.wall_impulse.index_put((body, side), jw, accumulate=True)
-        self.wall_shift = self.wall_shift.index_put((body, side), -t_w[:, None] * jw, accumulate=True)
-        self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_w.detach())
+        if len(body):
+            jw, t_w = jv[len(k):], t_abs[self.unit[body]]
+            self.v = self.v.index_add(0, body, jw / self.m[body, None])
+            self.wall_impulse = self.wall_impulse.index_put((body, side), jw, accumulate=True)
+            self.wall_shift = self.wall_shift.index_put((body, side), -t_w[:, None] * jw, accumulate=True)
+            self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_w.detach())
         self.count.index_add_(0, self.unit[second], torch.ones_like(second))
         moved = torch.cat([ik, second])
         self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach()[moved]), "amax")
+
+    def _walls_to_fire(self, has: Tensor, k: Tensor, t_next: Tensor, tw: Tensor) -> tuple[Tensor, Tensor]:
+        """Body and side (W,) of the earliest wall contact of each stopped unit that has no pair at t_next."""
+        ab = self.ab
+        if not len(ab) or len(k) == int(has.sum()):
+            return ab[:0], ab[:0]
+        wall_units = has.clone()
+        wall_units[self.pair_unit[k]] = False
+        flat_unit = self.unit[ab].repeat_interleave(4)
+        chosen = _first_per_unit(tw.flatten() == t_next[flat_unit], flat_unit, wall_units)
+        return ab[chosen // 4], chosen % 4
 
     def _result(self) -> LoopResult:
         return LoopResult(self.p, self.v, self.impulse, self.shift, self.time, self.wall_impulse,

@@ -46,8 +46,10 @@ from .neighbours import candidate_pairs, clusters, safe_norm
 
 MAX_EVENTS_PER_FRAME = 20_000  # loop iterations of one window; past it see ``on_cap``
 SKIN_SPEEDS = 2.0  # extra speed bound, in the scene's top speed: one hit at most doubles a speed
+SPLIT_SKIN_RMS = 2.0  # the same for big scenes, in the scene's rms speed (the top grows with N; overruns re-solve)
 SPLIT_MIN_BODIES = 64  # bodies; a bigger scene is cut into windows and clusters
-WINDOWS_PER_FRAME = 8  # windows of a big scene's frame: shorter windows, smaller clusters
+WINDOWS_PER_FRAME = 16  # a big scene's shortest window is dt / this (measured: 8–32 differ by noise)
+CLUSTER_BODIES = 64  # a window is halved until no cluster has more bodies (fewer events per unit)
 SPEED_TOL = 1e-12  # relative; an impulse's round-off is no overrun
 RAISE_SPEEDS = 2.0  # an overrun body's new bound, in its peak speed
 ON_CAP = ("warn", "raise", "flag")
@@ -163,29 +165,45 @@ class _Frame:
         self.dt, self.b, self.response, self.n = dt, b, response, len(p)
         speed = safe_norm(v.detach())
         zeros = torch.zeros(b, dtype=p.dtype, device=p.device)
-        top = zeros.scatter_reduce(0, batch, speed, "amax")
         energy = zeros.index_add(0, batch, 0.5 * m.detach() * speed**2)
         self.limit = (2.0 * energy[batch] / m.detach()).sqrt()
-        self.bound = torch.minimum(speed + SKIN_SPEEDS * top[batch], self.limit)
         sizes = torch.bincount(batch, minlength=b) if len(batch) else zeros.long()
         self.split = bool(len(sizes)) and int(sizes.max()) > SPLIT_MIN_BODIES
+        if self.split:
+            ref = (zeros.index_add(0, batch, speed**2) / sizes.clamp_min(1)).sqrt() * SPLIT_SKIN_RMS
+        else:
+            ref = zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS
+        self.bound = torch.minimum(speed + ref[batch], self.limit)
         self.resolved = torch.zeros(b, dtype=torch.bool, device=p.device)
         self.pairs = self._candidates(p, 0.0)
         self.windows: list[_Window] = []
 
     def solve(self) -> FrameEvents:
-        p, v = self.p, self.v
-        w = WINDOWS_PER_FRAME if self.split else 1
-        for k in range(w):
-            t0 = self.dt * k / w
-            window = self._window(p, v, t0, self.dt - t0 if k == w - 1 else self.dt / w)
+        """The frame window by window: each as long as keeps its biggest cluster to CLUSTER_BODIES
+        (a sparse scene takes the frame in one window, a crowded one in up to WINDOWS_PER_FRAME)."""
+        p, v, tick = self.p, self.v, 0
+        while tick < WINDOWS_PER_FRAME:
+            ticks, units = self._span(p, tick)
+            t0 = self.dt * tick / WINDOWS_PER_FRAME
+            span = self.dt - t0 if tick + ticks == WINDOWS_PER_FRAME else self.dt * ticks / WINDOWS_PER_FRAME
+            window = self._window(p, v, t0, span, units)
             self.windows.append(window)
-            p, v = window.pos, window.vel
+            p, v, tick = window.pos, window.vel, tick + ticks
         return self._events(p, v)
 
-    def _window(self, p: Tensor, v: Tensor, t0: float, span: float) -> _Window:
+    def _span(self, p: Tensor, tick: int) -> tuple[int, tuple]:
+        """The longest window from ``tick`` (in frame / WINDOWS_PER_FRAME) whose biggest cluster has at
+        most CLUSTER_BODIES bodies (or one tick), and its links, wall bodies and cluster labels."""
+        ticks = WINDOWS_PER_FRAME - tick if self.split else WINDOWS_PER_FRAME
+        while True:
+            units = self._units(p, self.dt * ticks / WINDOWS_PER_FRAME)
+            if ticks == 1 or not self.split or int(torch.bincount(units[3]).max()) <= CLUSTER_BODIES:
+                return ticks, units
+            ticks //= 2
+
+    def _window(self, p: Tensor, v: Tensor, t0: float, span: float, units: tuple) -> _Window:
         """One window from (p, v) at t0, re-solved locally until every body kept within its bound."""
-        window, _ = self._solve_units(p, v, t0, span, None)
+        window, _ = self._solve_units(p, v, t0, span, None, units)
         while True:
             over = window.peak > self.bound * (1.0 + SPEED_TOL)
             if not bool(over.any()):
@@ -196,7 +214,7 @@ class _Frame:
             self.bound = torch.where(over, raised, self.bound)
             self.resolved[self.batch[over]] = True
             self.pairs = self._candidates(p, t0)
-            fresh, redo = self._solve_units(p, v, t0, span, over)
+            fresh, redo = self._solve_units(p, v, t0, span, over, self._units(p, span))
             window = window.spliced(fresh, redo, self.n)
 
     @torch.no_grad()  # which pairs to watch is a discrete choice: no gradient
@@ -226,16 +244,20 @@ class _Frame:
             boxed = boxed & (room <= reach)
         return links, boxed
 
-    def _solve_units(self, p, v, t0, span, over) -> tuple[_Window, Tensor]:
+    def _units(self, p: Tensor, span: float) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """The window's links, the bodies that may reach a wall, the bodies in the loop (N,) bool and
+        each body's unit label (N,): its cluster (big scenes) or its scene (small ones)."""
+        links, walls = self._links(p, span)
+        if not self.split:
+            return links, walls, torch.ones(self.n, dtype=torch.bool, device=p.device), self.batch
+        involved = walls.clone()
+        involved[links.flatten()] = True
+        return links, walls, involved, clusters(self.n, links)
+
+    def _solve_units(self, p, v, t0, span, over, units) -> tuple[_Window, Tensor]:
         """The event loop over the window's units from (p, v) at t0; with ``over`` (N,) bool only over
         the units that hold an overrun body. Returns the window and the bodies it solved (N,) bool."""
-        links, walls = self._links(p, span)
-        if self.split:
-            label = clusters(self.n, links)
-            involved = walls.clone()
-            involved[links.flatten()] = True
-        else:
-            label, involved = self.batch, torch.ones(self.n, dtype=torch.bool, device=p.device)
+        links, walls, involved, label = units
         mask = involved if over is None else torch.isin(label, label[over])
         bodies = mask.nonzero().flatten()
         _, unit = torch.unique(label[bodies], return_inverse=True)
