@@ -1,10 +1,11 @@
-"""usage: python -m pignn.simulate scene=S.json|S.jsonl engine=exact|pymunk|pymunk_naive out=T.json|T.jsonl
+"""usage: python -m pignn.simulate scene=S.json|S.jsonl engine=exact|solver|pymunk|pymunk_naive out=T.json|T.jsonl
                                [steps=N] [substeps=K]
 
 Roll scenes out with a ground-truth engine and write their trajectories (DESIGN §7).
 
   scene=     a scene file (.json), or one scene a line (.jsonl)
-  engine=    exact (event-driven, the truth), pymunk (corrected settings), pymunk_naive
+  engine=    exact (event-driven, the truth), solver (the batched torch frame solver, exact to
+             round-off; every scene in one batch), pymunk (corrected settings), pymunk_naive
   out=       the trajectory file: {"dt", "positions" [T+1][N][2], "velocities" [T+1][N][2]},
              frame 0 being the input; a .jsonl scene file gives a .jsonl of trajectories in
              the same order (a .json out only when it holds one scene)
@@ -71,6 +72,11 @@ def _rollout(scenes: list[Scene], engine: str, steps: int | None, options: dict)
 
     from pignn.physics.exact import EventLimitError
 
+    if engine == "solver":  # one batch: the solver's speed is in running scenes side by side
+        try:
+            return simulate(scenes, steps, engine, **options)
+        except EventLimitError as err:
+            raise ValueError(str(err)) from None
     quiet = len(scenes) < PROGRESS_MIN_SCENES or not sys.stderr.isatty()
     trajectories: list[Trajectory] = []
     for s in tqdm(scenes, unit="scene", file=sys.stderr, disable=quiet):

@@ -44,8 +44,12 @@ MIN_TIMING_S = 1.0  # s; each measurement is repeated for this long at least (th
 
 
 def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3, 0.5), mass=(0.5, 5.0),
-                  speed=(0.5, 3.0)) -> Scene:
-    """``n`` disks at area fraction ``packing`` on a jittered lattice, random headings; a Scene."""
+                  speed=(0.5, 3.0), velocity_sigma: float | None = None, boxed: bool = False) -> Scene:
+    """``n`` disks at area fraction ``packing`` on a jittered lattice; a Scene.
+
+    Velocities: random headings at speeds U(``speed``), or N(0, ``velocity_sigma``²) per axis when
+    given (issue 19's scenes). ``boxed``: in the box that just encloses the lattice, else free space.
+    """
     r = rng.uniform(*radius, size=n)
     kx = math.ceil(math.sqrt(n))
     ky = math.ceil(n / kx)
@@ -56,9 +60,13 @@ def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3,
     cells = np.stack(np.meshgrid(np.arange(kx), np.arange(ky)), -1).reshape(-1, 2)[:n]
     jitter = (a / 2 - r - LATTICE_GAP / 2)[:, None]
     pos = (cells + 0.5) * a + rng.uniform(-1.0, 1.0, size=(n, 2)) * jitter
-    angle = rng.uniform(0, 2 * np.pi, size=n)
-    vel = rng.uniform(*speed, size=n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
-    return Scene(pos, vel, rng.uniform(*mass, size=n), r, source=f"lattice N={n} packing={packing:g}")
+    if velocity_sigma is None:
+        angle = rng.uniform(0, 2 * np.pi, size=n)
+        vel = rng.uniform(*speed, size=n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
+    else:
+        vel = rng.normal(0.0, velocity_sigma, size=(n, 2))
+    return Scene(pos, vel, rng.uniform(*mass, size=n), r, box=(0.0, 0.0, kx * a, ky * a) if boxed else None,
+                 source=f"lattice N={n} packing={packing:g}{' boxed' if boxed else ''}")
 
 
 def _mem_mb(key: str) -> float:

@@ -5,14 +5,15 @@ from typing import Sequence
 
 from .scene import Scene, Trajectory
 
-ENGINES = ("exact", "pymunk", "pymunk_naive")
+ENGINES = ("exact", "solver", "pymunk", "pymunk_naive")
 
 
 def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: str = "exact",
              **options) -> Trajectory | list[Trajectory]:
     """Roll a scene (or a list of scenes) out for ``steps`` frames of ``scene.dt``.
 
-    engine: ``exact`` (event-driven, the truth), ``pymunk`` (corrected settings),
+    engine: ``exact`` (event-driven, the truth), ``solver`` (the batched torch frame solver, every
+    scene of one dt and step count in one batch; exact to round-off), ``pymunk`` (corrected settings),
     ``pymunk_naive`` (what a newcomer writes). ``options`` go to the engine
     (e.g. ``substeps=`` for pymunk). Returns a :class:`Trajectory` per scene.
     """
@@ -23,6 +24,12 @@ def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: s
     scenes = list(scene)
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if engine == "solver":
+        from .solver_engine import rollout as solve
+
+        if options:
+            raise ValueError(f"engine 'solver' takes no options, got {', '.join(sorted(options))}")
+        return solve(scenes, steps)
     if engine == "exact":
         from .exact import rollout as run
     else:
@@ -38,6 +45,10 @@ def engine_runner(spec: dict):
         from .exact import rollout
 
         return lambda scene, steps: rollout(scene, steps)
+    if spec["engine"] == "solver":
+        from .solver_engine import rollout
+
+        return lambda scene, steps: rollout([scene], steps)[0]
     from .pymunk_engine import rollout, settings_for
 
     options = {k: v for k, v in spec.items() if k not in ("engine", "preset", "substeps")}

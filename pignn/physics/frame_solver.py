@@ -56,12 +56,13 @@ ON_CAP = ("warn", "raise", "flag")
 
 
 class FrameCapError(RuntimeError):
-    """A frame needed more than ``MAX_EVENTS_PER_FRAME`` loop iterations in a window (``on_cap='raise'``)."""
+    """Scenes of a frame that needed more than ``MAX_EVENTS_PER_FRAME`` loop iterations in one window
+    (``on_cap='raise'``): ``scenes`` their indices in the batch, ``cap`` the limit."""
 
-    def __init__(self, scenes: list[int]):
-        self.scenes = scenes
-        super().__init__(f"frame solver: scene {', '.join(map(str, scenes))} needed more than "
-                         f"{MAX_EVENTS_PER_FRAME} event iterations in one window of the frame")
+    def __init__(self, scenes: list[int], cap: int):
+        self.scenes, self.cap = scenes, cap
+        super().__init__(f"frame solver: scene {', '.join(map(str, scenes))}: more than {cap} event "
+                         f"iterations in one window of the frame")
 
 
 @dataclass
@@ -120,7 +121,7 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
     out = frame.solve()
     capped = out.capped.nonzero().flatten().tolist()
     if capped and on_cap == "raise":
-        raise FrameCapError(capped)
+        raise FrameCapError(capped, MAX_EVENTS_PER_FRAME)
     if capped and on_cap == "warn":
         warnings.warn(f"frame solver: {len(capped)} of {b} scenes hit MAX_EVENTS_PER_FRAME = "
                       f"{MAX_EVENTS_PER_FRAME} in this frame; the rest of their window was ballistic",

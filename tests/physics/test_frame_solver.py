@@ -155,5 +155,5 @@ def test_the_event_cap_ends_a_frame_ballistically_and_flags_it(monkeypatch):
     scene = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
                   [1.0, 1.0, 1.0], [0.5, 0.5, 0.5])
     monkeypatch.setattr(fs, "MAX_EVENTS_PER_FRAME", 1)
-    out = fs.resolve_frame(*_batch([scene], [(scene.positions, scene.velocities)]), 0.1, 1)
+    out = fs.resolve_frame(*_batch([scene], [(scene.positions, scene.velocities)]), 0.1, 1, on_cap="flag")
     assert out.capped.tolist() == [True] and out.events.tolist() == [1]

@@ -1,0 +1,138 @@
+"""The frame solver at scale (issue 19): windows and clusters, the local re-solve, the event cap,
+and ``simulate(engine="solver")``, each held to the exact engine frame by frame.
+"""
+import numpy as np
+import pytest
+import torch
+
+from pignn.eval.scale_bench import lattice_scene
+from pignn.physics import frame_solver as fs
+from pignn.physics import simulate
+from pignn.physics.exact import EventLimitError, rollout
+from pignn.physics.scene import Scene
+
+from .test_frame_solver import ROUND_OFF, _batch
+
+
+def _one_frame(scene, response=None, **kw):
+    return fs.resolve_frame(*_batch([scene], [(scene.positions, scene.velocities)]), 0.1, 1, response=response, **kw)
+
+
+def _agrees_with_exact(scene, out):
+    truth = rollout(scene, 1)
+    np.testing.assert_allclose(out.vel.numpy(), truth.velocities[1], atol=ROUND_OFF, rtol=0)
+    np.testing.assert_allclose(out.pos.numpy(), truth.positions[1], atol=ROUND_OFF, rtol=0)
+
+
+def test_a_crowded_500_disk_box_matches_the_exact_engine_frame_by_frame():
+    """Issue 19's crowded scene: r U[0.2, 0.4], m U[0.5, 5], v N(0, 1), packing 0.3, in the box that
+    encloses it; the solver engine's every frame, started from the exact state, ends on the exact one."""
+    scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
+    assert scene.n > fs.SPLIT_MIN_BODIES  # the windows-and-clusters path
+    truth = rollout(scene, 10)
+    worst, events = 0.0, 0
+    for k in range(10):
+        state = scene.moved_to(truth.positions[k], truth.velocities[k])
+        (traj,) = simulate([state], steps=1, engine="solver")
+        worst = max(worst, np.abs(traj.positions[1] - truth.positions[k + 1]).max(),
+                    np.abs(traj.velocities[1] - truth.velocities[k + 1]).max())
+        events += traj.collisions
+    assert worst < ROUND_OFF
+    assert events == truth.collisions + truth.wall_collisions > 500  # a crowded frame: ~100 contacts
+
+
+def test_the_solver_engine_rolls_a_batch_out_like_the_exact_engine():
+    scenes = [lattice_scene(n, 0.2, np.random.default_rng(n), velocity_sigma=1.0, boxed=n == 30) for n in (5, 30, 80)]
+    for traj, scene in zip(simulate(scenes, steps=20, engine="solver"), scenes):
+        truth = rollout(scene, 20)
+        assert traj.positions.shape == truth.positions.shape
+        np.testing.assert_allclose(traj.positions, truth.positions, atol=1e-7, rtol=0)  # 20 frames of chaos
+
+
+def test_a_bad_engine_name_is_refused():
+    scene = Scene([[0.0, 0.0]], [[1.0, 0.0]], [1.0], [0.5])
+    with pytest.raises(ValueError) as err:
+        simulate(scene, engine="solvr")
+    assert str(err.value) == "engine must be one of exact, solver, pymunk, pymunk_naive, got 'solvr'"
+
+
+def test_the_independent_contact_rule_on_a_case_built_to_break_it(monkeypatch):
+    """A–B at t = 0.01 and C–D at t = 0.06 are each body's earliest and share no body, so they look
+    independent; but B, kicked by A, reaches C at t = 0.03, before C meets D. Firing C–D with A–B
+    would be wrong: the solver must take B–C first, as the exact engine does."""
+    monkeypatch.setattr(fs, "SPLIT_MIN_BODIES", 0)  # the windows-and-clusters path for four disks
+    scene = Scene([[0.0, 0.0], [0.65, 0.0], [1.35, 0.0], [1.35, 0.9]],
+                  [[5.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, -5.0]], [1.0] * 4, [0.3] * 4)
+    out = _one_frame(scene)
+    _agrees_with_exact(scene, out)
+    pairs = out.pairs.T.tolist()
+    assert pairs == [[0, 1], [1, 2], [2, 3]]
+    assert abs(float(out.pair_time[1]) - 0.03) < 1e-12  # B–C first
+    assert float(out.pair_time[2]) - 0.06 > 1e-3  # then C, moving away, meets D later, obliquely
+
+
+def test_independent_contacts_reach_the_response_in_one_call(monkeypatch):
+    """Two pairs far apart touch at t = 0.01 and t = 0.05: one loop iteration, one response call."""
+    monkeypatch.setattr(fs, "SPLIT_MIN_BODIES", 0)
+    scene = Scene([[0.0, 0.0], [0.65, 0.0], [10.0, 0.0], [10.85, 0.0]],
+                  [[5.0, 0.0], [0.0, 0.0], [5.0, 0.0], [0.0, 0.0]], [1.0, 2.0, 1.0, 3.0], [0.3] * 4)
+    calls = []
+
+    def spy(c):
+        calls.append(c.second.tolist())
+        return fs.eq4_response(c)
+
+    out = _one_frame(scene, response=spy)
+    _agrees_with_exact(scene, out)
+    assert calls == [[1, 3]]
+
+
+def test_the_re_solve_is_local():
+    """The heavy-to-light chain of test_frame_solver (the last disk leaves at ~8× the top speed and
+    reaches a disk out of first reach) inside a 400-disk sparse scene: only its cluster is solved again."""
+    rng = np.random.default_rng(1)
+    crowd = lattice_scene(400, 0.05, rng, radius=(0.2, 0.4), velocity_sigma=0.3)
+    chain_p = np.array([[0.0, 0.0], [0.41, 0.0], [0.82, 0.0], [1.23, 0.0], [3.13, 0.0]]) + [-10.0, -10.0]
+    chain_v = np.array([[3.0, 0.0]] + [[0.0, 0.0]] * 4)
+    scene = Scene(np.r_[crowd.positions, chain_p], np.r_[crowd.velocities, chain_v],
+                  np.r_[crowd.masses, [1000.0, 10.0, 0.1, 0.001, 1.0]], np.r_[crowd.radii, [0.2] * 5])
+    solved = []
+    original = fs._Frame._solve_units
+
+    def spy(self, p, v, t0, span, over, units):
+        window, mask = original(self, p, v, t0, span, over, units)
+        solved.append((over is not None, int(mask.sum())))
+        return window, mask
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fs._Frame, "_solve_units", spy)
+        out = _one_frame(scene)
+    _agrees_with_exact(scene, out)
+    assert out.resolved.tolist() == [True]
+    redone = [n for again, n in solved if again]
+    assert redone and max(redone) <= 5  # the chain's five disks, not the scene's 405
+
+
+def test_the_event_cap_raises_for_the_engine_naming_scene_and_frame(monkeypatch):
+    chain = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+                  [1.0, 1.0, 1.0], [0.5, 0.5, 0.5], source="chain.json")
+    free = Scene([[0.0, 0.0]], [[1.0, 0.0]], [1.0], [0.5])
+    monkeypatch.setattr(fs, "MAX_EVENTS_PER_FRAME", 1)
+    with pytest.raises(EventLimitError) as err:
+        simulate([free, chain], steps=3, engine="solver")
+    assert str(err.value) == ("frame solver: scene 1 (chain.json), frame 1: more than 1 event iterations "
+                              "in one window of the frame")
+
+
+def test_the_event_cap_warns_a_prior_once_with_the_count(monkeypatch):
+    chain = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
+                  [1.0, 1.0, 1.0], [0.5, 0.5, 0.5])
+    monkeypatch.setattr(fs, "MAX_EVENTS_PER_FRAME", 1)
+    args = _batch([chain, chain], [(chain.positions, chain.velocities)] * 2)
+    with pytest.warns(RuntimeWarning) as seen:
+        out = fs.resolve_frame(*args, 0.1, 2)
+    assert [str(w.message) for w in seen] == [
+        "frame solver: 2 of 2 scenes hit MAX_EVENTS_PER_FRAME = 1 in this frame; the rest of their window was ballistic"]
+    assert out.capped.tolist() == [True, True]
+    with pytest.raises(ValueError, match="on_cap must be one of warn, raise, flag, got 'skip'"):
+        fs.resolve_frame(*args, 0.1, 2, on_cap="skip")
