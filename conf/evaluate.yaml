@@ -14,19 +14,21 @@ seed: 0
 baselines: true         # also score corrected pymunk (100 and 1,000 substeps) and the chaos floor per suite
 baseline_scenes: 50     # pymunk is scored on each suite's first this-many scenes (1,000 substeps: ~1 ms per 20-disk frame)
 baseline_substeps: [100, 1000]  # pymunk substeps per frame, one column SUITE/pymunkK_accuracy each
-suites:                 # scene distributions against the exact engine (DESIGN §6); keys are SamplerConfig
-                        # fields that override the checkpoint's data ranges, plus n_scenes and baseline_scenes
-  free: {}                                  # the model's own distribution, free space
-  pileup_8: {layout: pileup, n_bodies: [8]}  # all aimed at the centre of a 3 + 2.2·√N m square
-  pileup_10: {layout: pileup, n_bodies: [10]}
-  pileup_20: {layout: pileup, n_bodies: [20]}
-  bodies_8: {n_bodies: [8]}
-  bodies_10: {n_bodies: [10]}
-  bodies_20: {n_bodies: [20]}
-  bodies_50: {n_bodies: [50], n_scenes: 50}
-  bodies_100: {n_bodies: [100], n_scenes: 20}
-  inelastic: {restitution: [0.5, 0.95]}
-  box_elastic: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5]}
+suites:                 # scene distributions against the exact engine (DESIGN §6), from stream 7 of `seed`: no training
+                        # split draws from it. Keys are SamplerConfig fields over the model's data ranges (each
+                        # suite below sets the ones DESIGN §6 fixes), plus n_scenes and baseline_scenes
+  aimed: {layout: aimed, n_bodies: [2, 3, 4, 5], restitution: [1.0, 1.0]}  # DESIGN §6 aimed: the paper's setting at its hardest
+  free: {n_bodies: [2, 3, 4, 5], restitution: [1.0, 1.0]}                  # most bodies aimed at another body
+  pileup_8: {layout: aimed, n_bodies: [8], restitution: [1.0, 1.0]}       # the aimed generator at N = 8, 10, 20
+  pileup_10: {layout: aimed, n_bodies: [10], restitution: [1.0, 1.0]}
+  pileup_20: {layout: aimed, n_bodies: [20], restitution: [1.0, 1.0]}
+  bodies_8: {n_bodies: [8], restitution: [1.0, 1.0]}
+  bodies_10: {n_bodies: [10], restitution: [1.0, 1.0]}
+  bodies_20: {n_bodies: [20], restitution: [1.0, 1.0]}
+  bodies_50: {n_bodies: [50], n_scenes: 50, restitution: [1.0, 1.0]}
+  bodies_100: {n_bodies: [100], n_scenes: 20, restitution: [1.0, 1.0]}
+  inelastic: {n_bodies: [2, 3, 4, 5], restitution: [0.5, 0.95]}
+  box_elastic: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5], restitution: [1.0, 1.0]}
   box_inelastic: {box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5], restitution: [0.5, 0.9]}
   crowded_box: {box: [-3.5, -3.5, 3.5, 3.5], n_bodies: [20], radius: [0.2, 0.45], restitution: [0.8, 1.0],
                 aim: 0.0}                   # 7 m box, random directions

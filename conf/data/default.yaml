@@ -17,6 +17,9 @@ box: null                # null (free space) or [xmin, ymin, xmax, ymax]
 box_share: 1.0           # with a box: the share of scenes placed in it (the rest in free space)
 pileup_share: 0.0        # share of the free-space scenes drawn as pile-ups (all aimed at one point: chains)
 pileup_n_bodies: [8, 10] # body counts of those pile-ups
+layout: default          # default (most bodies aimed at another) | aimed (DESIGN §6: all at one common point) | pileup
+mixture: null            # null, or a list of {share: S, <field>: value, ...}: each scene drawn from one component,
+                         # its fields overriding the ones above (conf/experiment/shipped.yaml)
 steps: 50
 dt: 0.1                  # s
 workers: 2               # generation processes

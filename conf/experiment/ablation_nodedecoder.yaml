@@ -9,4 +9,5 @@ graph:
   features: paper
 model:
   decoder: node
+  kinematics: frame        # a per-node Δv for the whole frame: no event loop
   prior: false             # the prior is a pair impulse: the node decoder has none

@@ -4,4 +4,4 @@ defaults:
   - override /data: paper
 name: paper
 trainer:
-  max_epochs: 3            # validation accuracy is flat from the first epoch (the prior); see README
+  max_epochs: 10

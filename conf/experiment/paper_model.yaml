@@ -13,6 +13,7 @@ graph:
   features: paper
 model:
   decoder: node
+  kinematics: frame        # a per-node Δv for the whole frame: no event loop
   prior: false             # no eq. 4 prior: the network predicts Δv alone
 loss:
   noise: 0.003             # m, GNS-style input noise on the training windows' positions

@@ -1,5 +1,5 @@
 # L = L_pred + velocity_l1 * L_velocity_l1 + energy * L_energy + momentum * L_momentum + collision * L_collision
-velocity_l1: 0.0         # |v̂ − v| / v_scale, not squared: a push that does not fade with the error (training/losses.py)
+velocity_l1: 1.0         # |v̂ − v| / v_scale, not squared: a push that does not fade with the error (training/losses.py)
 energy: 0.1
 momentum: 0.1
 collision: 1.0

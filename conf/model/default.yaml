@@ -4,8 +4,11 @@ layers: 3
 heads: 8
 attention: true          # false: plain MessagePassing of the same width (ablation)
 decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv)
-prior: true              # the frame solver (every contact of the frame, chains included, paper eq. 4) is the prior; the network learns the rest; false: no prior (ablation_noprior)
-residual: true           # false: the prior alone, no network runs (needs prior: true)
+kinematics: events       # events: the impulse decoder answers each contact inside the frame solver's event loop
+                         # (model/event_simulator.py: exact kinematics, learned response); frame: one impulse per
+                         # edge for the whole frame, from the start-of-frame graph (the paper's layout)
+prior: false             # true: the hybrid (+experiment=hybrid): the frame solver's eq. 4 answer plus a learned correction
+residual: true           # hybrid only; false: its prior alone, no network runs
 
-impulse_scale: global     # units of the pair decoders' outputs: global (the fitted RMS speed) | pair (each pair's |dv|: dimensionless coefficients, see model/decoders.py)
-impulse_form: linear      # how the impulse decoder parametrises J: linear (J = m_r s (a n + b tan)) | polar (no prior: the pair's relative velocity after the frame has the linear form's direction and a learned length ratio; energy exact at ratio 1)
+impulse_scale: global     # kinematics=frame: units of the pair decoders' outputs: global (the fitted RMS speed) | pair (each pair's |dv|)
+impulse_form: linear      # kinematics=frame: linear (J = m_r s (a n + b tan)) | polar (learned length ratio; energy exact at ratio 1)

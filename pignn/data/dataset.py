@@ -34,10 +34,11 @@ FORMAT_VERSION = 1  # bump when the on-disk layout changes
 SPLITS = ("train", "val", "test")
 GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n_bodies", "test_n_bodies",
                   "mass", "radius", "speed", "restitution", "box", "box_share", "steps", "dt",
-                  "pileup_share", "pileup_n_bodies")
+                  "pileup_share", "pileup_n_bodies", "layout", "mixture")
 # options added after the first datasets: left out of the hash at their default, so adding
 # an option does not invalidate every cache made before it
-LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": [8, 10]}
+LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": [8, 10], "layout": "default",
+                 "mixture": None}
 
 
 PHYSICS_DIR = Path(__file__).resolve().parents[1] / "physics"
@@ -87,6 +88,9 @@ def sampler_config(gen: dict, split: str) -> SamplerConfig:
                          box_share=float(gen.get("box_share", 1.0)),
                          pileup_share=float(gen.get("pileup_share", 0.0)),
                          pileup_n_bodies=tuple(gen.get("pileup_n_bodies", (8, 10))),
+                         layout=gen.get("layout", "default"),
+                         mixture=tuple((c["share"], {k: v for k, v in c.items() if k != "share"})
+                                       for c in gen.get("mixture") or ()),
                          steps=gen["steps"], dt=gen["dt"])
 
 

@@ -58,7 +58,7 @@ def rollout_model(simulator, scenes):
 
 
 def baseline_rows(scenes, truths, model_preds, model_seconds, simulator=None) -> list[dict]:
-    """The model beside constant velocity, the 1-substep pymunk engine and the exact engine on the
+    """The model beside constant velocity, the 1-substep pymunk engine, the frame solver and the exact engine on the
     same scenes; with ``simulator`` (one with a prior and a residual) also its prior alone, so that
     every report says what the learned correction adds on this truth."""
     rows = []
@@ -76,6 +76,8 @@ def baseline_rows(scenes, truths, model_preds, model_seconds, simulator=None) ->
     add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)
     t0 = time.perf_counter()
     add("pymunk corrected, 1 substep", simulate(scenes, None, "pymunk", substeps=1), time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    add("frame solver (engine, batched)", simulate(scenes, None, "solver"), time.perf_counter() - t0)
     t0 = time.perf_counter()
     add("exact engine (hard disks)", simulate(scenes, None, "exact"), time.perf_counter() - t0)
     return rows

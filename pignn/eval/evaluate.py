@@ -88,7 +88,7 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
     """Every suite against the exact engine; with ``figures`` and ``run_dir``, the first scene of the
     largest pile-up suite animated side by side (exact | model | pymunk 100) into ``figures``."""
     metrics, rows = {}, []
-    piles = [n for n, s in suites.items() if (s or {}).get("layout") == "pileup"]
+    piles = [n for n in suites if n.startswith("pileup")]
     animate = max(piles, key=lambda n: max(suites[n].get("n_bodies", [0]))) if piles else None
     for name, suite in suites.items():
         t0 = time.perf_counter()

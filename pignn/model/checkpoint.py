@@ -12,7 +12,10 @@ from pathlib import Path
 import torch
 
 from .api import PretrainedModel
+from .event_simulator import EventSimulator
 from .simulator import LearnedSimulator
+
+KINEMATICS = ("events", "frame")
 
 SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
 # Keys added to the run config after checkpoints were first written, each with the value that
@@ -20,19 +23,34 @@ SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
 CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False,
                        ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear",
-                       ("loss", "velocity_l1"): 0.0}
+                       ("loss", "velocity_l1"): 0.0, ("model", "kinematics"): "frame"}
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:
     """The LearnedSimulator a run config describes (keys of conf/model, conf/graph, data.dt). Every
     constructor argument comes from the config: LearnedSimulator's own defaults play no part."""
     m, g = cfg["model"], cfg["graph"]
-    return LearnedSimulator(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
-                            decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
-                            radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
-                            dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
-                            prior=m["prior"], residual=m["residual"],
-                            impulse_scale=m["impulse_scale"], impulse_form=m["impulse_form"])
+    args = dict(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
+                decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
+                radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
+                dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
+                prior=m["prior"], residual=m["residual"],
+                impulse_scale=m["impulse_scale"], impulse_form=m["impulse_form"])
+    if uses_events(m):
+        return EventSimulator(**args)
+    return LearnedSimulator(**args)
+
+
+def uses_events(model_cfg: dict) -> bool:
+    """Whether a model config runs the learned response inside the frame solver's event loop
+    (``kinematics: events``; the run config's validation allows it only with the impulse decoder and
+    no prior). A hybrid or the paper's per-node Δv decoder resolves its frame at once (``frame``)."""
+    kinematics = model_cfg.get("kinematics", "frame")
+    if kinematics not in KINEMATICS:
+        raise ValueError(f"model.kinematics must be one of {', '.join(KINEMATICS)}, got {kinematics!r}")
+    if kinematics == "events" and (model_cfg["decoder"] != "impulse" or model_cfg["prior"]):
+        raise ValueError("model.kinematics=events needs model.decoder=impulse and model.prior=false")
+    return kinematics == "events"
 
 
 def upgraded(cfg: dict) -> dict:

@@ -5,14 +5,15 @@ from typing import Sequence
 
 from .scene import Scene, Trajectory
 
-ENGINES = ("exact", "pymunk", "pymunk_naive")
+ENGINES = ("exact", "solver", "pymunk", "pymunk_naive")
 
 
 def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: str = "exact",
              **options) -> Trajectory | list[Trajectory]:
     """Roll a scene (or a list of scenes) out for ``steps`` frames of ``scene.dt``.
 
-    engine: ``exact`` (event-driven, the truth), ``pymunk`` (corrected settings),
+    engine: ``exact`` (event-driven, the truth), ``solver`` (the batched torch frame solver: exact to
+    round-off, all scenes in one batch), ``pymunk`` (corrected settings),
     ``pymunk_naive`` (what a newcomer writes). ``options`` go to the engine
     (e.g. ``substeps=`` for pymunk). Returns a :class:`Trajectory` per scene.
     """
@@ -23,6 +24,12 @@ def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: s
     scenes = list(scene)
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if engine == "solver":
+        if options:
+            raise ValueError(f"engine 'solver' takes no options, got {', '.join(sorted(options))}")
+        from .solver_engine import rollout as batched
+
+        return batched(scenes, [s.steps if steps is None else steps for s in scenes])
     if engine == "exact":
         from .exact import rollout as run
     else:

@@ -20,7 +20,10 @@ from .scene import Scene
 
 PLACEMENT_GAP = 0.05  # m; free space kept between disks at t = 0
 MAX_PLACEMENT_TRIES = 2000
-LAYOUTS = ("default", "pileup")
+LAYOUTS = ("default", "pileup", "aimed")
+AIMED_POINT_SPREAD = 0.15  # DESIGN §6 aimed: the common point is N(0, (0.15·side)²) per axis
+AIMED_ANGLE_NOISE = 0.25  # rad, Gaussian, around each body's direction to the common point
+AIMED_REDRAWS = 100  # an aimed scene with no contact in its horizon is redrawn, at most this often
 # DESIGN §6: a pile-up square has side PILEUP_SIDE + PILEUP_SIDE_PER_ROOT_N·√N m; at N = 20 and the
 # default radii that packs ~16 % of the square, loose enough to place and tight enough to chain contacts
 PILEUP_SIDE = 3.0  # m
@@ -48,8 +51,12 @@ class SamplerConfig:
     # pile-up of pileup_n_bodies disks instead (0: none, and the stream is unchanged)
     pileup_share: float = 0.0
     pileup_n_bodies: tuple = (8, 10)
+    # a mixture of distributions: ((share, {field: value, ...}), ...), each scene drawn from one
+    # component (the fields override this config's); shares are normalised; () = this config alone
+    mixture: tuple = ()
 
     def __post_init__(self):
+        object.__setattr__(self, "mixture", tuple(_component(share, over) for share, over in self.mixture))
         object.__setattr__(self, "n_bodies", tuple(int(n) for n in self.n_bodies))
         for name in ("mass", "radius", "speed", "restitution"):
             lo, hi = getattr(self, name)
@@ -79,6 +86,20 @@ class SamplerConfig:
             raise ValueError(f"sampler: 'pileup_noise' must lie in [0, pi) rad, got {self.pileup_noise}")
 
 
+def _component(share, overrides) -> tuple:
+    """One mixture component as (share, SamplerConfig), checked when the config is built."""
+    overrides = dict(overrides)
+    if "mixture" in overrides:
+        raise ValueError("sampler: a mixture component cannot hold a mixture of its own")
+    if not float(share) > 0:
+        raise ValueError(f"sampler: mixture shares must be > 0, got {share}")
+    fields = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    unknown = set(fields) - set(SamplerConfig.__dataclass_fields__)
+    if unknown:
+        raise ValueError(f"sampler: unknown mixture field(s) {', '.join(sorted(unknown))}")
+    return float(share), fields
+
+
 def pileup_half_side(n: int) -> float:
     """Half the side (m) of the square a pile-up of ``n`` disks is placed in, centred on the origin."""
     return 0.5 * (PILEUP_SIDE + PILEUP_SIDE_PER_ROOT_N * np.sqrt(n))
@@ -86,8 +107,14 @@ def pileup_half_side(n: int) -> float:
 
 def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     """One scene; raises ValueError if the bodies cannot be placed without overlap."""
+    if cfg.mixture:
+        shares = np.array([share for share, _ in cfg.mixture])
+        pick = int(rng.choice(len(shares), p=shares / shares.sum()))
+        return sample_scene(replace(cfg, mixture=(), **cfg.mixture[pick][1]), rng)
     if cfg.layout == "pileup":
         return _sample_pileup(cfg, rng)
+    if cfg.layout == "aimed":
+        return _sample_aimed(cfg, rng)
     n = int(rng.choice(cfg.n_bodies))
     # draw only when the share is partial, so that pure-box and free-space streams are unchanged
     boxed = cfg.box is not None and (cfg.box_share >= 1.0 or rng.uniform() < cfg.box_share)
@@ -117,6 +144,32 @@ def _sample_pileup(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     e = float(rng.uniform(*cfg.restitution))
     return Scene(positions, velocities, masses, radii, restitution=e, box=None,
                  steps=cfg.steps, dt=cfg.dt, source="sampler:pileup")
+
+
+def _sample_aimed(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
+    """DESIGN §6 *aimed*: disks placed uniformly (gap ≥ 0.05 m) in the pile-up square, every one aimed
+    at one common point drawn near the centre, with Gaussian angular noise; in a box when ``box`` is
+    set (then placed in it). Redrawn until the exact engine sees a contact within the horizon."""
+    from .exact import rollout  # the physics room's own engine: a scene is kept only if it collides
+
+    for _ in range(AIMED_REDRAWS):
+        n = int(rng.choice(cfg.n_bodies))
+        masses, radii = rng.uniform(*cfg.mass, size=n), rng.uniform(*cfg.radius, size=n)
+        half = pileup_half_side(n)
+        region = cfg.box if cfg.box is not None else (-half, -half, half, half)
+        positions = _place(n, radii, region, cfg.spread, rng)
+        side = min(region[2] - region[0], region[3] - region[1])
+        centre = np.array([(region[0] + region[2]) / 2, (region[1] + region[3]) / 2])
+        target = centre + rng.normal(0.0, AIMED_POINT_SPREAD * side, size=2)
+        d = target - positions
+        angles = np.arctan2(d[:, 1], d[:, 0]) + rng.normal(0.0, AIMED_ANGLE_NOISE, n)
+        velocities = rng.uniform(*cfg.speed, size=n)[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
+        e = float(rng.uniform(*cfg.restitution))
+        scene = Scene(positions, velocities, masses, radii, restitution=e, box=cfg.box,
+                      steps=cfg.steps, dt=cfg.dt, source="sampler:aimed")
+        if n < 2 or rollout(scene, cfg.steps).collisions > 0:
+            return scene
+    raise ValueError(f"sampler: no colliding aimed scene in {AIMED_REDRAWS} draws; widen the speed range")
 
 
 # Every consumer of scenes draws from its own stream, ``sample_scenes(cfg, n, [seed, STREAMS[name]])``,

@@ -107,7 +107,7 @@ def test_bad_scene_file(tmp_path, capsys, case):
     (["scene={src}", "out={out}"], ["missing required key 'engine'"]),
     (["scene={src}", "engine=pymunk"], ["missing required key 'out'"]),
     (["scene={src}", "engine=pymunk", "out={out}", "colour=red"], ["unknown key 'colour'"]),
-    (["scene={src}", "engine=box2d", "out={out}"], ["engine=box2d", "exact, pymunk, pymunk_naive"]),
+    (["scene={src}", "engine=box2d", "out={out}"], ["engine=box2d", "exact, solver, pymunk, pymunk_naive"]),
     (["scene={src}", "engine=pymunk", "out={out}", "steps=0"], ["steps=0"]),
     (["scene={src}", "engine=pymunk", "out={out}", "steps=-4"], ["steps=-4"]),
     (["scene={src}", "engine=pymunk", "out={out}", "steps=2.5"], ["steps=2.5"]),

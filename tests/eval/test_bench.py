@@ -80,6 +80,7 @@ def test_speed_bench_loads_a_checkpoint(tmp_path):
     from pignn.model.checkpoint import simulator_from_config
 
     cfg = _bench_cfg()
+    cfg["model"].update(prior=True, kinematics="frame")  # a hybrid: the bench adds its prior alone
     sim = simulator_from_config(cfg)
     path = tmp_path / "run" / "checkpoints" / "best.ckpt"
     path.parent.mkdir(parents=True)

@@ -21,7 +21,7 @@ from .conftest import cluster_scene
 from .test_simulator import shake_weights
 
 ROT90 = torch.tensor([[0.0, -1.0], [1.0, 0.0]], dtype=torch.float64)  # exact in floating point
-SMALL = ["model.hidden=32", "model.heads=4", "model.layers=2"]
+SMALL = ["model.hidden=32", "model.heads=4", "model.layers=2", "model.kinematics=frame"]  # the frame decoders
 MIN_DV = 1e-2  # m/s: random weights must give a Δv well away from zero
 DIFFER = 1e-3  # m/s: "the prediction changed with the orientation"
 
@@ -55,7 +55,7 @@ def random_sim(decoder: str, features: str, graph: str = "contact", seed: int = 
 
 
 def accepted(decoder: str, features: str) -> bool:
-    cfg = compose([f"model.decoder={decoder}", f"graph.features={features}", "model.prior=false"])
+    cfg = compose(["model.kinematics=frame", f"model.decoder={decoder}", f"graph.features={features}", "model.prior=false"])
     try:
         validate_config(cfg)
     except ValueError:
@@ -74,7 +74,7 @@ def test_every_accepted_decoder_can_express_a_direction(decoder, features):
 
 
 def test_invariant_node_decoder_is_refused_at_config_time():
-    cfg = compose(["model.decoder=node", "graph.features=invariant", "model.prior=false"])
+    cfg = compose(["model.kinematics=frame", "model.decoder=node", "graph.features=invariant", "model.prior=false"])
     with pytest.raises(ValueError, match="model.decoder"):
         validate_config(cfg)
 
@@ -149,10 +149,10 @@ def test_equivariant_decoder_does_not_conserve_momentum_by_construction():
 
 
 def test_equivariant_decoder_is_in_the_config_choices():
-    cfg = compose(["model.decoder=equivariant", "model.prior=false"])
+    cfg = compose(["model.kinematics=frame", "model.decoder=equivariant", "model.prior=false"])
     validate_config(cfg)
     with pytest.raises(ValueError, match="model.prior"):
-        validate_config(compose(["model.decoder=equivariant", "model.prior=true"]))
+        validate_config(compose(["model.kinematics=frame", "model.decoder=equivariant", "model.prior=true"]))
 
 
 # --- model.impulse_scale=pair: coefficients in units of each pair's own |dv| (issue 11, §3) -------
@@ -207,7 +207,7 @@ def test_pair_scale_impulse_is_speed_times_the_learned_coefficients():
 
 
 def test_pair_scale_needs_a_pair_frame_decoder():
-    cfg = compose(["model.decoder=node", "graph.features=paper", "model.prior=false", "model.impulse_scale=pair"])
+    cfg = compose(["model.kinematics=frame", "model.decoder=node", "graph.features=paper", "model.prior=false", "model.impulse_scale=pair"])
     with pytest.raises(ValueError, match=r"model\.impulse_scale.*=pair needs a pair-frame decoder"):
         validate_config(cfg)
     with pytest.raises(ValueError, match="impulse_scale"):
@@ -335,9 +335,11 @@ def test_polar_form_bounces_a_body_off_its_wall_ghost():
 
 
 def test_polar_form_is_refused_with_the_prior_or_another_decoder():
-    for overrides in (["model.impulse_form=polar"],  # the default model has the prior
-                      ["model.impulse_form=polar", "model.prior=false", "model.decoder=equivariant"]):
+    for overrides in (["model.impulse_form=polar", "model.kinematics=frame", "model.prior=true"],
+                      ["model.impulse_form=polar", "model.kinematics=frame", "model.decoder=equivariant"]):
         with pytest.raises(ValueError,
                            match=r"model\.impulse_form.*needs model\.decoder=impulse and model\.prior=false"):
             validate_config(compose(overrides))
-    validate_config(compose(["model.impulse_form=polar", "model.prior=false"]))
+    validate_config(compose(["model.impulse_form=polar", "model.kinematics=frame"]))
+    with pytest.raises(ValueError, match=r"model\.impulse_form.*with model\.kinematics=events"):
+        validate_config(compose(["model.impulse_form=polar"]))  # the event model has units of its own

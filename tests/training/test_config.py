@@ -16,7 +16,7 @@ def test_default_config_is_valid_and_holds_the_contract_keys():
     assert cfg["graph"]["kind"] == "contact"
     assert (cfg["model"]["hidden"], cfg["model"]["layers"], cfg["model"]["heads"]) == (128, 3, 8)
     assert cfg["model"]["attention"] is True and cfg["model"]["decoder"] == "impulse"
-    assert cfg["model"]["prior"] is True
+    assert cfg["model"]["prior"] is False and cfg["model"]["kinematics"] == "events"  # the learned model
     assert cfg["data"]["engine"] == "pymunk"
     assert "experiment" not in cfg  # what makes +experiment= work
 
@@ -30,12 +30,13 @@ EXPERIMENTS = {
                               c["model"]["layers"], c["model"]["hidden"], c["model"]["heads"]) ==
                              ("paper", "full", "node", False, 3, 128, 8) and c["loss"]["noise"] > 0
                              and min(c["loss"]["energy"], c["loss"]["momentum"], c["loss"]["collision"]) > 0,
-    "learned": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse"
-                         and c["loss"]["energy"] >= 1.0 and c["model"]["impulse_form"] == "polar"
-                         and c["loss"]["velocity_l1"] > 0,
-    "ablation_noprior": lambda c: c["model"]["prior"] is False and c["model"]["decoder"] == "impulse",
+    "ablation_frame": lambda c: c["model"]["kinematics"] == "frame" and c["model"]["prior"] is False
+                                and c["model"]["impulse_form"] == "polar",
+    "shipped": lambda c: c["data"]["engine"] == "exact" and len(c["data"]["mixture"]) >= 4
+                         and c["data"]["restitution"][0] < 1 and c["model"]["kinematics"] == "events",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
-    "pretrained": lambda c: c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
+    "hybrid": lambda c: c["model"]["prior"] is True and c["model"]["kinematics"] == "frame"
+                        and c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
     "generalize": lambda c: c["data"]["n_bodies"] == [2, 3] and max(c["data"]["test_n_bodies"]) >= 20,
 }
 
@@ -142,40 +143,3 @@ def test_the_config_is_the_one_source_of_model_defaults():
 
 
 TINY_MODEL = ["model.hidden=16", "model.heads=2", "model.layers=1"]
-
-
-# The issue-11 ablation arms (conf/ablation/), each on top of +experiment=learned: exactly these keys change.
-ABLATIONS = {
-    "base": {},
-    "no_attention": {"model.attention": False},
-    "no_physics_loss": {"loss.energy": 0.0, "loss.momentum": 0.0, "loss.collision": 0.0},
-    "graph_full": {"graph.kind": "full"},
-    "graph_radius": {"graph.kind": "radius"},
-    "decoder_equivariant": {"model.decoder": "equivariant", "model.impulse_form": "linear"},
-    "decoder_node": {"model.decoder": "node", "graph.features": "paper", "model.impulse_scale": "global",
-                     "model.impulse_form": "linear"},
-}
-
-
-def flat(cfg: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in cfg.items():
-        if isinstance(value, dict):
-            out.update(flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
-def test_every_ablation_file_is_covered():
-    assert {p.stem for p in (CONF / "ablation").glob("*.yaml")} == set(ABLATIONS)
-
-
-@pytest.mark.parametrize("name", sorted(ABLATIONS))
-def test_ablation_changes_only_what_it_names(name):
-    base, cfg = flat(compose(["+experiment=learned"])), compose(["+experiment=learned", f"+ablation={name}"])
-    validate_config(cfg)
-    changed = {k: v for k, v in flat(cfg).items() if base.get(k) != v}
-    expected = {k: v for k, v in ABLATIONS[name].items() if base[k] != v}
-    assert changed == expected
-    assert name == "base" or expected  # every other arm really changes the recipe

@@ -20,9 +20,9 @@ import yaml
 from tests.conftest import CONF, REPO, TINY
 
 SUBDIR = "hydra.sweep.subdir=${hydra.job.num}"
-# Test accuracy@0.5r of each tiny job (2–5 bodies, one epoch, model.prior=true), measured 1.0 for
-# seeds 0 and 1; constant velocity scores 0.586 on the same test scenes. A job that trained a broken model fails.
-TINY_ACCURACY_FLOOR = 0.99
+# Test accuracy@0.5r of each tiny job (2–5 bodies, one epoch of the learned model), measured 0.864 for
+# seed 0; constant velocity scores 0.586 on the same test scenes. A job that trained a broken model fails.
+TINY_ACCURACY_FLOOR = 0.8
 
 
 def sweep(args, timeout=300):

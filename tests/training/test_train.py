@@ -8,16 +8,16 @@ import pytest
 from pignn.training.run import train
 from tests.conftest import TINY
 
-# Test accuracy@0.5r of the tiny config (2–5 body scenes, model.prior=true) after one fast_dev_run
-# batch, measured 1.0 (the eq. 4 prior carries it); constant velocity scores 0.586 on the same
-# 8 test scenes. A decoder that loses the prior, or a rollout scored against the wrong truth, fails.
-TINY_ACCURACY_FLOOR = 0.99
+# Test accuracy@0.5r of the tiny config (2–5 body scenes, the learned model, no eq. 4 anywhere):
+# after one fast_dev_run batch it is measured 0.721 (constant velocity: 0.586 on the same 8 test
+# scenes); after the 2 epochs of the CLI run 0.996. A response that does not learn, or a rollout
+# scored against the wrong truth, fails the second floor.
+TINY_CLI_ACCURACY_FLOOR = 0.98
 
 
 def test_fast_dev_run_trains_and_tests(tiny_cfg, tmp_path):
     tiny_cfg["trainer"]["fast_dev_run"] = True
     metrics = train(tiny_cfg, tmp_path / "run")
-    assert metrics["accuracy"] >= TINY_ACCURACY_FLOOR
     assert metrics["accuracy"] > _constant_velocity_accuracy(tiny_cfg)
     assert metrics["momentum_error_max"] < 1e-9  # impulse decoder: momentum exact whatever the weights
 
@@ -49,6 +49,7 @@ def cli_run(tmp_path_factory):
 def test_main_job_writes_metrics_report_and_checkpoints(cli_run):
     run_dir, r = cli_run
     metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["accuracy"] >= TINY_CLI_ACCURACY_FLOOR  # two epochs teach the response to bounce
     for key in ("accuracy", "accuracy_2body", "compliance", "energy_rate", "momentum_rate", "valid_time",
                 "penetration_max", "fit_seconds"):
         assert key in metrics, key

@@ -1,8 +1,0 @@
-# @package _global_
-# One arm of the issue-11 ablations on the learned model (no prior); the whole table is one sweep:
-#   python -m pignn.train -m hydra/launcher=parallel hydra.launcher.n_jobs=2 threads=1 +experiment=learned \
-#     +ablation=base,no_attention,no_physics_loss,graph_full,graph_radius,decoder_equivariant,decoder_node \
-#     seed=0,1,2 trainer.max_epochs=20 hydra.sweep.dir=outputs/multirun/ablations
-#   python -m pignn.evaluate sweep=outputs/multirun/ablations sweep_suites=[pileup_10]
-graph:
-  kind: radius              # pairs closer than graph.radius_cutoff

@@ -1,0 +1,50 @@
+"""The frame solver as an engine: ``simulate(scenes, engine="solver")``.
+
+Every scene of the list is rolled out in one batch, frame by frame, with
+:func:`frame_solver.resolve_frame` (paper eq. 4 at every contact, chains in time order): the
+exact engine's answer to round-off, in torch, for many scenes at once. No network is involved.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from .frame_solver import resolve_frame
+from .scene import Scene, Trajectory
+
+CHUNK = 4096  # scenes per batch: bounds memory for long .jsonl inputs
+
+
+def rollout(scenes: Sequence[Scene], steps: Sequence[int]) -> list[Trajectory]:
+    """One trajectory per scene, ``steps[k]`` frames for scene k; all scenes share one dt each chunk."""
+    out: list[Trajectory] = []
+    for lo in range(0, len(scenes), CHUNK):
+        out.extend(_chunk(list(scenes[lo:lo + CHUNK]), list(steps[lo:lo + CHUNK])))
+    return out
+
+
+@torch.no_grad()
+def _chunk(scenes: list[Scene], steps: list[int]) -> list[Trajectory]:
+    dts = {s.dt for s in scenes}
+    if len(dts) > 1:  # one batch advances one clock: split by dt
+        return [t for dt in sorted(dts) for t in rollout([s for s in scenes if s.dt == dt],
+                                                         [k for s, k in zip(scenes, steps) if s.dt == dt])]
+    cat = lambda arrs: torch.as_tensor(np.concatenate(arrs), dtype=torch.float64)
+    pos, vel = cat([s.positions for s in scenes]), cat([s.velocities for s in scenes])
+    mass, radius = cat([s.masses for s in scenes]), cat([s.radii for s in scenes])
+    e = cat([np.full(s.n, s.restitution) for s in scenes])
+    batch = torch.repeat_interleave(torch.arange(len(scenes)), torch.tensor([s.n for s in scenes]))
+    box = None
+    if any(s.box is not None for s in scenes):
+        box = torch.tensor([s.box if s.box is not None else (np.nan,) * 4 for s in scenes], dtype=torch.float64)
+    ps, vs = [pos], [vel]
+    for _ in range(max(steps)):
+        ev = resolve_frame(ps[-1], vs[-1], mass, radius, e, batch, box, scenes[0].dt, len(scenes))
+        ps.append(ev.pos)
+        vs.append(ev.vel)
+    p, v = torch.stack(ps).numpy(), torch.stack(vs).numpy()
+    bounds = np.concatenate([[0], np.cumsum([s.n for s in scenes])])
+    return [Trajectory(p[: k + 1, a:b].copy(), v[: k + 1, a:b].copy(), dt=s.dt)
+            for s, k, a, b in zip(scenes, steps, bounds[:-1], bounds[1:])]
