@@ -12,8 +12,8 @@ def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: s
              **options) -> Trajectory | list[Trajectory]:
     """Roll a scene (or a list of scenes) out for ``steps`` frames of ``scene.dt``.
 
-    engine: ``exact`` (event-driven, the truth), ``solver`` (the batched torch frame solver, every
-    scene of one dt and step count in one batch; exact to round-off), ``pymunk`` (corrected settings),
+    engine: ``exact`` (event-driven, the truth), ``solver`` (the batched torch frame solver: exact to
+    round-off, all scenes in one batch), ``pymunk`` (corrected settings),
     ``pymunk_naive`` (what a newcomer writes). ``options`` go to the engine
     (e.g. ``substeps=`` for pymunk). Returns a :class:`Trajectory` per scene.
     """
@@ -25,11 +25,11 @@ def simulate(scene: Scene | Sequence[Scene], steps: int | None = None, engine: s
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0):
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if engine == "solver":
-        from .solver_engine import rollout as solve
-
         if options:
             raise ValueError(f"engine 'solver' takes no options, got {', '.join(sorted(options))}")
-        return solve(scenes, steps)
+        from .solver_engine import rollout as batched
+
+        return batched(scenes, [s.steps if steps is None else steps for s in scenes])
     if engine == "exact":
         from .exact import rollout as run
     else:
@@ -46,9 +46,9 @@ def engine_runner(spec: dict):
 
         return lambda scene, steps: rollout(scene, steps)
     if spec["engine"] == "solver":
-        from .solver_engine import rollout
+        from .solver_engine import rollout as batched
 
-        return lambda scene, steps: rollout([scene], steps)[0]
+        return lambda scene, steps: batched([scene], [steps])[0]
     from .pymunk_engine import rollout, settings_for
 
     options = {k: v for k, v in spec.items() if k not in ("engine", "preset", "substeps")}
