@@ -259,6 +259,12 @@ class _Frame:
         """The event loop over the window's units from (p, v) at t0; with ``over`` (N,) bool only over
         the units that hold an overrun body. Returns the window and the bodies it solved (N,) bool."""
         links, walls, involved, label = units
+        if over is None and not self.split and self.n:  # a batch of small scenes: every body, no gathers
+            rep = torch.full((self.b,), self.n, dtype=torch.long, device=p.device)
+            rep = rep.scatter_reduce(0, self.batch, torch.arange(self.n, device=p.device), "amin").clamp_max(self.n - 1)
+            loop = EventLoop(p, v, self.m, self.r, self.e, self.batch, torch.arange(self.b, device=p.device), self.box,
+                             links, walls.nonzero().flatten(), t0, span, self.response, MAX_EVENTS_PER_FRAME)
+            return self._window_of(loop.run(), p, v, span, None, links, rep), involved
         mask = involved if over is None else torch.isin(label, label[over])
         bodies = mask.nonzero().flatten()
         _, unit = torch.unique(label[bodies], return_inverse=True)
@@ -273,19 +279,25 @@ class _Frame:
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
 
     def _window_of(self, res: LoopResult, p, v, span, bodies, inside, rep) -> _Window:
-        """The loop's result on ``bodies`` as a window of the whole batch (the rest flies)."""
+        """The loop's result on ``bodies`` (None: every body) as a window of the whole batch (the rest flies)."""
         hit = torch.isfinite(res.time)
         pairs = inside[:, hit]
         wb, ws = torch.isfinite(res.wall_time).nonzero(as_tuple=True)
+        walls = (res.wall_impulse[wb, ws], res.wall_shift[wb, ws], res.wall_time[wb, ws])
+        if bodies is None:
+            return _Window(res.pos, res.vel, res.peak, pairs[0] * self.n + pairs[1],
+                           (res.impulse[hit], res.shift[hit], res.time[hit]), wb * 4 + ws, walls, rep, res.count,
+                           res.capped)
         return _Window((p + v * span).index_put((bodies,), res.pos), v.index_put((bodies,), res.vel),
                        safe_norm(v.detach()).index_put((bodies,), res.peak), pairs[0] * self.n + pairs[1],
-                       (res.impulse[hit], res.shift[hit], res.time[hit]), bodies[wb] * 4 + ws,
-                       (res.wall_impulse[wb, ws], res.wall_shift[wb, ws], res.wall_time[wb, ws]),
+                       (res.impulse[hit], res.shift[hit], res.time[hit]), bodies[wb] * 4 + ws, walls,
                        rep, res.count, res.capped)
 
     def _events(self, p: Tensor, v: Tensor) -> FrameEvents:
         """The frame's contacts from its windows' records: per pair and per wall, summed over windows."""
         def gather(key, rec, width):
+            if len(key) == 1 and bool((key[0][1:] > key[0][:-1]).all()):  # one window, not re-solved: as is
+                return (key[0] // width, key[0] % width, *rec[0])
             keys, at = torch.unique(torch.cat(key), return_inverse=True)
             imp, shift, time = (torch.cat(x) for x in zip(*rec))
             zero = torch.zeros(len(keys), 2, dtype=p.dtype, device=p.device)
