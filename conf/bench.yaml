@@ -53,6 +53,27 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
   radius: [0.3, 0.5]     # m; narrower than the sampler's so that 0.4 packing fits a jittered lattice
   exact_steps: 5         # frames of the exact engine per size (ms per frame = wall / frames)
   repeats: 5             # best of this many (and of at least 1 s of runs) after a warm-up
+  parts: [graphs, solver]  # graphs: the GNN graph kinds above; solver: the frame solver at scale (issue 19)
+  solver:                # pignn/eval/solver_scale.py: one big scene, solver beside exact and pymunk-100
+    frames: 10
+    radius: [0.2, 0.4]   # m
+    mass: [0.5, 5.0]     # kg
+    velocity_sigma: 1.0  # m/s, N(0, σ²) per axis
+    crowded_packing: 0.3   # in the box that just encloses the lattice
+    sparse_packing: 0.05   # free space
+    scenes: [[1000, crowded], [3000, crowded], [10000, sparse]]   # the issue's three scenes
+    scene_engines: [solver, exact, pymunk-100, hybrid]
+    sweep_n: [1000, 3000, 10000, 30000]   # crowded and sparse: the fitted exponent
+    sweep_engines: [solver, exact]
+    peak_n: 100000       # sparse: peak RSS
+    max_rss_mb: 8000
+    small_scenes: 100    # the per-body reference: this many sparse scenes of small_n disks, one solver batch
+    small_n: 10
+    target_ratio: 1.5    # 1,000 sparse disks cost at most this × per body
+    max_exponent: 1.2
+    pymunk_substeps: 100
+    repeats: 3           # best of this many runs
+    long_s: 5.0          # s; one run past this is enough
 
 hydra:
   run:

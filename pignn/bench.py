@@ -6,8 +6,10 @@ scene-frames per second, latency per frame and the accuracy each buys; writes be
 bench.json and pareto.png into the run folder (``outputs/bench/speed_<date>``) and prints the table.
 
 ``python -m pignn.bench suite=scale``: cost against body count and density for the contact,
-radius and full graphs (scale.md, scale.json, scale.png). ``suite=train``: training
-windows per second of each processor variant, side by side (train_bench.md). Logic: ``pignn.eval.bench``,
+radius and full graphs (scale.md, scale.json, scale.png), and the frame solver on one big scene
+beside the exact engine and pymunk-100 (solver_scale.*; ``scale.parts=[solver]`` for it alone).
+``suite=train``: training windows per second of each processor variant, side by side
+(train_bench.md). Logic: ``pignn.eval.bench``,
 ``pignn.eval.scale_bench``, ``pignn.reports.train_bench``; settings: ``conf/bench.yaml``.
 """
 from __future__ import annotations
@@ -37,7 +39,7 @@ def main(cfg: DictConfig) -> None:
         result = run_scale_bench(cfg, out)
         print(result["markdown"])
         print(result["verdict"])
-        print(f"\nwritten: {out / 'scale.md'}, {out / 'scale.json'}, {out / 'scale.png'}")
+        print(f"\nwritten: {', '.join(map(str, result['written']))}")
         return
     from .eval.bench import run_bench
 

@@ -212,19 +212,37 @@ def _full_edges(n_per_scene: int, scenes: int = 1) -> int:
     return scenes * n_per_scene * (n_per_scene - 1)
 
 
+SCALE_PARTS = ("graphs", "solver")  # scale.parts: the graph kinds' cost, and the frame solver at scale (issue 19)
+
+
 def run_scale_bench(cfg: dict, out_dir) -> dict:
-    """The scale suite of ``cfg``; writes scale.md, scale.json, scale.png into ``out_dir``."""
+    """The scale suite of ``cfg``: ``scale.parts`` graphs (scale.md, scale.json, scale.png) and solver
+    (``solver_scale``: solver_scale.md, .json, .png), into ``out_dir``; ``written`` lists the files."""
     sc = cfg["scale"]
+    parts = list(sc.get("parts", SCALE_PARTS))
+    bad = [p for p in parts if p not in SCALE_PARTS]
+    if bad:
+        raise ValueError(f"scale.parts: unknown part {bad[0]!r}; choose from {', '.join(SCALE_PARTS)}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    try:
-        result = _measure_all(cfg, sc)
-    finally:
-        torch.set_num_threads(threads)
-    result["markdown"] = markdown(result, sc)
-    _write(result, out_dir)
+    result = {"markdown": "", "verdict": "", "written": []}
+    if "graphs" in parts:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(int(cfg.get("threads", 1)))
+        try:
+            result = _measure_all(cfg, sc)
+        finally:
+            torch.set_num_threads(threads)
+        result["markdown"] = markdown(result, sc)
+        _write(result, out_dir)
+        result["written"] = [out_dir / name for name in ("scale.md", "scale.json", "scale.png")]
+    if "solver" in parts:
+        from .solver_scale import run_solver_scale
+
+        solver = run_solver_scale(cfg, out_dir)
+        result["solver"] = solver
+        result["markdown"] += "\n### The frame solver at scale\n\n" + solver["markdown"]
+        result["written"] += [out_dir / name for name in ("solver_scale.md", "solver_scale.json", "solver_scale.png")]
     return result
 
 

@@ -100,7 +100,7 @@ def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
 
     cfg = _bench_cfg()
     cfg["scale"].update(n_bodies=[10, 50], density_n=50, packings=[0.05, 0.3], small_scenes=4, small_n=10,
-                        target_n=50, repeats=1, exact_steps=2)
+                        target_n=50, repeats=1, exact_steps=2, parts=["graphs"])
     result = run_scale_bench(cfg, tmp_path)
     for name in ("scale.md", "scale.json", "scale.png"):
         assert (tmp_path / name).stat().st_size > 0
@@ -112,6 +112,28 @@ def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
     assert dense[0.3]["edges_per_body"] > dense[0.05]["edges_per_body"]
     assert all(r["ms_per_frame"] > 0 and r["peak_mb"] >= 0 for r in result["rows"])
     assert set(result["targets"]) == {"contact", "radius", "full"}
+
+
+def test_solver_scale_rows_fits_targets_and_files(tmp_path):
+    """The issue-19 part on tiny scenes: every engine row, agreement with exact, the fits and targets."""
+    from pignn.eval.scale_bench import run_scale_bench
+
+    cfg = _bench_cfg()
+    cfg["scale"]["parts"] = ["solver"]
+    cfg["scale"]["solver"].update(frames=2, scenes=[[100, "crowded"], [200, "sparse"]], sweep_n=[100, 200],
+                                  peak_n=300, small_scenes=3, repeats=1)
+    result = run_scale_bench(cfg, tmp_path)
+    assert [p.name for p in result["written"]] == ["solver_scale.md", "solver_scale.json", "solver_scale.png"]
+    assert all(p.stat().st_size > 0 for p in result["written"])
+    rows = result["solver"]["rows"]
+    assert {(r["engine"], r["n"], r["kind"]) for r in rows if r["sweep"].startswith("scenes")} == {
+        (e, n, k) for e in ("solver", "exact", "pymunk-100", "hybrid") for n, k in ((100, "crowded"), (200, "sparse"))}
+    solver = [r for r in rows if r["engine"] == "solver"]
+    assert all(r["accuracy"] == 1.0 and r["max_err"] < 1e-9 and r["penetration"] < 1e-9 for r in solver)
+    assert set(result["solver"]["fits"]) >= {"solver crowded", "solver sparse", "exact crowded"}
+    assert all(t["target"] and isinstance(t["met"], bool) for t in result["solver"]["targets"])
+    with pytest.raises(ValueError, match="scale.parts: unknown part 'gpu'; choose from graphs, solver"):
+        run_scale_bench({**cfg, "scale": {**cfg["scale"], "parts": ["gpu"]}}, tmp_path)
 
 
 def test_lattice_scene_packing_and_no_overlap():
