@@ -42,7 +42,7 @@ from torch import Tensor
 
 from .contact_kernel import Contacts, contact_time, eq4_response, pair_impulse, wall_time  # noqa: F401 (API)
 from .event_loop import EventLoop, LoopResult
-from .neighbours import candidate_pairs, clusters, safe_norm
+from .neighbours import BodyTree, candidate_pairs, clusters, safe_norm
 
 MAX_EVENTS_PER_FRAME = 20_000  # loop iterations of one window; past it see ``on_cap``
 SKIN_SPEEDS = 2.0  # extra speed bound, in the scene's top speed: one hit at most doubles a speed
@@ -176,6 +176,7 @@ class _Frame:
             ref = zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS
         self.bound = torch.minimum(speed + ref[batch], self.limit)
         self.resolved = torch.zeros(b, dtype=torch.bool, device=p.device)
+        self.tree: BodyTree | None = None
         self.pairs = self._candidates(p, 0.0)
         self.windows: list[_Window] = []
 
@@ -214,16 +215,29 @@ class _Frame:
             raised = torch.where(peak < self.limit, torch.minimum(RAISE_SPEEDS * peak, self.limit), RAISE_SPEEDS * peak)
             self.bound = torch.where(over, raised, self.bound)
             self.resolved[self.batch[over]] = True
-            self.pairs = self._candidates(p, t0)
+            self.pairs = self._candidates(p, t0, over.nonzero().flatten())
             fresh, redo = self._solve_units(p, v, t0, span, over, self._units(p, span))
             window = window.spliced(fresh, redo, self.n)
 
     @torch.no_grad()  # which pairs to watch is a discrete choice: no gradient
-    def _candidates(self, p: Tensor, t0: float) -> Tensor:
-        """Pairs (2, P) that may touch within [t0, dt] while every body keeps within its bound."""
+    def _candidates(self, p: Tensor, t0: float, raised: Tensor | None = None) -> Tensor:
+        """Pairs (2, P) that may touch within [t0, dt] while every body keeps within its bound; with
+        ``raised`` (bodies whose bound just grew), the current pairs and those of the raised bodies,
+        found in the frame's k-d tree (a body x is within bound_x × t0 of where the tree saw it)."""
         p, budget = p.detach(), self.bound * (self.dt - t0)
-        reach = float(2.0 * self.r.max() + 2.0 * budget.max()) if self.n else 0.0
-        pairs = candidate_pairs(p, self.batch, reach)
+        if raised is not None and self.tree is not None:
+            top = self.bound.max()
+            reach = self.r[raised] + self.r.max() + (self.bound[raised] + top) * (self.dt - t0) + top * t0
+            extra = self.tree.partners(raised, p[raised], reach)
+            keys = torch.unique(torch.cat([self.pairs[0] * self.n + self.pairs[1], extra[0] * self.n + extra[1]]))
+            pairs = torch.stack([keys // self.n, keys % self.n])
+        else:
+            reach = float(2.0 * self.r.max() + 2.0 * budget.max()) if self.n else 0.0
+            if self.split:  # the tree is kept for the re-solves' local queries
+                self.tree = BodyTree(p, self.batch, reach)
+                pairs = self.tree.pairs(reach)
+            else:
+                pairs = candidate_pairs(p, self.batch, reach)
         i, j = pairs
         gap = safe_norm(p[j] - p[i]) - self.r[i] - self.r[j]
         return pairs[:, gap <= budget[i] + budget[j]]

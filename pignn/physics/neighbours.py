@@ -61,25 +61,55 @@ def all_pairs(batch: Tensor) -> Tensor:
     return _canonical(perm[src], perm[dst], n)
 
 
+class BodyTree:
+    """SciPy's cKDTree over a batch's bodies at one instant, each scene shifted along x by a spacing
+    larger than ``reach`` so that scenes sit apart; pairs are still checked to share a scene, so a
+    later, longer query stays correct (only slower)."""
+
+    def __init__(self, pos: Tensor, batch: Tensor, reach: float):
+        from scipy.spatial import cKDTree
+
+        p = pos.detach().cpu().double().numpy()
+        self.scene, self.device, self.n = batch.cpu().numpy(), pos.device, len(p)
+        nb = int(self.scene.max()) + 1
+        lo = np.full((nb, 2), np.inf)
+        hi = np.full((nb, 2), -np.inf)
+        np.minimum.at(lo, self.scene, p)
+        np.maximum.at(hi, self.scene, p)
+        spacing = float((hi[:, 0] - lo[:, 0]).max()) + 2.0 * reach + 1.0
+        self.offset = -lo[self.scene]
+        self.offset[:, 0] += self.scene * spacing
+        self.tree = cKDTree(p + self.offset)
+
+    def pairs(self, reach: float) -> Tensor:
+        """Unordered pairs within ``reach`` (same scene only); (2, P), i < j, sorted."""
+        pairs = self.tree.query_pairs(reach + REACH_SLACK * (1.0 + reach), output_type="ndarray").reshape(-1, 2)
+        return self._pairs(pairs[:, 0], pairs[:, 1])
+
+    def partners(self, bodies: Tensor, points: Tensor, reach: Tensor) -> Tensor:
+        """Pairs (2, P), i < j, sorted, of each of ``bodies`` (K,) with every body of its scene whose
+        position at the tree's instant lies within ``reach`` (K,) m of ``points`` (K, 2)."""
+        k = bodies.cpu().numpy()
+        r = reach.detach().cpu().numpy()
+        found = self.tree.query_ball_point(points.detach().cpu().double().numpy() + self.offset[k],
+                                           r + REACH_SLACK * (1.0 + r))
+        counts = np.array([len(f) for f in found], dtype=np.int64)
+        j = np.concatenate([np.asarray(f, dtype=np.int64) for f in found]) if counts.sum() else np.zeros(0, np.int64)
+        i = np.repeat(k, counts)
+        keep = i != j
+        key = np.unique(np.minimum(i, j)[keep] * self.n + np.maximum(i, j)[keep])
+        return self._pairs(key // self.n, key % self.n)
+
+    def _pairs(self, i, j) -> Tensor:
+        keep = self.scene[i] == self.scene[j]
+        i = torch.as_tensor(np.ascontiguousarray(i[keep]), dtype=torch.long, device=self.device)
+        j = torch.as_tensor(np.ascontiguousarray(j[keep]), dtype=torch.long, device=self.device)
+        return _canonical(i, j, self.n)
+
+
 def _kdtree_pairs(pos: Tensor, batch: Tensor, reach: float) -> Tensor:
     """Unordered pairs within ``reach`` (same scene only), from one k-d tree; (2, P)."""
-    from scipy.spatial import cKDTree
-
-    p = pos.detach().cpu().double().numpy()
-    b = batch.cpu().numpy()
-    nb = int(b.max()) + 1
-    lo = np.full((nb, 2), np.inf)
-    hi = np.full((nb, 2), -np.inf)
-    np.minimum.at(lo, b, p)
-    np.maximum.at(hi, b, p)
-    spacing = float((hi[:, 0] - lo[:, 0]).max()) + 2.0 * reach + 1.0
-    shifted = p - lo[b]
-    shifted[:, 0] += b * spacing
-    pairs = cKDTree(shifted).query_pairs(reach + REACH_SLACK * (1.0 + reach), output_type="ndarray")
-    if len(pairs):
-        pairs = pairs[b[pairs[:, 0]] == b[pairs[:, 1]]]
-    pairs = torch.as_tensor(pairs.reshape(-1, 2).T.copy(), dtype=torch.long, device=pos.device)
-    return _canonical(pairs[0], pairs[1], len(pos))
+    return BodyTree(pos, batch, reach).pairs(reach)
 
 
 def candidate_pairs(pos: Tensor, batch: Tensor, reach: float | None) -> Tensor:
