@@ -5,26 +5,31 @@ time, in NumPy. This module does the same for a whole batch of scenes in torch, 
 learned simulator's prior sees chains (A hits B, B then hits C or a wall, inside the same
 0.1 s), and so that one big scene is as cheap as a batch of small ones.
 
-Speed bounds. Body i gets a speed bound s_i = min(|v_i| + 2 max_scene |v|, √(2E/m_i)) (one
-hit by a heavier body at most adds twice its speed; no contact with e ≤ 1 adds kinetic energy,
-so the second term always holds). While every body keeps within its bound, two bodies at gap g
-cannot touch for g / (s_i + s_j) seconds: that is what makes contacts independent.
+Speed bounds. Body i gets a speed bound s_i = min(|v_i| + 2 v_ref, √(2E/m_i)), v_ref the scene's
+top speed (small scenes) or its rms speed (big ones, whose top grows with N): no contact with
+e ≤ 1 adds kinetic energy, so the second term always holds, and the first is a guess that every
+event checks. While every body keeps within its bound, two bodies at gap g cannot touch for
+g / (s_i + s_j) seconds: that is what makes contacts independent.
 
 Units and windows. A small scene (≤ ``SPLIT_MIN_BODIES``) is one unit for the whole frame. A big
-scene's frame is cut into ``WINDOWS_PER_FRAME`` windows; in each, the pairs with
+scene's frame is cut into windows, each as long as keeps every cluster to ``CLUSTER_BODIES``
+(halved from the rest of the frame down to dt / ``WINDOWS_PER_FRAME``): in a window the pairs with
 gap ≤ (s_i + s_j) × window are linked, and each connected cluster of linked bodies is a unit:
 nothing outside a cluster can touch it before the window ends. ``event_loop.EventLoop`` then runs
 every unit of the batch side by side, one event per unit per iteration, every unit's contact in
-one response call; a body linked to nothing and far from every wall just flies::
+one response call; a body linked to nothing and far from every wall just flies. A sparse scene
+takes its frame in one window, a crowded one in ~10::
 
-    candidates = pairs with gap ≤ (s_i + s_j) × frame        (k-d tree for big scenes)
+    candidates = pairs with gap ≤ (s_i + s_j) × frame        (k-d tree for big scenes, kept)
     for each window: link, cluster, EventLoop over the clusters (small scenes: over scenes)
                      a body faster than its bound at any event → raise its bound, re-solve its cluster
 
-The re-solve is local: an overrun body's bound becomes min(2 × its peak speed, √(2E/m)), the
-window's links are rebuilt from its start, and only the clusters that now hold an overrun body
-are solved again (the others cannot have been touched by it: their bodies stayed in bound).
-A window is accepted only when every body kept within its bound, so no contact is ever missed.
+The re-solve is local: an overrun body's bound becomes min(2 × its peak speed, √(2E/m)), its
+partners are added from the frame's k-d tree, the window's links are rebuilt from its start,
+and only the clusters that now hold an overrun body are solved again (the others cannot have
+been touched by it: their bodies stayed in bound). A window is accepted only when every body
+kept within its bound, so no contact is ever missed; time order per body is exact because a
+unit's events are taken one at a time.
 
 The output keeps the per-contact bookkeeping the decoder needs: per pair (and per wall contact)
 the total impulse J and the position shift C = −Σ_k t_k J_k, so that p(dt) = p + v' dt + Σ ±C/m
