@@ -188,9 +188,9 @@ class _Frame:
     def solve(self) -> FrameEvents:
         """The frame window by window: each as long as keeps its biggest cluster to CLUSTER_BODIES
         (a sparse scene takes the frame in one window, a crowded one in up to WINDOWS_PER_FRAME)."""
-        p, v, tick = self.p, self.v, 0
+        p, v, tick, ticks = self.p, self.v, 0, WINDOWS_PER_FRAME
         while tick < WINDOWS_PER_FRAME:
-            ticks, units = self._span(p, tick)
+            ticks, units = self._span(p, tick, 2 * ticks)
             t0 = self.dt * tick / WINDOWS_PER_FRAME
             span = self.dt - t0 if tick + ticks == WINDOWS_PER_FRAME else self.dt * ticks / WINDOWS_PER_FRAME
             window = self._window(p, v, t0, span, units)
@@ -198,10 +198,11 @@ class _Frame:
             p, v, tick = window.pos, window.vel, tick + ticks
         return self._events(p, v)
 
-    def _span(self, p: Tensor, tick: int) -> tuple[int, tuple]:
-        """The longest window from ``tick`` (in frame / WINDOWS_PER_FRAME) whose biggest cluster has at
-        most CLUSTER_BODIES bodies (or one tick), and its links, wall bodies and cluster labels."""
-        ticks = WINDOWS_PER_FRAME - tick if self.split else WINDOWS_PER_FRAME
+    def _span(self, p: Tensor, tick: int, longest: int) -> tuple[int, tuple]:
+        """The longest window from ``tick`` (in frame / WINDOWS_PER_FRAME), of at most ``longest`` ticks
+        (twice the last: crowding changes slowly), whose biggest cluster has at most CLUSTER_BODIES
+        bodies (or one tick), and its links, wall bodies and cluster labels."""
+        ticks = min(WINDOWS_PER_FRAME - tick, longest) if self.split else WINDOWS_PER_FRAME
         while True:
             units = self._units(p, self.dt * ticks / WINDOWS_PER_FRAME)
             if ticks == 1 or not self.split or int(torch.bincount(units[3]).max()) <= CLUSTER_BODIES:

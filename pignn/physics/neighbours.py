@@ -131,13 +131,26 @@ def safe_norm(x: Tensor) -> Tensor:
 
 
 def clusters(n: int, pairs: Tensor) -> Tensor:
-    """Connected components of the graph of ``n`` bodies and ``pairs`` (2, P): label (n,), the
-    smallest body index of each body's component.
+    """Connected components of the graph of ``n`` bodies and ``pairs`` (2, P): label (n,) long, equal
+    for two bodies exactly when a chain of pairs joins them.
 
-    Min-label propagation with pointer jumping, in torch (a few large kernels per pass, no
-    Python loop over bodies): each label names a body of the same component with an index no
-    larger, so ``label[label]`` is one too; at the fixed point every pair has one label.
+    On the CPU, SciPy's ``connected_components`` (one C call); elsewhere min-label propagation
+    with pointer jumping in torch (a few large kernels per pass, no copy to the host): each label
+    names a body of the same component with an index no larger, so ``label[label]`` is one too;
+    at the fixed point every pair has one label.
     """
+    if pairs.device.type == "cpu":
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        i, j = pairs.numpy()
+        graph = coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n, n))
+        return torch.from_numpy(connected_components(graph, directed=False)[1].astype(np.int64))
+    return _clusters_torch(n, pairs)
+
+
+def _clusters_torch(n: int, pairs: Tensor) -> Tensor:
+    """:func:`clusters` in torch, on the pairs' device: each label the smallest body of its component."""
     label = torch.arange(n, device=pairs.device)
     i, j = pairs
     while True:

@@ -136,3 +136,18 @@ def test_the_event_cap_warns_a_prior_once_with_the_count(monkeypatch):
     assert out.capped.tolist() == [True, True]
     with pytest.raises(ValueError, match="on_cap must be one of warn, raise, flag, got 'skip'"):
         fs.resolve_frame(*args, 0.1, 2, on_cap="skip")
+
+
+def test_clusters_on_the_cpu_and_in_torch_agree():
+    """SciPy's components (the CPU path) and the torch label propagation (other devices) give the
+    same partition of a random sparse graph, with chains long enough to need several passes."""
+    from pignn.physics.neighbours import _clusters_torch, clusters
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    i = rng.integers(0, n, 1500)
+    pairs = torch.tensor(np.stack([i, np.minimum(i + rng.integers(1, 4, 1500), n - 1)]))
+    a, b = clusters(n, pairs).numpy(), _clusters_torch(n, pairs).numpy()
+    # the same partition: body k's label maps one-to-one between the two
+    assert len(set(zip(a.tolist(), b.tolist()))) == len(np.unique(a)) == len(np.unique(b)) < n // 2
+    assert (a[pairs[0]] == a[pairs[1]]).all() and (b[pairs[0].numpy()] == b[pairs[1].numpy()]).all()
