@@ -194,8 +194,8 @@ def targets(result: dict, sc: dict) -> list[dict]:
                                                         int(sc["small_scenes"]))
     if big and ref:
         q = (big["seconds"] / big["bodies"]) / (ref["seconds"] / ref["bodies"])
-        out.append({"target": f"1000 sparse per body ≤ {sc['target_ratio']}× {sc['small_scenes']} × {sc['small_n']}",
-                    "value": q, "unit": "×", "met": q <= float(sc["target_ratio"])})
+        goal = f"1000 sparse per body ≤ {sc['target_ratio']}× {sc['small_scenes']} × {sc['small_n']}"
+        out.append({"target": goal, "value": q, "unit": "×", "met": q <= float(sc["target_ratio"])})
     return out
 
 

@@ -47,6 +47,7 @@ from torch import Tensor
 
 from .contact_kernel import Contacts, contact_time, eq4_response, pair_impulse, wall_time  # noqa: F401 (API)
 from .event_loop import EventLoop, LoopResult
+from .frame_windows import Window, merged
 from .neighbours import BodyTree, candidate_pairs, clusters, safe_norm
 
 MAX_EVENTS_PER_FRAME = 20_000  # loop iterations of one window; past it see ``on_cap``
@@ -134,35 +135,6 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
     return out
 
 
-@dataclass
-class _Window:
-    """A window solved for the whole batch: pos, vel, peak speed (N,); the contacts as records
-    (pair keys i·N + j, wall keys body·4 + side, each with impulse, shift, first time); per unit its
-    representative body (the lowest), events and capped. Records of a unit are kept or dropped whole."""
-
-    pos: Tensor
-    vel: Tensor
-    peak: Tensor
-    pair_key: Tensor
-    pair_rec: tuple
-    wall_key: Tensor
-    wall_rec: tuple
-    unit_rep: Tensor
-    unit_count: Tensor
-    unit_capped: Tensor
-
-    def spliced(self, new: "_Window", redo: Tensor, n: int) -> "_Window":
-        """This window with the bodies ``redo`` (N,) bool (whole units) taken from ``new``."""
-        keep_p, keep_w, keep_u = ~redo[self.pair_key // n], ~redo[self.wall_key // 4], ~redo[self.unit_rep]
-        cat = lambda old, fresh, keep: torch.cat([old[keep], fresh])
-        recs = lambda old, fresh, keep: tuple(cat(a, c, keep) for a, c in zip(old, fresh))
-        return _Window(torch.where(redo[:, None], new.pos, self.pos), torch.where(redo[:, None], new.vel, self.vel),
-                       torch.where(redo, new.peak, self.peak), cat(self.pair_key, new.pair_key, keep_p),
-                       recs(self.pair_rec, new.pair_rec, keep_p), cat(self.wall_key, new.wall_key, keep_w),
-                       recs(self.wall_rec, new.wall_rec, keep_w), cat(self.unit_rep, new.unit_rep, keep_u),
-                       cat(self.unit_count, new.unit_count, keep_u), cat(self.unit_capped, new.unit_capped, keep_u))
-
-
 class _Frame:
     """One frame of a batch: speed bounds, candidate pairs, windows; see the module docstring."""
 
@@ -183,7 +155,7 @@ class _Frame:
         self.resolved = torch.zeros(b, dtype=torch.bool, device=p.device)
         self.tree: BodyTree | None = None
         self.pairs = self._candidates(p, 0.0)
-        self.windows: list[_Window] = []
+        self.windows: list[Window] = []
 
     def solve(self) -> FrameEvents:
         """The frame window by window: each as long as keeps its biggest cluster to CLUSTER_BODIES
@@ -209,7 +181,7 @@ class _Frame:
                 return ticks, units
             ticks //= 2
 
-    def _window(self, p: Tensor, v: Tensor, t0: float, span: float, units: tuple) -> _Window:
+    def _window(self, p: Tensor, v: Tensor, t0: float, span: float, units: tuple) -> Window:
         """One window from (p, v) at t0, re-solved locally until every body kept within its bound."""
         window, _ = self._solve_units(p, v, t0, span, None, units)
         while True:
@@ -275,7 +247,7 @@ class _Frame:
         involved[links.flatten()] = True
         return links, walls, involved, clusters(self.n, links)
 
-    def _solve_units(self, p, v, t0, span, over, units) -> tuple[_Window, Tensor]:
+    def _solve_units(self, p, v, t0, span, over, units) -> tuple[Window, Tensor]:
         """The event loop over the window's units from (p, v) at t0; with ``over`` (N,) bool only over
         the units that hold an overrun body. Returns the window and the bodies it solved (N,) bool."""
         links, walls, involved, label = units
@@ -293,41 +265,32 @@ class _Frame:
         local = torch.full((self.n,), -1, dtype=torch.long, device=p.device)
         local[bodies] = torch.arange(len(bodies), device=p.device)
         inside = links[:, mask[links[0]]]  # a link never leaves its unit
+        wall_bodies = local[(walls & mask).nonzero().flatten()]
         loop = EventLoop(p[bodies], v[bodies], self.m[bodies], self.r[bodies], self.e[bodies], unit, self.batch[rep],
-                         None if self.box is None else self.box[bodies], local[inside], local[(walls & mask).nonzero().flatten()],
+                         None if self.box is None else self.box[bodies], local[inside], wall_bodies,
                          t0, span, self.response, MAX_EVENTS_PER_FRAME)
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
 
-    def _window_of(self, res: LoopResult, p, v, span, bodies, inside, rep) -> _Window:
+    def _window_of(self, res: LoopResult, p, v, span, bodies, inside, rep) -> Window:
         """The loop's result on ``bodies`` (None: every body) as a window of the whole batch (the rest flies)."""
         hit = torch.isfinite(res.time)
         pairs = inside[:, hit]
         wb, ws = torch.isfinite(res.wall_time).nonzero(as_tuple=True)
         walls = (res.wall_impulse[wb, ws], res.wall_shift[wb, ws], res.wall_time[wb, ws])
         if bodies is None:
-            return _Window(res.pos, res.vel, res.peak, pairs[0] * self.n + pairs[1],
+            return Window(res.pos, res.vel, res.peak, pairs[0] * self.n + pairs[1],
                            (res.impulse[hit], res.shift[hit], res.time[hit]), wb * 4 + ws, walls, rep, res.count,
                            res.capped)
-        return _Window((p + v * span).index_put((bodies,), res.pos), v.index_put((bodies,), res.vel),
+        return Window((p + v * span).index_put((bodies,), res.pos), v.index_put((bodies,), res.vel),
                        safe_norm(v.detach()).index_put((bodies,), res.peak), pairs[0] * self.n + pairs[1],
                        (res.impulse[hit], res.shift[hit], res.time[hit]), bodies[wb] * 4 + ws, walls,
                        rep, res.count, res.capped)
 
     def _events(self, p: Tensor, v: Tensor) -> FrameEvents:
         """The frame's contacts from its windows' records: per pair and per wall, summed over windows."""
-        def gather(key, rec, width):
-            if len(key) == 1 and bool((key[0][1:] > key[0][:-1]).all()):  # one window, not re-solved: as is
-                return (key[0] // width, key[0] % width, *rec[0])
-            keys, at = torch.unique(torch.cat(key), return_inverse=True)
-            imp, shift, time = (torch.cat(x) for x in zip(*rec))
-            zero = torch.zeros(len(keys), 2, dtype=p.dtype, device=p.device)
-            first = torch.full((len(keys),), torch.inf, dtype=p.dtype, device=p.device)
-            return (keys // width, keys % width, zero.index_add(0, at, imp), zero.index_add(0, at, shift),
-                    first.scatter_reduce(0, at, time, "amin"))
-
         ws = self.windows
-        pi, pj, p_imp, p_shift, p_time = gather([w.pair_key for w in ws], [w.pair_rec for w in ws], self.n)
-        wb, side, w_imp, w_shift, w_time = gather([w.wall_key for w in ws], [w.wall_rec for w in ws], 4)
+        pi, pj, p_imp, p_shift, p_time = merged([w.pair_key for w in ws], [w.pair_rec for w in ws], self.n)
+        wb, side, w_imp, w_shift, w_time = merged([w.wall_key for w in ws], [w.wall_rec for w in ws], 4)
         rep = torch.cat([w.unit_rep for w in ws])
         count = torch.zeros(self.b, dtype=torch.long, device=p.device).index_add(0, self.batch[rep],
                                                                                  torch.cat([w.unit_count for w in ws]))

@@ -131,8 +131,8 @@ def test_the_event_cap_warns_a_prior_once_with_the_count(monkeypatch):
     args = _batch([chain, chain], [(chain.positions, chain.velocities)] * 2)
     with pytest.warns(RuntimeWarning) as seen:
         out = fs.resolve_frame(*args, 0.1, 2)
-    assert [str(w.message) for w in seen] == [
-        "frame solver: 2 of 2 scenes hit MAX_EVENTS_PER_FRAME = 1 in this frame; the rest of their window was ballistic"]
+    assert [str(w.message) for w in seen] == ["frame solver: 2 of 2 scenes hit MAX_EVENTS_PER_FRAME = 1 in this "
+                                              "frame; the rest of their window was ballistic"]
     assert out.capped.tolist() == [True, True]
     with pytest.raises(ValueError, match="on_cap must be one of warn, raise, flag, got 'skip'"):
         fs.resolve_frame(*args, 0.1, 2, on_cap="skip")
