@@ -151,3 +151,25 @@ def test_clusters_on_the_cpu_and_in_torch_agree():
     # the same partition: body k's label maps one-to-one between the two
     assert len(set(zip(a.tolist(), b.tolist()))) == len(np.unique(a)) == len(np.unique(b)) < n // 2
     assert (a[pairs[0]] == a[pairs[1]]).all() and (b[pairs[0].numpy()] == b[pairs[1].numpy()]).all()
+
+
+def test_gradcheck_through_windows_clusters_and_a_re_solve(monkeypatch):
+    """The big-scene path keeps the gradient: the chain of test_frame_solver_grad with a wall, cut
+    into windows and clusters, and a body kicked past its speed bound (so a cluster is re-solved)."""
+    monkeypatch.setattr(fs, "SPLIT_MIN_BODIES", 0)
+    pos = torch.tensor([[0.0, 0.0], [0.62, 0.03], [1.25, -0.02], [4.55, 0.3]], dtype=torch.float64)
+    vel = torch.tensor([[3.0, 0.2], [0.0, 0.0], [0.0, 0.1], [2.0, -1.0]], dtype=torch.float64)
+    radius = torch.full((4,), 0.3, dtype=torch.float64)
+    box = torch.tensor([[-5.0, -5.0, 5.0, 5.0]], dtype=torch.float64)
+    batch = torch.zeros(4, dtype=torch.long)
+
+    def f(p, v, log_m, e):
+        out = fs.resolve_frame(p, v, log_m.exp(), radius, e.expand(4), batch, box, 0.1, 1)
+        return out.pos, out.vel
+
+    log_m = torch.tensor([2.0, 0.0, -2.0, 0.0], dtype=torch.float64)  # heavy → light → lighter: speeds grow
+    e = torch.tensor(0.8, dtype=torch.float64)
+    out = fs.resolve_frame(pos, vel, log_m.exp(), radius, e.expand(4), batch, box, 0.1, 1)
+    assert out.resolved.tolist() == [True] and len(out.wall_body) == 1 and out.pairs.shape[1] == 2
+    inputs = (pos.requires_grad_(), vel.requires_grad_(), log_m.requires_grad_(), e.requires_grad_())
+    assert torch.autograd.gradcheck(f, inputs, eps=1e-7, atol=1e-6)
