@@ -2,8 +2,8 @@
 
     from pignn import Scene, simulate, load_model
     scene = Scene.from_json("S.json")
-    truth = simulate(scene, steps=50, engine="exact")
-    pred = load_model().rollout(scene, steps=50)
+    truth = simulate(scene, steps=50, engine="exact")    # engines: exact | solver | pymunk
+    pred = load_model().rollout(scene, steps=50)         # the learned PI-GNN (approximate)
 """
 from .physics import Scene, Trajectory, simulate
 
@@ -12,7 +12,10 @@ __all__ = ["Scene", "Trajectory", "simulate", "load_model", "__version__"]
 
 
 def load_model(path=None, device="cpu"):
-    """The shipped pretrained model, or the checkpoint at ``path`` (a ``.ckpt`` file)."""
+    """The shipped learned PI-GNN (``pignn/pretrained/pignn.ckpt``), or the checkpoint at ``path``.
+
+    A model is learned and approximate: every contact's outcome comes from its network. For the
+    exact answer use an engine, ``simulate(scene, engine="solver")`` (batched) or ``"exact"``."""
     from .model.checkpoint import load_model as _load
 
     return _load(path, device=device)

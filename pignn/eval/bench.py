@@ -114,7 +114,7 @@ def bench_scenes(cfg: dict) -> list:
 
 def scene_set_label(cfg: dict) -> str:
     over = cfg.get("sampler") or {}
-    kind = "pile-up" if over.get("layout") == "pileup" else "boxed" if over.get("box") else "free-space"
+    kind = {"pileup": "pile-up", "aimed": "aimed"}.get(over.get("layout"), "boxed" if over.get("box") else "free-space")
     extra = ", ".join(f"{k} {v}" for k, v in over.items() if k != "layout")
     return f"{kind} scenes of {'/'.join(map(str, cfg['n_bodies']))} bodies" + (f" ({extra})" if extra else "")
 

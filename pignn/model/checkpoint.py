@@ -78,11 +78,10 @@ def read_checkpoint(path) -> tuple[dict, dict]:
 
 
 def load_model(path=None, device="cpu", residual: bool | None = None) -> PretrainedModel:
-    """The shipped pretrained model, or the checkpoint at ``path``.
+    """The shipped learned model (``pignn.ckpt``), or the checkpoint at ``path``.
 
-    ``residual``: None runs the model as its checkpoint says; False its prior alone (the frame
-    solver, no network); True its learned correction too (the shipped checkpoint keeps it off:
-    see the README, "The shipped model")."""
+    ``residual`` (hybrid checkpoints only): None runs the model as its checkpoint says; False its
+    prior alone (the frame solver, no network); True its learned correction too."""
     if path is None:
         if not SHIPPED.is_file():
             raise ValueError(f"no shipped checkpoint at {SHIPPED}; pass a path")
