@@ -32,7 +32,14 @@ SUITES = {  # name -> (sampler, scenes)
 }
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus ~0.01
-FLOORS = FLOORS_PLACEHOLDER
+FLOORS = {
+    # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
+    "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
+    # the paper's own model: measured 0.5532, 0.527, 0.332, 0.1288, 0.6055
+    "paper.ckpt": {"aimed": 0.54, "box": 0.515, "pileup_10": 0.32, "crowded_box": 0.115, "inelastic": 0.59},
+    # +experiment=ablation_frame (no event loop): measured 0.9186, 0.8655, 0.7067, 0.2425, 0.6318
+    "learned.ckpt": {"aimed": 0.905, "box": 0.855, "pileup_10": 0.695, "crowded_box": 0.23, "inelastic": 0.62},
+}
 PRETRAINED = SHIPPED.parent
 # deepest overlap of the learned model, in the smaller radius, over every frame (issue 17 targets)
 MAX_PENETRATION = {"aimed": 0.05, "box": 0.05, "inelastic": 0.05, "pileup_10": 0.25, "crowded_box": 0.25}
