@@ -19,10 +19,11 @@ from ..training import losses
 from ..training.module import state_of
 
 VARIANTS = {
-    "default (attention, impulse + prior)": {},
+    "default (learned response in the event loop)": {},
     "no attention": {"attention": False},
-    "node decoder (paper features)": {"decoder": "node", "prior": False, "features": "paper"},
+    "node decoder (paper features)": {"decoder": "node", "kinematics": "frame", "features": "paper"},
     "full graph": {"graph_kind": "full"},
+    "hybrid (solver prior + correction)": {"prior": True, "kinematics": "frame"},
 }
 GRAPH_KEYS = ("graph_kind", "features")  # a variant's keys that live in conf/graph, not conf/model
 

@@ -59,10 +59,10 @@ def test_the_default_response_is_eq4_and_a_hook_replaces_it():
         return fs.eq4_response(c)
     ref, spied = _frame(*args), _frame(*args, response=eq4_spy)
     assert torch.equal(ref.pos, spied.pos) and torch.equal(ref.vel, spied.vel) and len(seen) == 2
-    # a response that gives no impulse lets every disk pass through: the frame is ballistic
-    pos, vel = args[0], args[1]
-    none = _frame(*args, response=lambda c: torch.zeros_like(c.rel_vel))
-    assert torch.allclose(none.pos, pos + 0.1 * vel) and torch.equal(none.vel, vel)
+    # a response that rebounds with e/2 is the solver run with e/2: the hook decides the outcome
+    half = lambda c: fs.eq4_response(c) * ((1.0 + c.restitution / 2) / (1.0 + c.restitution))[:, None]
+    hooked, direct = _frame(*args, response=half), _frame(*args[:4], args[4] / 2)
+    assert torch.allclose(hooked.pos, direct.pos, atol=1e-14) and torch.allclose(hooked.vel, direct.vel, atol=1e-14)
 
 
 def test_a_wall_contact_reaches_the_hook_as_an_infinite_mass_first_body():
