@@ -20,4 +20,4 @@ data:
     - {share: 0.2, box: [-5.0, -5.0, 5.0, 5.0], n_bodies: [5], aim: 0.5}
     - {share: 0.2, box: [-3.5, -3.5, 3.5, 3.5], n_bodies: [20], radius: [0.2, 0.45], aim: 0.0, restitution: [0.7, 1.0]}
 trainer:
-  max_epochs: 10
+  max_epochs: 8

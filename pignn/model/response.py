@@ -8,16 +8,13 @@ the masses to the outgoing relative velocity. What stays structure is units and 
     n, t          the contact normal (first → second body) and its perpendicular
     u = v₂ − v₁   relative velocity; a = −u·n > 0 the normal approach speed (the unit)
     x             [u·n/|u|, |u·t|/|u|, e, 4 m_r/(m₁+m₂), wall] and the two bodies' context
-    (g, τ)        = |W x + MLP(x)|, W x + MLP(x)  a linear path (float64) beside the MLP; |·| keeps g ≥ 0
+    (g, τ)        = MLP(x)                        g ≥ 0 (softplus), τ free
     u'            = g a n + (u·t + τ a s) t       s = sign(u·t): mirror-symmetric by construction
     J             = m_r (u' − u)                  on the second body, −J on the first
 
 so total momentum is conserved to round-off for any weights, swapping the two bodies gives the
 same contact, and a wall is the same map with m₁ = ∞ (4 m_r/(m₁+m₂) = 0, m_r = m₂). Hard disks
-have g = e and τ = 0; nothing in here knows that: e enters only as an input. The linear path W
-is learned like every other weight; it lets training reach a response that is linear in its
-inputs to float64 precision, where an MLP in float32 alone stalls near 1e-4, and one contact's
-error is repeated at every later contact of a crowded scene.
+have g = e and τ = 0; nothing in here knows that: e enters only as an input.
 
 The context of each body is its embedding from the graph network (``network.EncodeProcess``)
 over the frame's contact graph, computed once per frame; a body with no edge has none (zeros),
@@ -55,15 +52,14 @@ class ContactResponse(nn.Module):
         super().__init__()
         self.context = context
         self.wall = nn.Parameter(torch.zeros(context))
-        self.linear = nn.Linear(CONTACT_DIM, 2, dtype=torch.float64)
         self.head = nn.Sequential(nn.Linear(CONTACT_DIM + 2 * context, hidden), nn.SiLU(),
                                   nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 2))
 
     def forward(self, c: Contacts, h: Tensor | None) -> Tensor:
         x, t, approach, sign = pair_frame_features(c)
         ctx = self._context(c, h, len(x), x.device)
-        out = self.linear(x) + self.head(torch.cat([x.float(), ctx], dim=1)).double()
-        g, tau = out[:, 0].abs(), out[:, 1]
+        out = self.head(torch.cat([x.float(), ctx], dim=1)).double()
+        g, tau = nn.functional.softplus(out[:, 0]), out[:, 1]
         u = c.rel_vel
         u_out = (g * approach)[:, None] * c.normal + ((u * t).sum(-1) + tau * approach * sign)[:, None] * t
         return c.reduced_mass[:, None] * (u_out - u)

@@ -33,6 +33,8 @@ SUITES = {  # name -> (sampler, scenes)
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus ~0.01
 FLOORS = {
+    # the learned PI-GNN (+experiment=shipped): measured 1.0, 1.0, 1.0, 0.6643, 1.0
+    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.65, "inelastic": 0.99},
     # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
     # the paper's own model: measured 0.5532, 0.527, 0.332, 0.1288, 0.6055
