@@ -39,7 +39,7 @@ exactly ballistically).
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import torch
@@ -268,7 +268,7 @@ class _Frame:
         wall_bodies = local[(walls & mask).nonzero().flatten()]
         loop = EventLoop(p[bodies], v[bodies], self.m[bodies], self.r[bodies], self.e[bodies], unit, self.batch[rep],
                          None if self.box is None else self.box[bodies], local[inside], wall_bodies,
-                         t0, span, self.response, MAX_EVENTS_PER_FRAME)
+                         t0, span, _in_batch_ids(self.response, bodies), MAX_EVENTS_PER_FRAME)
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
 
     def _window_of(self, res: LoopResult, p, v, span, bodies, inside, rep) -> Window:
@@ -298,3 +298,12 @@ class _Frame:
         capped[self.batch[rep[torch.cat([w.unit_capped for w in ws])]]] = True
         return FrameEvents(p, v, torch.stack([pi, pj]), p_imp, p_shift, p_time, wb, side, w_imp, w_shift, w_time,
                            count, capped, self.resolved)
+
+
+def _in_batch_ids(response, bodies: Tensor):
+    """The response seen with the batch's body indices: a loop over gathered ``bodies`` numbers them
+    0..len−1, but a response may look bodies up by index (a learned one reads their embeddings)."""
+    def call(c: Contacts) -> Tensor:
+        first = torch.where(c.first >= 0, bodies[c.first.clamp_min(0)], c.first)
+        return response(replace(c, first=first, second=bodies[c.second]))
+    return call

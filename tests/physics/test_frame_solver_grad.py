@@ -79,3 +79,25 @@ def test_a_wall_contact_reaches_the_hook_as_an_infinite_mass_first_body():
     assert bool(c.is_wall[0]) and torch.equal(c.normal[0], torch.tensor([-1.0, 0.0], dtype=torch.float64))
     assert float(c.reduced_mass[0]) == 2.0
     assert torch.allclose(out.vel[0], torch.tensor([-1.0, 0.5], dtype=torch.float64), atol=1e-15)
+
+
+def test_a_big_scene_hands_the_response_the_batchs_body_indices():
+    """Past 64 bodies the solver gathers clusters of bodies; a response still sees each contact's
+    bodies by their index in the batch (a learned response reads their embeddings by it)."""
+    from pignn.model.api import state_from_scenes
+    from pignn.physics.sampler import SamplerConfig, sample_scenes
+
+    scenes = sample_scenes(SamplerConfig(n_bodies=(100,), speed=(2.0, 3.0)), 2, 7)
+    s = state_from_scenes(scenes)
+    seen = []
+    def spy(c):
+        seen.append(c)
+        return fs.eq4_response(c)
+    for _ in range(5):
+        out = fs.resolve_frame(s.pos, s.vel, s.mass, s.radius, s.restitution, s.batch, None, 0.1, 2, response=spy)
+        s.pos, s.vel = out.pos, out.vel
+    first = torch.cat([c.first for c in seen])
+    second, m2 = torch.cat([c.second for c in seen]), torch.cat([c.m_second for c in seen])
+    assert len(second) > 0 and bool((first >= 0).all())
+    assert torch.equal(m2, s.mass[second]) and torch.equal(torch.cat([c.m_first for c in seen]), s.mass[first])
+    assert torch.equal(torch.cat([c.scene for c in seen]), s.batch[second])
