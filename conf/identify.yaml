@@ -1,0 +1,14 @@
+# python -m pignn.identify observed=O.jsonl out=F.jsonl [steps=40] [method=fit] [starts=K] [iterations=K]
+# The fit's budget (issue 18): the same numbers serve the CLI, pignn.identify(...) and the evaluation.
+fit:
+  starts: 4  # seeded starts per scene: the contact-seeded guess, m ∝ r², then perturbed masses and e
+  iterations: 25  # Levenberg–Marquardt iterations per start (each: one Jacobian, a few engine runs)
+  tol: 1.0e-10  # stop a start when its cost falls by less than this share in one iteration
+  seed: 0  # the starts' random stream
+suite:  # the held-out observed suite (DESIGN §6 "observed")
+  n_bodies: [2, 3, 5]
+  scenes_per_count: 20
+  window: 10  # H: frames 0..H are observed
+  steps: 40  # forecast frames scored
+  noise: [0.0, 0.005, 0.01, 0.02]  # σ in m
+  seed: 1000  # held out: training and tests use other seeds

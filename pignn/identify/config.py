@@ -1,0 +1,54 @@
+"""The identify room's settings, read from ``conf/identify.yaml`` (the one place they are written)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import yaml
+
+CONFIG_FILE = Path(__file__).resolve().parents[1] / "conf" / "identify.yaml"
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """The fit's budget: ``starts`` seeded starts × at most ``iterations`` LM iterations."""
+
+    starts: int
+    iterations: int
+    tol: float
+    seed: int
+
+    def __post_init__(self):
+        for name in ("starts", "iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"identify: fit.{name} must be a positive integer, got {value!r}")
+        if not 0 <= self.tol < 1:
+            raise ValueError(f"identify: fit.tol must lie in [0, 1), got {self.tol!r}")
+
+
+@dataclass(frozen=True)
+class SuiteConfig:
+    """The observed suite of DESIGN §6: body counts, scenes per count, window H, forecast, σ list, seed."""
+
+    n_bodies: tuple
+    scenes_per_count: int
+    window: int
+    steps: int
+    noise: tuple
+    seed: int
+
+    def __post_init__(self):
+        object.__setattr__(self, "n_bodies", tuple(int(n) for n in self.n_bodies))
+        object.__setattr__(self, "noise", tuple(float(s) for s in self.noise))
+
+
+def load(section: str, **overrides):
+    """``FitConfig`` or ``SuiteConfig`` from the YAML, with ``overrides`` (unknown keys refused)."""
+    cls = {"fit": FitConfig, "suite": SuiteConfig}[section]
+    values = yaml.safe_load(CONFIG_FILE.read_text())[section]
+    names = {f.name for f in fields(cls)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"identify: unknown {section} setting {unknown[0]!r} (settings: {', '.join(sorted(names))})")
+    return cls(**{**values, **overrides})
