@@ -1,0 +1,160 @@
+"""``method=fit``: least squares on the observed frames through the exact engine and its replay.
+
+Parameters θ = [p, v (N, 2) at frame H, log m (N,), e] (``forward.pack``). The frames 0..H are
+the exact engine run *backwards* from frame H (velocities negated, restitution 1/e: reversing
+time turns u_n' = −e u_n into u_n = −u_n'/e). Why frame H and not frame 0: contacts come early
+in most windows, so the state after them is measured on many frames and the state before them on
+few; from frame H the latest contact is found whatever the masses, and a wrong mass only moves
+the earlier ones. The residual is model minus observed frames (m).
+
+Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration runs the exact engine at θ
+for the contact sequence, takes the Jacobian of the replay of that sequence with
+``torch.func.jacfwd``, and tries damped Gauss–Newton steps until one lowers the cost. The cost
+is not convex in the masses and contact times, so several seeded starts are run and the lowest
+cost kept (``FitConfig``: starts × iterations is the budget). Every start takes its state from a
+line through each disk's last contact-free frames (``starts.last_line_state``) and its (log m, e)
+from:
+
+- the contact-seeded guess (``starts.contact_guess``: mass ratios and e from the velocity changes
+  across the contacts seen);
+- m ∝ r² and e = E_DEFAULT;
+- the guess with log m perturbed by N(0, PERTURB²) and e drawn from U(E_START).
+
+A log-mass ratio that no contact constrains has a zero column; the damping keeps its step at 0,
+so its value stays where the start put it (the gauge of DESIGN §1).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from pignn.physics.exact import EventLimitError
+
+from .config import FitConfig
+from .events import Contact, run_logged
+from .forward import pack, replay, unpack
+from .observation import Observation
+from .starts import contact_guess, last_line_state
+
+LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer a disk scene
+E_BOUNDS = (0.05, 1.0)  # e; the backward run needs 1/e, and e < 0.05 is a collapse, not a bounce
+DAMPING_START, DAMPING_UP, DAMPING_DOWN = 1e-3, 4.0, 3.0
+DAMPING_TRIES = 12  # damped steps tried per iteration before the start is declared converged
+PERTURB = 0.5  # σ of the log-mass perturbation of the third and later starts
+E_START = (0.5, 1.0)  # e of the perturbed starts
+E_DEFAULT = 0.75  # e of the m ∝ r² start
+COST_FLOOR = 1e-24  # m² per residual: below this the fit has hit round-off
+
+
+@dataclass
+class FitResult:
+    """θ (4N+1,), cost Σ r² (m²), the contact sequence at θ, the Jacobian there (M, 4N+1), and the
+    cost each start ended at."""
+
+    theta: np.ndarray
+    cost: float
+    contacts: list[Contact]
+    jacobian: np.ndarray
+    start_costs: list[float]
+
+
+class _Problem:
+    """The residual and its Jacobian for one observation."""
+
+    def __init__(self, obs: Observation):
+        self.obs, self.n = obs, obs.n
+        self.radii = torch.tensor(obs.radii, dtype=torch.float64)
+        self.box = None if obs.box is None else torch.tensor(obs.box, dtype=torch.float64)
+        self.target = obs.observed.reshape(-1)
+
+    def residual(self, theta: np.ndarray):
+        """(r (M,), contacts), or None where the engine cannot finish the window (collapse)."""
+        p, v, log_m, e = unpack(theta, self.n)
+        try:
+            frames, _, contacts = run_logged(p, -v, np.exp(log_m), self.obs.radii, 1.0 / e, self.obs.box,
+                                             self.obs.dt, self.obs.window)
+        except EventLimitError:
+            return None
+        return frames[::-1].reshape(-1) - self.target, contacts
+
+    def jacobian(self, theta: np.ndarray, contacts: list[Contact]) -> np.ndarray:
+        n = self.n
+
+        def frames(t):
+            backward = torch.cat([t[:2 * n], -t[2 * n:4 * n], t[4 * n:5 * n], 1.0 / t[5 * n:]])
+            return replay(backward, self.radii, self.box, self.obs.dt, self.obs.window, contacts).flip(0).reshape(-1)
+
+        return torch.func.jacfwd(frames)(torch.tensor(theta, dtype=torch.float64)).numpy()
+
+    def clip(self, theta: np.ndarray) -> np.ndarray:
+        out = theta.copy()
+        n = self.n
+        out[4 * n:5 * n] = np.clip(out[4 * n:5 * n], -LOG_MASS_BOUND, LOG_MASS_BOUND)
+        out[5 * n] = np.clip(out[5 * n], *E_BOUNDS)
+        return out
+
+
+def fit(obs: Observation, cfg: FitConfig) -> FitResult:
+    """The lowest-cost Levenberg–Marquardt fit over the seeded starts."""
+    problem = _Problem(obs)
+    results = [_levenberg_marquardt(problem, theta, cfg) for theta in _starts(obs, cfg)]
+    results = [r for r in results if r is not None]
+    if not results:
+        raise ValueError(f"{obs.source}: the fit found no start the engine could run")
+    best = min(results, key=lambda r: r.cost)
+    best.jacobian = problem.jacobian(best.theta, best.contacts)
+    best.start_costs = [r.cost for r in results]
+    return best
+
+
+def _starts(obs: Observation, cfg: FitConfig) -> list[np.ndarray]:
+    """θ of each start: the line-fit state at frame H with each (log m, e) guess."""
+    _, _, log_m, e = contact_guess(obs)
+    guesses = [(log_m, e), (np.log(obs.radii**2), E_DEFAULT)]
+    rng = np.random.default_rng(cfg.seed)
+    while len(guesses) < cfg.starts:
+        guesses.append((log_m + rng.normal(0.0, PERTURB, obs.n), rng.uniform(*E_START)))
+    pos_h, vel_h = last_line_state(obs)
+    return [pack(pos_h, vel_h, log_m, e) for log_m, e in guesses[:cfg.starts]]
+
+
+def _levenberg_marquardt(problem: _Problem, theta: np.ndarray, cfg: FitConfig) -> FitResult | None:
+    theta = problem.clip(theta)
+    out = problem.residual(theta)
+    if out is None:
+        return None
+    r, contacts = out
+    cost, lam = float(r @ r), DAMPING_START
+    for _ in range(cfg.iterations):
+        if cost <= COST_FLOOR * len(r):
+            break
+        jac = problem.jacobian(theta, contacts)
+        a, g = jac.T @ jac, jac.T @ r
+        scale = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
+        step = _damped_step(problem, theta, a, g, scale, lam, cost)
+        if step is None:
+            break
+        theta, r, contacts, new_cost, lam = step
+        done = cost - new_cost < cfg.tol * cost
+        cost = new_cost
+        if done:
+            break
+    return FitResult(theta, cost, contacts, np.empty(0), [])
+
+
+def _damped_step(problem, theta, a, g, scale, lam, cost):
+    """The first damped Gauss–Newton step that lowers the cost, or None (a local minimum)."""
+    for _ in range(DAMPING_TRIES):
+        try:
+            delta = -np.linalg.solve(a + lam * np.diag(scale), g)
+        except np.linalg.LinAlgError:
+            lam *= DAMPING_UP
+            continue
+        trial = problem.clip(theta + delta)
+        out = problem.residual(trial)
+        if out is not None and float(out[0] @ out[0]) < cost:
+            return trial, out[0], out[1], float(out[0] @ out[0]), max(lam / DAMPING_DOWN, 1e-12)
+        lam *= DAMPING_UP
+    return None

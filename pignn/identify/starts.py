@@ -1,0 +1,156 @@
+"""Kinematics read off the observed window: contacts seen, contact-free segments, line fits.
+
+Between contacts a disk moves on a straight line, so a least-squares line through a run of
+contact-free frames averages the noise away (a two-frame difference does not: at σ = 0.01 m it
+leaves ≈ 0.14 m/s of velocity error). Contacts are read from the positions alone: a pair whose
+gap came within reach of a frame's travel. These give the fit its starts (``contact_guess``) and
+the line-fit baseline its state.
+
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .observation import Observation
+
+REACH_FRAMES = 0.6  # a pair "touched" if its smallest gap ≤ this × (|v_i| + |v_j|) dt + NOISE_GATE σ
+NOISE_GATE = 4.0  # σ's of gap noise allowed on top
+MAD_TO_SIGMA = 1.4826  # median absolute deviation → σ of a Gaussian
+E_RANGE = (0.05, 1.0)  # a read-off e is clipped into this range
+
+
+@dataclass(frozen=True)
+class SeenContact:
+    """A contact read from the window: ``partner`` >= 0 a body, −1 a wall (walls are not told apart
+    here); ``frame``: the observed frame nearest to it."""
+
+    body: int
+    partner: int
+    frame: int
+
+
+def noise_level(obs: Observation) -> float:
+    """σ (m): the given one, else estimated from second differences (6σ² each on straight motion;
+    the median ignores the few frames with a contact)."""
+    if obs.noise is not None:
+        return obs.noise
+    d2 = np.diff(obs.observed, n=2, axis=0)
+    return float(MAD_TO_SIGMA * np.median(np.abs(d2)) / np.sqrt(6.0))
+
+
+def seen_contacts(obs: Observation) -> list[SeenContact]:
+    """Pairs (and walls) whose gap came within reach, at the frame of their smallest gap."""
+    x, r, sigma = obs.observed, obs.radii, noise_level(obs)
+    speed = np.median(np.linalg.norm(np.diff(x, axis=0), axis=-1), axis=0) / obs.dt  # (N,)
+    out = []
+    for i in range(obs.n):
+        for j in range(i + 1, obs.n):
+            gap = np.linalg.norm(x[:, j] - x[:, i], axis=-1) - r[i] - r[j]
+            if gap.min() <= REACH_FRAMES * (speed[i] + speed[j]) * obs.dt + NOISE_GATE * sigma:
+                out.append(SeenContact(i, j, int(np.argmin(gap))))
+        if obs.box is not None:
+            lo, hi = np.array(obs.box[:2]) + r[i], np.array(obs.box[2:]) - r[i]
+            gap = np.minimum(x[:, i] - lo, hi - x[:, i]).min(axis=1)
+            if gap.min() <= REACH_FRAMES * speed[i] * obs.dt + NOISE_GATE * sigma:
+                out.append(SeenContact(i, -1, int(np.argmin(gap))))
+    return sorted(out, key=lambda c: c.frame)
+
+
+def segments(obs: Observation, contacts: list[SeenContact]) -> list[list[np.ndarray]]:
+    """Per body, its runs of contact-free frames (each an index array, at least 2 frames): a contact
+    nearest frame k may lie anywhere in (k−1, k+1), so frames k−1..k+1 belong to no run."""
+    frames = obs.window + 1
+    out = []
+    for i in range(obs.n):
+        free = np.ones(frames, dtype=bool)
+        for c in contacts:
+            if i in (c.body, c.partner):
+                free[max(c.frame - 1, 0):c.frame + 2] = False
+        runs = np.split(np.arange(frames), np.flatnonzero(np.diff(free.astype(int))) + 1)
+        out.append([run for run in runs if free[run[0]] and len(run) >= 2])
+    return out
+
+
+def line_fit(obs: Observation, body: int, frames: np.ndarray, at: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares line through ``body``'s positions at ``frames``: position at frame ``at``, velocity."""
+    t = frames * obs.dt
+    design = np.stack([np.ones_like(t), t - at * obs.dt], axis=1)
+    coef, *_ = np.linalg.lstsq(design, obs.observed[frames, body], rcond=None)
+    return coef[0], coef[1]
+
+
+def finite_difference(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """The naive state at frame H: the last observed positions and a two-frame velocity."""
+    x = obs.observed
+    return x[-1].copy(), (x[-1] - x[-2]) / obs.dt
+
+
+def last_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """State at frame H from a line through each disk's last contact-free run (the baseline of issue
+    18); a disk whose last run ends before H−1, or that has none, falls back to the finite difference."""
+    pos, vel = finite_difference(obs)
+    runs = segments(obs, seen_contacts(obs))
+    for i, body_runs in enumerate(runs):
+        if body_runs and body_runs[-1][-1] >= obs.window - 1:
+            pos[i], vel[i] = line_fit(obs, i, body_runs[-1], obs.window)
+    return pos, vel
+
+
+def contact_guess(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A start for the fit: state at frame 0 from each disk's first run, log masses from the
+    velocity changes across each seen pair contact (momentum: m_i Δv_i·n = −m_j Δv_j·n), e from the
+    normal approach speed before and after. Returns pos, vel (N, 2), log m (N,), e."""
+    contacts = seen_contacts(obs)
+    runs = segments(obs, contacts)
+    pos, vel = obs.observed[0].copy(), (obs.observed[1] - obs.observed[0]) / obs.dt
+    for i, body_runs in enumerate(runs):
+        if body_runs:
+            pos[i], vel[i] = line_fit(obs, i, body_runs[0], 0)
+    ratios, es = [], []
+    for c in contacts:
+        if c.partner < 0:
+            continue
+        change = [_velocity_change(obs, runs[b], b, c.frame) for b in (c.body, c.partner)]
+        if any(ch is None for ch in change):
+            continue
+        (bi, ai), (bj, aj) = change
+        n = obs.observed[c.frame, c.partner] - obs.observed[c.frame, c.body]
+        n /= np.linalg.norm(n)
+        di, dj = (ai - bi) @ n, (aj - bj) @ n
+        if di < 0 < dj:  # i pushed back along −n, j along +n: a usable contact
+            ratios.append((c.body, c.partner, np.log(dj / -di)))
+        approach = (bj - bi) @ n
+        if approach < 0:
+            es.append(-((aj - ai) @ n) / approach)
+    log_m = _log_masses(obs.radii, ratios)
+    e = float(np.clip(np.median(es), *E_RANGE)) if es else 0.75
+    return pos, vel, log_m, e
+
+
+def _velocity_change(obs, body_runs, body, frame):
+    """The body's velocity on its runs just before and just after ``frame``, or None."""
+    before = [run for run in body_runs if run[-1] < frame]
+    after = [run for run in body_runs if run[0] > frame]
+    if not before or not after:
+        return None
+    return line_fit(obs, body, before[-1], 0)[1], line_fit(obs, body, after[0], 0)[1]
+
+
+PRIOR_WEIGHT = 1e-3  # pull of log m towards log r² (density 1), weak: it only fixes each group's scale
+
+
+def _log_masses(radii: np.ndarray, ratios: list) -> np.ndarray:
+    """log m minimising Σ (log m_i − log m_j − l_ij)² + PRIOR_WEIGHT Σ (log m − log r²)²."""
+    n = len(radii)
+    rows, rhs = [], []
+    for i, j, l_ij in ratios:
+        row = np.zeros(n)
+        row[i], row[j] = 1.0, -1.0
+        rows.append(row)
+        rhs.append(l_ij)
+    w = np.sqrt(PRIOR_WEIGHT)
+    a = np.vstack(rows + [w * np.eye(n)])
+    b = np.concatenate([rhs, w * np.log(radii**2)])
+    return np.linalg.lstsq(a, b, rcond=None)[0]
