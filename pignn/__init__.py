@@ -4,11 +4,12 @@
     scene = Scene.from_json("S.json")
     truth = simulate(scene, steps=50, engine="exact")
     pred = load_model().rollout(scene, steps=50)
+    est = identify(observation, steps=40)  # masses, e and a forecast from observed positions
 """
 from .physics import Scene, Trajectory, simulate
 
 __version__ = "0.1.0"
-__all__ = ["Scene", "Trajectory", "simulate", "load_model", "__version__"]
+__all__ = ["Scene", "Trajectory", "simulate", "load_model", "identify", "__version__"]
 
 
 def load_model(path=None, device="cpu"):
@@ -16,3 +17,12 @@ def load_model(path=None, device="cpu"):
     from .model.checkpoint import load_model as _load
 
     return _load(path, device=device)
+
+
+def __getattr__(name):
+    # pignn.identify loads torch; import it on first use, not with the package
+    if name == "identify":
+        import importlib
+
+        return importlib.import_module(".identify", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,53 @@
+"""``pignn.identify(observation, steps=40, method="fit")``: the Python API of DESIGN §7."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from .config import load
+from .estimate import Estimate, from_fit
+from .fit import fit
+from .observation import Observation, read_observations
+
+METHODS = ("fit", "learned")
+
+
+def identify(observation, steps: int = 40, method: str = "fit", progress: bool = False,
+             **fit_settings) -> Estimate | list[Estimate]:
+    """Masses, restitution and a forecast of ``steps`` frames from observed positions.
+
+    ``observation``: an :class:`Observation`, a dict in the file format, a ``.json``/``.jsonl``
+    path, or a list of these (then a list of estimates comes back, in order). ``fit_settings``
+    override the fit's budget of ``conf/identify.yaml`` (``starts``, ``iterations``, ``tol``, ``seed``).
+    Bad input raises ``ValueError`` naming the source, the frame or body and the field.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0:
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method == "learned":
+        raise ValueError("method=learned: no identify checkpoint is shipped yet; use method=fit")
+    cfg = load("fit", **fit_settings)
+    single = not isinstance(observation, (list, tuple)) and not _is_jsonl(observation)
+    observations = _observations(observation)  # every input checked before any fit runs
+    from tqdm import tqdm
+
+    estimates = [from_fit(obs, fit(obs, cfg), steps)
+                 for obs in tqdm(observations, unit="scene", disable=not progress)]
+    return estimates[0] if single else estimates
+
+
+def _is_jsonl(x) -> bool:
+    return isinstance(x, (str, Path)) and Path(x).suffix == ".jsonl"
+
+
+def _observations(x) -> list[Observation]:
+    if isinstance(x, Observation):
+        return [x]
+    if isinstance(x, dict):
+        return [Observation.from_dict(x)]
+    if isinstance(x, (str, Path)):
+        return read_observations(x)
+    if isinstance(x, Sequence) and not isinstance(x, (str, bytes)):
+        return [obs for item in x for obs in _observations(item)]
+    raise ValueError(f"identify: expected an Observation, a dict, a path or a list of them, got {type(x).__name__}")
