@@ -35,6 +35,8 @@ def replay(theta: Tensor, radii: Tensor, box: Tensor | None, dt: float, frames: 
            contacts: list[Contact]) -> Tensor:
     """Positions (frames+1, N, 2) of the frames 0..frames, through the given contact sequence."""
     n = len(radii)
+    radii = radii.to(theta.dtype)
+    box = None if box is None else box.to(theta.dtype)  # a float32 box moves a wall by ~1e-7 m
     p, v, log_m, e = unpack(theta, n)
     m = log_m.exp()
     eye = torch.eye(n, dtype=theta.dtype)
@@ -68,4 +70,5 @@ def _kick(c: Contact, p, v, m, e, eye) -> Tensor:
         return v + eye[j][:, None] * (jv / m[j]) - eye[i][:, None] * (jv / m[i])
     axis = (-j - 1) % 2
     dv = -(1.0 + e) * v[i, axis]
-    return v + eye[i][:, None] * (dv * eye[axis])[None, :]
+    unit = torch.eye(2, dtype=v.dtype)[axis]
+    return v + eye[i][:, None] * (dv * unit)[None, :]
