@@ -11,15 +11,17 @@ CONFIG_FILE = Path(__file__).resolve().parents[1] / "conf" / "identify.yaml"
 
 @dataclass(frozen=True)
 class FitConfig:
-    """The fit's budget: ``starts`` seeded starts × at most ``iterations`` LM iterations."""
+    """The fit's budget: ``screen`` guesses costed, the best ``starts`` run for at most
+    ``iterations`` LM iterations each."""
 
+    screen: int
     starts: int
     iterations: int
     tol: float
     seed: int
 
     def __post_init__(self):
-        for name in ("starts", "iterations"):
+        for name in ("screen", "starts", "iterations"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"identify: fit.{name} must be a positive integer, got {value!r}")

@@ -11,14 +11,14 @@ Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration runs the ex
 for the contact sequence, takes the Jacobian of the replay of that sequence with
 ``torch.func.jacfwd``, and tries damped Gauss–Newton steps until one lowers the cost. The cost
 is not convex in the masses and contact times, so several seeded starts are run and the lowest
-cost kept (``FitConfig``: starts × iterations is the budget). Every start takes its state from a
-line through each disk's last contact-free frames (``starts.last_line_state``) and its (log m, e)
-from:
+cost kept (``FitConfig``: screen, starts and iterations are the budget). Every start takes its
+state from a line through each disk's last contact-free frames (``starts.last_line_state``) and
+its (log m, e) from the lowest-cost guesses among (``_starts``):
 
 - the contact-seeded guess (``starts.contact_guess``: mass ratios and e from the velocity changes
   across the contacts seen);
 - m ∝ r² and e = E_DEFAULT;
-- the guess with log m perturbed by N(0, PERTURB²) and e drawn from U(E_START).
+- ``screen`` seeded random draws.
 
 A log-mass ratio that no contact constrains has a zero column; the damping keeps its step at 0,
 so its value stays where the start put it (the gauge of DESIGN §1).
@@ -42,8 +42,8 @@ LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer
 E_BOUNDS = (0.05, 1.0)  # e; the backward run needs 1/e, and e < 0.05 is a collapse, not a bounce
 DAMPING_START, DAMPING_UP, DAMPING_DOWN = 1e-3, 4.0, 3.0
 DAMPING_TRIES = 12  # damped steps tried per iteration before the start is declared converged
-PERTURB = 0.5  # σ of the log-mass perturbation of the third and later starts
-E_START = (0.5, 1.0)  # e of the perturbed starts
+LOG_MASS_DRAW = (-1.15, 1.15)  # log m of the screen's draws: a factor 10 between the extremes
+E_START = (0.3, 1.0)  # e of the screen's draws
 E_DEFAULT = 0.75  # e of the m ∝ r² start
 COST_FLOOR = 1e-24  # m² per residual: below this the fit has hit round-off
 
@@ -99,7 +99,7 @@ class _Problem:
 def fit(obs: Observation, cfg: FitConfig) -> FitResult:
     """The lowest-cost Levenberg–Marquardt fit over the seeded starts."""
     problem = _Problem(obs)
-    results = [_levenberg_marquardt(problem, theta, cfg) for theta in _starts(obs, cfg)]
+    results = [_levenberg_marquardt(problem, theta, cfg) for theta in _starts(problem, cfg)]
     results = [r for r in results if r is not None]
     if not results:
         raise ValueError(f"{obs.source}: the fit found no start the engine could run")
@@ -109,15 +109,23 @@ def fit(obs: Observation, cfg: FitConfig) -> FitResult:
     return best
 
 
-def _starts(obs: Observation, cfg: FitConfig) -> list[np.ndarray]:
-    """θ of each start: the line-fit state at frame H with each (log m, e) guess."""
-    _, _, log_m, e = contact_guess(obs)
-    guesses = [(log_m, e), (np.log(obs.radii**2), E_DEFAULT)]
-    rng = np.random.default_rng(cfg.seed)
-    while len(guesses) < cfg.starts:
-        guesses.append((log_m + rng.normal(0.0, PERTURB, obs.n), rng.uniform(*E_START)))
+def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
+    """θ of each start: the line-fit state at frame H with the (log m, e) guesses of lowest cost
+    among the contact-seeded one, m ∝ r², and ``cfg.screen`` random draws (log m ~ U(LOG_MASS_DRAW),
+    e ~ U(E_START)); one engine run each, so the screen is cheap next to one LM iteration."""
+    obs = problem.obs
     pos_h, vel_h = last_line_state(obs)
-    return [pack(pos_h, vel_h, log_m, e) for log_m, e in guesses[:cfg.starts]]
+    _, _, log_m, e = contact_guess(obs)
+    rng = np.random.default_rng(cfg.seed)
+    guesses = [(log_m, e), (np.log(obs.radii**2), E_DEFAULT)]
+    guesses += [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(cfg.screen)]
+    thetas = [problem.clip(pack(pos_h, vel_h, lm, ee)) for lm, ee in guesses]
+    costs = []
+    for theta in thetas:
+        out = problem.residual(theta)
+        costs.append(np.inf if out is None else float(out[0] @ out[0]))
+    order = np.argsort(costs, kind="stable")
+    return [thetas[k] for k in order[:cfg.starts] if np.isfinite(costs[k])]
 
 
 def _levenberg_marquardt(problem: _Problem, theta: np.ndarray, cfg: FitConfig) -> FitResult | None:
