@@ -17,7 +17,7 @@ from pignn.physics.scene import atomic_write_text
 
 from .events import Contact, contact_groups, run_logged
 from .fit import FitResult
-from .forward import unpack
+from .solver_model import unpack
 from .observation import Observation
 
 DENSITY_GAUGE = 1.0  # kg/m²: the geometric mean of m / r² in each group

@@ -1,9 +1,9 @@
-"""Which contacts happen in a window, and in what order: the discrete half of the forward model.
+"""Which contacts happen in a window, and in what order, from the exact engine.
 
-The fit (``fit.py``) needs, at its current guess of the parameters, the frames of the window and
-the sequence of contacts that made them. The exact engine (``physics/exact.py``) decides that
-sequence; :class:`_LoggingSolver` only writes each contact down as it fires. The differentiable
-half (``forward.py``) then replays the same sequence in torch.
+The fit costs each guess with the exact engine (``physics/exact.py``) and reads the groups of
+DESIGN §1 (bodies linked by contacts) off the contacts it fired; the observed suite keeps the
+truth's contacts to score the mass ratios of the pairs that collided. :class:`_LoggingSolver`
+only writes each contact down as the engine fires it.
 """
 from __future__ import annotations
 

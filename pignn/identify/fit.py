@@ -7,9 +7,10 @@ in most windows, so the state after them is measured on many frames and the stat
 few; from frame H the latest contact is found whatever the masses, and a wrong mass only moves
 the earlier ones. The residual is model minus observed frames (m).
 
-Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration runs the exact engine at θ
-for the contact sequence, takes the Jacobian of the replay of that sequence with
-``torch.func.jacfwd``, and tries damped Gauss–Newton steps until one lowers the cost. The cost
+Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration takes the Jacobian through
+the differentiable frame solver (``solver_model.window_jacobian``: one batched backward pass),
+then tries damped Gauss–Newton steps, each costed by one run of the exact NumPy engine (≈ 1 ms;
+the two agree to ~1e-9 m on these windows), until one lowers the cost. The cost
 is not convex in the masses and contact times, so several seeded starts are run and the lowest
 cost kept (``FitConfig``: screen, starts and iterations are the budget). Every start takes its
 state from a line through each disk's last contact-free frames (``starts.last_line_state``) and
@@ -28,14 +29,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from pignn.physics.exact import EventLimitError
 
 from .config import FitConfig
 from .events import Contact, run_logged
-from .forward import pack, replay, unpack
 from .observation import Observation
+from .solver_model import pack, unpack, window_jacobian
 from .starts import contact_guess, last_line_state
 
 LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer a disk scene
@@ -50,7 +50,7 @@ COST_FLOOR = 1e-24  # m² per residual: below this the fit has hit round-off
 
 @dataclass
 class FitResult:
-    """θ (4N+1,), cost Σ r² (m²), the contact sequence at θ, the Jacobian there (M, 4N+1), and the
+    """θ (5N+1,), cost Σ r² (m²), the contacts of the backward run at θ, the Jacobian there (M, 5N+1), and the
     cost each start ended at."""
 
     theta: np.ndarray
@@ -65,8 +65,6 @@ class _Problem:
 
     def __init__(self, obs: Observation):
         self.obs, self.n = obs, obs.n
-        self.radii = torch.tensor(obs.radii, dtype=torch.float64)
-        self.box = None if obs.box is None else torch.tensor(obs.box, dtype=torch.float64)
         self.target = obs.observed.reshape(-1)
 
     def residual(self, theta: np.ndarray):
@@ -79,14 +77,9 @@ class _Problem:
             return None
         return frames[::-1].reshape(-1) - self.target, contacts
 
-    def jacobian(self, theta: np.ndarray, contacts: list[Contact]) -> np.ndarray:
-        n = self.n
-
-        def frames(t):
-            backward = torch.cat([t[:2 * n], -t[2 * n:4 * n], t[4 * n:5 * n], 1.0 / t[5 * n:]])
-            return replay(backward, self.radii, self.box, self.obs.dt, self.obs.window, contacts).flip(0).reshape(-1)
-
-        return torch.func.jacfwd(frames)(torch.tensor(theta, dtype=torch.float64)).numpy()
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        obs = self.obs
+        return window_jacobian(theta, obs.radii, obs.box, obs.dt, obs.window)[1]
 
     def clip(self, theta: np.ndarray) -> np.ndarray:
         out = theta.copy()
@@ -104,7 +97,7 @@ def fit(obs: Observation, cfg: FitConfig) -> FitResult:
     if not results:
         raise ValueError(f"{obs.source}: the fit found no start the engine could run")
     best = min(results, key=lambda r: r.cost)
-    best.jacobian = problem.jacobian(best.theta, best.contacts)
+    best.jacobian = problem.jacobian(best.theta)
     best.start_costs = [r.cost for r in results]
     return best
 
@@ -138,7 +131,7 @@ def _levenberg_marquardt(problem: _Problem, theta: np.ndarray, cfg: FitConfig) -
     for _ in range(cfg.iterations):
         if cost <= COST_FLOOR * len(r):
             break
-        jac = problem.jacobian(theta, contacts)
+        jac = problem.jacobian(theta)
         a, g = jac.T @ jac, jac.T @ r
         scale = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
         step = _damped_step(problem, theta, a, g, scale, lam, cost)
