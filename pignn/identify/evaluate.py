@@ -36,7 +36,7 @@ METHODS = {
     "fit": lambda obs, case, steps, cfg: from_fit(obs, fit(obs, cfg), steps),
 }
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1", "true_fd": "true m and e, finite-difference velocity",
-          "true_line": "true m and e, line through the last contact-free frames", "fit": "fit (LM through the exact engine)"}
+          "true_line": "true m and e, line through the last contact-free frames", "fit": "fit (LM, Jacobian through resolve_frame)"}
 
 
 def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool = False, **fit_settings) -> dict:
