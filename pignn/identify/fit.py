@@ -12,14 +12,16 @@ the differentiable frame solver (``solver_model.window_jacobian``: one batched b
 then tries damped Gauss–Newton steps, each costed by one run of the exact NumPy engine (≈ 1 ms;
 the two agree to ~1e-9 m on these windows), until one lowers the cost. The cost
 is not convex in the masses and contact times, so several seeded starts are run and the lowest
-cost kept (``FitConfig``: screen, starts and iterations are the budget). Every start takes its
-state from a line through each disk's last contact-free frames (``starts.last_line_state``) and
-its (log m, e) from the lowest-cost guesses among (``_starts``):
+cost kept (``FitConfig``: screen, starts and iterations are the budget). The starts are the
+lowest-cost of (``_starts``) each (log m, e) guess
 
 - the contact-seeded guess (``starts.contact_guess``: mass ratios and e from the velocity changes
   across the contacts seen);
 - m ∝ r² and e = E_DEFAULT;
-- ``screen`` seeded random draws.
+- ``screen`` seeded random draws,
+
+with each of two states at frame H: a line through each disk's last contact-free frames, and a
+line through its first ones run forward to frame H with the guess.
 
 A log-mass ratio that no contact constrains has a zero column; the damping keeps its step at 0,
 so its value stays where the start put it (the gauge of DESIGN §1).
@@ -36,7 +38,7 @@ from .config import FitConfig
 from .events import Contact, run_logged
 from .observation import Observation
 from .solver_model import pack, unpack, window_jacobian
-from .starts import contact_guess, last_line_state
+from .starts import contact_guess, first_line_state, last_line_state
 
 LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer a disk scene
 E_BOUNDS = (0.05, 1.0)  # e; the backward run needs 1/e, and e < 0.05 is a collapse, not a bounce
@@ -77,6 +79,10 @@ class _Problem:
             return None
         return frames[::-1].reshape(-1) - self.target, contacts
 
+    def cost(self, theta: np.ndarray) -> float:
+        out = self.residual(theta)
+        return np.inf if out is None else float(out[0] @ out[0])
+
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         obs = self.obs
         return window_jacobian(theta, obs.radii, obs.box, obs.dt, obs.window)[1]
@@ -103,20 +109,26 @@ def fit(obs: Observation, cfg: FitConfig) -> FitResult:
 
 
 def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
-    """θ of each start: the line-fit state at frame H with the (log m, e) guesses of lowest cost
-    among the contact-seeded one, m ∝ r², and ``cfg.screen`` random draws (log m ~ U(LOG_MASS_DRAW),
-    e ~ U(E_START)); one engine run each, so the screen is cheap next to one LM iteration."""
+    """θ of each start, the lowest-cost of: each (log m, e) guess (the contact-seeded one, m ∝ r²,
+    ``cfg.screen`` random draws: log m ~ U(LOG_MASS_DRAW), e ~ U(E_START)) with two states at frame
+    H: the line-fit one (right when the contacts come early), and the line-fit state at frame 0 run
+    forward with the guess (right when they come late). One engine run each: cheap next to LM."""
     obs = problem.obs
     pos_h, vel_h = last_line_state(obs)
+    pos_0, vel_0 = first_line_state(obs)
     _, _, log_m, e = contact_guess(obs)
     rng = np.random.default_rng(cfg.seed)
     guesses = [(log_m, e), (np.log(obs.radii**2), E_DEFAULT)]
     guesses += [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(cfg.screen)]
-    thetas = [problem.clip(pack(pos_h, vel_h, lm, ee)) for lm, ee in guesses]
-    costs = []
-    for theta in thetas:
-        out = problem.residual(theta)
-        costs.append(np.inf if out is None else float(out[0] @ out[0]))
+    thetas = []
+    for lm, ee in guesses:
+        thetas.append(problem.clip(pack(pos_h, vel_h, lm, ee)))
+        try:
+            p, v, _ = run_logged(pos_0, vel_0, np.exp(lm), obs.radii, ee, obs.box, obs.dt, obs.window)
+            thetas.append(problem.clip(pack(p[-1], v[-1], lm, ee)))
+        except EventLimitError:
+            pass
+    costs = [problem.cost(theta) for theta in thetas]
     order = np.argsort(costs, kind="stable")
     return [thetas[k] for k in order[:cfg.starts] if np.isfinite(costs[k])]
 

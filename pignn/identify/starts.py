@@ -98,6 +98,18 @@ def last_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return pos, vel
 
 
+def first_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """State at frame 0 from a line through each disk's first contact-free run (the mirror of
+    :func:`last_line_state`, for windows whose contacts come late); a disk whose first run starts
+    after frame 1, or that has none, gets the two-frame difference at frame 0."""
+    x = obs.observed
+    pos, vel = x[0].copy(), (x[1] - x[0]) / obs.dt
+    for i, body_runs in enumerate(segments(obs, seen_contacts(obs))):
+        if body_runs and body_runs[0][0] <= 1:
+            pos[i], vel[i] = line_fit(obs, i, body_runs[0], 0)
+    return pos, vel
+
+
 def contact_guess(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """A start for the fit: state at frame 0 from each disk's first run, log masses from the
     velocity changes across each seen pair contact (momentum: m_i Δv_i·n = −m_j Δv_j·n), e from the
