@@ -19,6 +19,8 @@ REACH_FRAMES = 0.6  # a pair "touched" if its smallest gap ≤ this × (|v_i| + 
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top
 MAD_TO_SIGMA = 1.4826  # median absolute deviation → σ of a Gaussian
 E_RANGE = (0.05, 1.0)  # a read-off e is clipped into this range
+KINK_GATE = 4.0  # a second difference above this many of its noise σ's is a velocity change
+KINK_FLOOR = 1e-9  # m: ... and above this one when there is no noise (round-off of exact frames)
 
 
 @dataclass(frozen=True)
@@ -58,13 +60,25 @@ def seen_contacts(obs: Observation) -> list[SeenContact]:
     return sorted(out, key=lambda c: c.frame)
 
 
+def kinks(obs: Observation) -> np.ndarray:
+    """(H+1, N) bools: frame k where body i's velocity visibly changes, |p(k+1) − 2p(k) + p(k−1)| above
+    KINK_GATE times its noise (√6 σ) or above KINK_FLOOR; a contact in (k−1, k+1) makes one. It catches
+    the contacts the gap test misses (a pair that touches twice, a gap test fooled by a fast neighbour)."""
+    d2 = np.linalg.norm(np.diff(obs.observed, n=2, axis=0), axis=-1)  # (H−1, N), frames 1..H−1
+    out = np.zeros((obs.window + 1, obs.n), dtype=bool)
+    out[1:-1] = d2 > max(KINK_GATE * np.sqrt(6.0) * noise_level(obs), KINK_FLOOR)
+    return out
+
+
 def segments(obs: Observation, contacts: list[SeenContact]) -> list[list[np.ndarray]]:
     """Per body, its runs of contact-free frames (each an index array, at least 2 frames): a contact
-    nearest frame k may lie anywhere in (k−1, k+1), so frames k−1..k+1 belong to no run."""
+    nearest frame k may lie anywhere in (k−1, k+1), so frames k−1..k+1 belong to no run, nor does a
+    frame with a kink (:func:`kinks`)."""
     frames = obs.window + 1
+    bent = kinks(obs)
     out = []
     for i in range(obs.n):
-        free = np.ones(frames, dtype=bool)
+        free = ~bent[:, i]
         for c in contacts:
             if i in (c.body, c.partner):
                 free[max(c.frame - 1, 0):c.frame + 2] = False
