@@ -4,7 +4,8 @@
 - ``true_fd``: the true m and e, the finite-difference velocity;
 - ``true_line``: the true m and e, a line through each disk's last contact-free frames.
 
-Groups are read from the contacts seen in the window (``starts.seen_contacts``).
+The naive baseline reads its groups from the contacts seen in the window (``starts.seen_contacts``);
+the two that are handed the true masses report them all, as one group.
 """
 from __future__ import annotations
 
@@ -22,9 +23,9 @@ def naive(obs: Observation, steps: int) -> Estimate:
 
 def true_fd(obs: Observation, steps: int, masses: np.ndarray, restitution: float) -> Estimate:
     pos, vel = finite_difference(obs)
-    return with_parameters(obs, pos, vel, masses, restitution, steps, seen_contacts(obs))
+    return with_parameters(obs, pos, vel, masses, restitution, steps, None)
 
 
 def true_line(obs: Observation, steps: int, masses: np.ndarray, restitution: float) -> Estimate:
     pos, vel = last_line_state(obs)
-    return with_parameters(obs, pos, vel, masses, restitution, steps, seen_contacts(obs))
+    return with_parameters(obs, pos, vel, masses, restitution, steps, None)

@@ -95,9 +95,13 @@ def _standard_errors(result: FitResult, n: int) -> tuple[np.ndarray, float]:
     return std[4 * n:5 * n], float(std[5 * n])
 
 
-def with_parameters(obs: Observation, pos, vel, masses, e: float, steps: int, contacts: list[Contact]
+def with_parameters(obs: Observation, pos, vel, masses, e: float, steps: int, contacts: list[Contact] | None
                     ) -> Estimate:
-    """An estimate from a state at frame H and given parameters (the baselines): groups from ``contacts``."""
-    group, identified = contact_groups(obs.n, contacts)
+    """An estimate from a state at frame H and given parameters (the baselines): groups from ``contacts``,
+    or one group of identified bodies when ``contacts`` is None (masses handed over, not inferred)."""
+    if contacts is None:
+        group, identified = np.zeros(obs.n, dtype=int), np.ones(obs.n, dtype=bool)
+    else:
+        group, identified = contact_groups(obs.n, contacts)
     p, v = forecast(obs, pos, vel, masses, e, steps, start=obs.window)
     return Estimate(np.where(identified, masses, np.nan), e, group, identified, p, v)

@@ -22,6 +22,7 @@ from pignn.cli.args import cli_main, parse_kv, positive_int
 from pignn.physics.scene import atomic_write_text
 
 from . import baselines
+from .bound import bound_estimate
 from .config import load
 from .estimate import from_fit
 from .fit import fit
@@ -29,14 +30,16 @@ from .score import score, summarise
 from .suite import observe, observed_suite
 
 METHODS = {
-    "naive": lambda obs, case, steps, cfg: baselines.naive(obs, steps),
-    "true_fd": lambda obs, case, steps, cfg: baselines.true_fd(obs, steps, case.scene.masses, case.scene.restitution),
-    "true_line": lambda obs, case, steps, cfg: baselines.true_line(obs, steps, case.scene.masses,
+    "naive": lambda obs, case, k, steps, cfg: baselines.naive(obs, steps),
+    "true_fd": lambda obs, case, k, steps, cfg: baselines.true_fd(obs, steps, case.scene.masses, case.scene.restitution),
+    "true_line": lambda obs, case, k, steps, cfg: baselines.true_line(obs, steps, case.scene.masses,
                                                                    case.scene.restitution),
-    "fit": lambda obs, case, steps, cfg: from_fit(obs, fit(obs, cfg), steps),
+    "fit": lambda obs, case, k, steps, cfg: from_fit(obs, fit(obs, cfg), steps),
+    "bound": lambda obs, case, k, steps, cfg: bound_estimate(obs, case, steps, cfg.seed, k),
 }
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1", "true_fd": "true m and e, finite-difference velocity",
-          "true_line": "true m and e, line through the last contact-free frames", "fit": "fit (LM, Jacobian through resolve_frame)"}
+          "true_line": "true m and e, line through the last contact-free frames", "fit": "fit (LM, Jacobian through resolve_frame)",
+          "bound": "linearised Cramér–Rao draw (reads the truth: a reference)"}
 
 
 def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool = False, **fit_settings) -> dict:
@@ -51,9 +54,9 @@ def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool =
         observations = [observe(c, sigma, suite_cfg.seed, k) for k, c in enumerate(cases)]
         for method in methods:
             start, rows = time.perf_counter(), []
-            for obs, case in tqdm(list(zip(observations, cases)), desc=f"{method} σ={sigma:g}",
-                                  disable=not progress, file=sys.stderr):
-                rows.append(score(case, METHODS[method](obs, case, suite_cfg.steps, fit_cfg), suite_cfg.steps))
+            for k, (obs, case) in enumerate(tqdm(list(zip(observations, cases)), desc=f"{method} σ={sigma:g}",
+                                                 disable=not progress, file=sys.stderr)):
+                rows.append(score(case, METHODS[method](obs, case, k, suite_cfg.steps, fit_cfg), suite_cfg.steps))
             table[method][sigma] = {**summarise(rows), "seconds_per_scene": (time.perf_counter() - start) / len(cases)}
     return table
 
