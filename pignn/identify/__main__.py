@@ -1,5 +1,5 @@
 """usage: python -m pignn.identify observed=O.json|O.jsonl out=F.json|F.jsonl [steps=40] [method=fit]
-                               [starts=K] [iterations=K]
+                               [screen=K] [starts=K] [iterations=K]
 
 Infer each observed scene's masses and restitution from noisy positions, then forecast (DESIGN §7).
 
@@ -10,7 +10,7 @@ Infer each observed scene's masses and restitution from noisy positions, then fo
                "mass_log_std", "restitution_std"}, frame 0 being the estimated state at frame H
   steps=       frames to forecast past frame H (default 40)
   method=      fit: least squares through the exact engine (learned: not shipped yet)
-  starts=, iterations=   the fit's budget (default: conf/identify.yaml)
+  screen=, starts=, iterations=   the fit's budget (default: conf/identify.yaml)
 
 Every observation is checked before anything runs: bad input exits with status 2 and one line
 naming the file, the line and the field, and writes no output file.
@@ -28,7 +28,7 @@ from .estimate import write_estimates
 from .observation import read_observations
 
 SPEC = {"observed": Path, "out": Path, "steps": positive_int, "method": choice(*METHODS),
-        "starts": positive_int, "iterations": positive_int}
+        "screen": positive_int, "starts": positive_int, "iterations": positive_int}
 REQUIRED = {"observed", "out"}
 PROGRESS_MIN_SCENES = 20  # below this a bar is noise
 
@@ -47,7 +47,8 @@ def main(argv: list[str]) -> int:
     observations = read_observations(src)  # validated: a bad line raises ValueError naming file:line
     if out.suffix == ".json" and len(observations) != 1:
         raise ValueError(f"out={out}: {src} holds {len(observations)} observations; name a .jsonl output")
-    options = {k: args[k] for k in ("steps", "method", "starts", "iterations") if k in args}  # else the API's defaults
+    # keys not given keep the API's defaults
+    options = {k: args[k] for k in ("steps", "method", "screen", "starts", "iterations") if k in args}
     start = time.perf_counter()
     progress = len(observations) >= PROGRESS_MIN_SCENES and sys.stderr.isatty()
     estimates = identify(observations, progress=progress, **options)

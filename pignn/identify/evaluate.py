@@ -1,5 +1,5 @@
 """usage: python -m pignn.identify.evaluate [scenes=K] [methods=naive,true_fd,true_line,fit] [out=R.md]
-                                        [starts=K] [iterations=K]
+                                        [screen=K] [starts=K] [iterations=K]
 
 The table of issue 18 on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
 H = 10, every disk colliding in the window, 40 forecast frames, σ = 0 / 0.005 / 0.01 / 0.02 m):
@@ -29,16 +29,19 @@ from .fit import fit
 from .score import score, summarise
 from .suite import observe, observed_suite
 
-METHODS = {
+METHODS = {  # (observation, case, index, steps, fit config) -> Estimate; the true_* rows and bound read the case
     "naive": lambda obs, case, k, steps, cfg: baselines.naive(obs, steps),
-    "true_fd": lambda obs, case, k, steps, cfg: baselines.true_fd(obs, steps, case.scene.masses, case.scene.restitution),
+    "true_fd": lambda obs, case, k, steps, cfg: baselines.true_fd(obs, steps, case.scene.masses,
+                                                                  case.scene.restitution),
     "true_line": lambda obs, case, k, steps, cfg: baselines.true_line(obs, steps, case.scene.masses,
-                                                                   case.scene.restitution),
+                                                                      case.scene.restitution),
     "fit": lambda obs, case, k, steps, cfg: from_fit(obs, fit(obs, cfg), steps),
     "bound": lambda obs, case, k, steps, cfg: bound_estimate(obs, case, steps, cfg.seed, k),
 }
-LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1", "true_fd": "true m and e, finite-difference velocity",
-          "true_line": "true m and e, line through the last contact-free frames", "fit": "fit (LM, Jacobian through resolve_frame)",
+LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
+          "true_fd": "true m and e, finite-difference velocity",
+          "true_line": "true m and e, line through the last contact-free frames",
+          "fit": "fit (LM, Jacobian through resolve_frame)",
           "bound": "linearised Cramér–Rao draw (reads the truth: a reference)"}
 
 
@@ -84,10 +87,10 @@ def _methods(raw: str) -> tuple:
 
 @cli_main(prog="pignn.identify.evaluate")
 def main(argv: list[str]) -> int:
-    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "starts": positive_int,
-                           "iterations": positive_int})
+    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "screen": positive_int,
+                           "starts": positive_int, "iterations": positive_int})
     torch.set_num_threads(1)  # small tensors: threads only add contention
-    budget = {k: args[k] for k in ("starts", "iterations") if k in args}
+    budget = {k: args[k] for k in ("screen", "starts", "iterations") if k in args}
     table = evaluate(args.get("methods", tuple(METHODS)), args.get("scenes"), sys.stderr.isatty(), **budget)
     text = markdown(table)
     print(text)

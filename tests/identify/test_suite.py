@@ -107,6 +107,7 @@ def test_the_bound_draw_is_the_truth_without_noise_and_seeded_with_it(cases):
 
     c = cases[4]
     exact = bound_estimate(observe(c, 0.0, 1, 4), c, CFG.steps, 0, 4)
-    assert score(c, exact, CFG.steps)["hits"] == CFG.steps * c.scene.n and abs(exact.restitution - c.scene.restitution) < 1e-12
+    assert score(c, exact, CFG.steps)["hits"] == CFG.steps * c.scene.n
+    assert abs(exact.restitution - c.scene.restitution) < 1e-12
     noisy = [bound_estimate(observe(c, 0.01, 1, 4), c, CFG.steps, 0, 4) for _ in range(2)]
     assert noisy[0].to_dict() == noisy[1].to_dict() and noisy[0].restitution != c.scene.restitution
