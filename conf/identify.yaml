@@ -1,8 +1,8 @@
 # python -m pignn.identify observed=O.jsonl out=F.jsonl [steps=40] [method=fit] [starts=K] [iterations=K]
 # The fit's budget (issue 18): the same numbers serve the CLI, pignn.identify(...) and the evaluation.
 fit:
-  screen: 128  # seeded random (masses, e) guesses costed by one engine run each (≈ 1 ms)
-  starts: 4  # the lowest-cost guesses (with the contact-seeded one and m ∝ r²) that LM starts from
+  screen: 256  # seeded random (masses, e) guesses, each costed by one or two engine runs (≈ 1 ms each)
+  starts: 8  # the lowest-cost guesses that LM starts from, in lockstep (4 starts: σ = 0 accuracy 0.962, 8: 1.000 on 15 scenes)
   iterations: 25  # Levenberg–Marquardt iterations per start (each: one Jacobian, a few engine runs)
   tol: 1.0e-10  # stop a start when its cost falls by less than this share in one iteration
   seed: 0  # the starts' random stream

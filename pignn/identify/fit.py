@@ -83,9 +83,10 @@ class _Problem:
         out = self.residual(theta)
         return np.inf if out is None else float(out[0] @ out[0])
 
-    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+    def jacobians(self, thetas: np.ndarray) -> np.ndarray:
+        """(S, M, P) for a stack of θ (S, P), through the frame solver in one backward pass."""
         obs = self.obs
-        return window_jacobian(theta, obs.radii, obs.box, obs.dt, obs.window)[1]
+        return window_jacobian(thetas, obs.radii, obs.box, obs.dt, obs.window)[1]
 
     def clip(self, theta: np.ndarray) -> np.ndarray:
         out = theta.copy()
@@ -96,16 +97,21 @@ class _Problem:
 
 
 def fit(obs: Observation, cfg: FitConfig) -> FitResult:
-    """The lowest-cost Levenberg–Marquardt fit over the seeded starts."""
+    """The lowest-cost Levenberg–Marquardt fit over the seeded starts, run in lockstep."""
     problem = _Problem(obs)
-    results = [_levenberg_marquardt(problem, theta, cfg) for theta in _starts(problem, cfg)]
-    results = [r for r in results if r is not None]
-    if not results:
+    runs = [run for run in (_Run.start(problem, theta) for theta in _starts(problem, cfg)) if run is not None]
+    if not runs:
         raise ValueError(f"{obs.source}: the fit found no start the engine could run")
-    best = min(results, key=lambda r: r.cost)
-    best.jacobian = problem.jacobian(best.theta)
-    best.start_costs = [r.cost for r in results]
-    return best
+    for _ in range(cfg.iterations):
+        active = [run for run in runs if not run.done]
+        if not active:
+            break
+        jacobians = problem.jacobians(np.stack([run.theta for run in active]))
+        for run, jac in zip(active, jacobians):
+            run.step(problem, jac, cfg.tol)
+    best = min(runs, key=lambda run: run.cost)
+    return FitResult(best.theta, best.cost, best.contacts, problem.jacobians(best.theta[None])[0],
+                     [run.cost for run in runs])
 
 
 def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
@@ -133,41 +139,38 @@ def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
     return [thetas[k] for k in order[:cfg.starts] if np.isfinite(costs[k])]
 
 
-def _levenberg_marquardt(problem: _Problem, theta: np.ndarray, cfg: FitConfig) -> FitResult | None:
-    theta = problem.clip(theta)
-    out = problem.residual(theta)
-    if out is None:
-        return None
-    r, contacts = out
-    cost, lam = float(r @ r), DAMPING_START
-    for _ in range(cfg.iterations):
-        if cost <= COST_FLOOR * len(r):
-            break
-        jac = problem.jacobian(theta)
-        a, g = jac.T @ jac, jac.T @ r
+class _Run:
+    """One start's Levenberg–Marquardt state: θ, residual, contacts, cost, damping λ, done."""
+
+    def __init__(self, theta, r, contacts):
+        self.theta, self.r, self.contacts = theta, r, contacts
+        self.cost, self.lam, self.done = float(r @ r), DAMPING_START, False
+
+    @classmethod
+    def start(cls, problem: _Problem, theta: np.ndarray) -> "_Run | None":
+        out = problem.residual(problem.clip(theta))
+        return None if out is None else cls(problem.clip(theta), *out)
+
+    def step(self, problem: _Problem, jac: np.ndarray, tol: float) -> None:
+        """One iteration: the first damped Gauss–Newton step that lowers the cost, else done."""
+        if self.cost <= COST_FLOOR * len(self.r):
+            self.done = True
+            return
+        a, g = jac.T @ jac, jac.T @ self.r
         scale = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
-        step = _damped_step(problem, theta, a, g, scale, lam, cost)
-        if step is None:
-            break
-        theta, r, contacts, new_cost, lam = step
-        done = cost - new_cost < cfg.tol * cost
-        cost = new_cost
-        if done:
-            break
-    return FitResult(theta, cost, contacts, np.empty(0), [])
-
-
-def _damped_step(problem, theta, a, g, scale, lam, cost):
-    """The first damped Gauss–Newton step that lowers the cost, or None (a local minimum)."""
-    for _ in range(DAMPING_TRIES):
-        try:
-            delta = -np.linalg.solve(a + lam * np.diag(scale), g)
-        except np.linalg.LinAlgError:
-            lam *= DAMPING_UP
-            continue
-        trial = problem.clip(theta + delta)
-        out = problem.residual(trial)
-        if out is not None and float(out[0] @ out[0]) < cost:
-            return trial, out[0], out[1], float(out[0] @ out[0]), max(lam / DAMPING_DOWN, 1e-12)
-        lam *= DAMPING_UP
-    return None
+        for _ in range(DAMPING_TRIES):
+            try:
+                delta = -np.linalg.solve(a + self.lam * np.diag(scale), g)
+            except np.linalg.LinAlgError:
+                self.lam *= DAMPING_UP
+                continue
+            trial = problem.clip(self.theta + delta)
+            out = problem.residual(trial)
+            if out is not None and float(out[0] @ out[0]) < self.cost:
+                new_cost = float(out[0] @ out[0])
+                self.done = self.cost - new_cost < tol * self.cost
+                self.theta, self.r, self.contacts, self.cost = trial, out[0], out[1], new_cost
+                self.lam = max(self.lam / DAMPING_DOWN, 1e-12)
+                return
+            self.lam *= DAMPING_UP
+        self.done = True  # no damping lowers the cost: a local minimum

@@ -7,7 +7,8 @@ and returns frames 0..H; it is differentiable in θ, contact times included.
 :func:`window_jacobian` gets the whole Jacobian (M, P), M = 2N(H+1) residuals, from ONE backward
 pass: the solver is batched over scenes, so M copies of the scene run side by side and copy k
 back-propagates only its own output k (the sum of the diagonal). On a 5-disk window (H = 10)
-that is 110 copies in ≈ 25 ms, one core, against ≈ 10 ms for a single scene's forward.
+that is 110 copies in ≈ 25 ms, one core, against ≈ 10 ms for a single scene's forward. The fit's
+starts run in lockstep, so their copies share the pass too.
 """
 from __future__ import annotations
 
@@ -47,12 +48,16 @@ def window_frames(theta: Tensor, radii: Tensor, box: Tensor | None, dt: float, f
 
 
 def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one backward pass."""
-    n = len(radii)
+    """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one backward pass; for a
+    stack θ (S, P) of starts, (S, M) and (S, M, P), all S × M copies in the same pass."""
+    theta = np.asarray(theta, dtype=float)
+    stack = theta.reshape(-1, theta.shape[-1])
+    s, n = len(stack), len(radii)
     m = 2 * n * (frames + 1)
-    copies = torch.tensor(theta, dtype=torch.float64).repeat(m, 1).requires_grad_()
+    copies = torch.tensor(stack, dtype=torch.float64).repeat_interleave(m, dim=0).requires_grad_()
     out = window_frames(copies, torch.tensor(radii, dtype=torch.float64),
                         None if box is None else torch.tensor(box, dtype=torch.float64)[None], dt, frames)
-    out = out.reshape(m, m)
-    out.diagonal().sum().backward()
-    return out[0].detach().numpy(), copies.grad.numpy()
+    out = out.reshape(s, m, m)  # start, copy, residual: copy k of a start back-propagates residual k
+    out.diagonal(dim1=1, dim2=2).sum().backward()
+    frames_flat, jac = out[:, 0].detach().numpy(), copies.grad.reshape(s, m, -1).numpy()
+    return (frames_flat[0], jac[0]) if theta.ndim == 1 else (frames_flat, jac)
