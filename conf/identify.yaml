@@ -2,7 +2,8 @@
 # The fit's budget (issue 18): the same numbers serve the CLI, pignn.identify(...) and the evaluation.
 fit:
   screen: 256  # seeded random (masses, e) guesses, each costed by one or two engine runs (≈ 1 ms each)
-  starts: 8  # the lowest-cost guesses that LM starts from, in lockstep (4 starts: σ = 0 accuracy 0.962, 8: 1.000 on 15 scenes)
+  starts: 8  # the lowest-cost guesses that LM starts from, in lockstep (dev draw seed=2000, 15 scenes: accuracy
+  # at σ = 0 / 0.01 was 0.968 / 0.943 with 4 starts and 128 screened, 1.000 / 0.910 with 8 and 256)
   iterations: 25  # Levenberg–Marquardt iterations per start (each: one Jacobian, a few engine runs)
   tol: 1.0e-10  # stop a start when its cost falls by less than this share in one iteration
   seed: 0  # the starts' random stream

@@ -1,4 +1,4 @@
-"""usage: python -m pignn.identify.evaluate [scenes=K] [methods=naive,true_fd,true_line,fit] [out=R.md]
+"""usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=naive,true_fd,true_line,fit,bound] [out=R.md]
                                         [screen=K] [starts=K] [iterations=K]
 
 The table of issue 18 on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
@@ -7,6 +7,7 @@ one row per method, and per σ the forecast accuracy, the mean |e error|, the sh
 pairs with their mass ratio within 5 %, and the time per scene (in-process, one scene at a time).
 
   scenes=   scenes per body count (default: the config's scenes_per_count)
+  seed=     another draw of the suite (default: the held-out seed of conf/identify.yaml)
   methods=  comma-separated rows (default: all)
   out=      also write the table (markdown) to this file
 """
@@ -45,11 +46,14 @@ LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "bound": "linearised Cramér–Rao draw (reads the truth: a reference)"}
 
 
-def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool = False, **fit_settings) -> dict:
-    """{method: {σ: {accuracy, e_error, pairs_within_5pct, seconds_per_scene}}} on the held-out suite."""
+def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool = False, seed: int | None = None,
+             **fit_settings) -> dict:
+    """{method: {σ: {accuracy, e_error, pairs_within_5pct, seconds_per_scene}}} on the held-out suite
+    (or, with ``seed``, another draw of it: tune there, report on the held-out one)."""
     from tqdm import tqdm
 
-    suite_cfg = load("suite", **({} if scenes is None else {"scenes_per_count": scenes}))
+    changes = {k: v for k, v in (("scenes_per_count", scenes), ("seed", seed)) if v is not None}
+    suite_cfg = load("suite", **changes)
     fit_cfg = load("fit", **fit_settings)
     cases = observed_suite(suite_cfg)
     table = {m: {} for m in methods}
@@ -87,11 +91,12 @@ def _methods(raw: str) -> tuple:
 
 @cli_main(prog="pignn.identify.evaluate")
 def main(argv: list[str]) -> int:
-    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "screen": positive_int,
-                           "starts": positive_int, "iterations": positive_int})
+    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "seed": int,
+                           "screen": positive_int, "starts": positive_int, "iterations": positive_int})
     torch.set_num_threads(1)  # small tensors: threads only add contention
     budget = {k: args[k] for k in ("screen", "starts", "iterations") if k in args}
-    table = evaluate(args.get("methods", tuple(METHODS)), args.get("scenes"), sys.stderr.isatty(), **budget)
+    table = evaluate(args.get("methods", tuple(METHODS)), args.get("scenes"), sys.stderr.isatty(), args.get("seed"),
+                     **budget)
     text = markdown(table)
     print(text)
     if "out" in args:
