@@ -1,11 +1,11 @@
-"""``method=fit``: least squares on the observed frames through the exact engine and its replay.
+"""``method=fit``: least squares on the observed frames, with the gradient through the frame solver.
 
-Parameters θ = [p, v (N, 2) at frame H, log m (N,), e] (``forward.pack``). The frames 0..H are
+Parameters θ = [p, v (N, 2) at frame H, log m (N,), e] (``solver_model.pack``). The frames 0..H are
 the exact engine run *backwards* from frame H (velocities negated, restitution 1/e: reversing
-time turns u_n' = −e u_n into u_n = −u_n'/e). Why frame H and not frame 0: contacts come early
-in most windows, so the state after them is measured on many frames and the state before them on
-few; from frame H the latest contact is found whatever the masses, and a wrong mass only moves
-the earlier ones. The residual is model minus observed frames (m).
+time turns u_n' = −e u_n into u_n = −u_n'/e). Why frame H and not frame 0: the forecast starts
+there, and run backwards from it the latest contact is found whatever the masses, so a wrong mass
+only moves the earlier ones (σ = 0, 9 scenes of an earlier, tighter draw of the suite, seed 7:
+forecast accuracy 0.70 with θ at frame 0, 0.85 at frame H, from the same guesses). The residual is model minus observed frames (m).
 
 Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration takes the Jacobian through
 the differentiable frame solver (``solver_model.window_jacobian``: one batched backward pass),

@@ -5,7 +5,6 @@ contact-free frames averages the noise away (a two-frame difference does not: at
 leaves ≈ 0.14 m/s of velocity error). Contacts are read from the positions alone: a pair whose
 gap came within reach of a frame's travel. These give the fit its starts (``contact_guess``) and
 the line-fit baseline its state.
-
 """
 from __future__ import annotations
 
