@@ -45,6 +45,9 @@ def main(argv: list[str]) -> int:
     if out.exists() and src.exists() and out.resolve() == src.resolve():
         raise ValueError(f"out={out}: is the observed file itself")
     observations = read_observations(src)  # validated: a bad line raises ValueError naming file:line
+    import torch
+
+    torch.set_num_threads(1)  # tensors of a few hundred entries: more threads only add contention
     if out.suffix == ".json" and len(observations) != 1:
         raise ValueError(f"out={out}: {src} holds {len(observations)} observations; name a .jsonl output")
     # keys not given keep the API's defaults
