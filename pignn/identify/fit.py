@@ -70,12 +70,15 @@ class _Problem:
         self.target = obs.observed.reshape(-1)
 
     def residual(self, theta: np.ndarray):
-        """(r (M,), contacts), or None where the engine cannot finish the window (collapse)."""
+        """(r (M,), contacts), or None where the engine cannot finish the window (collapse, overflow)."""
         p, v, log_m, e = unpack(theta, self.n)
-        try:
-            frames, _, contacts = run_logged(p, -v, np.exp(log_m), self.obs.radii, 1.0 / e, self.obs.box,
-                                             self.obs.dt, self.obs.window)
+        try:  # a wild trial step (a mass near its bound, a huge speed) may overflow: it is refused below
+            with np.errstate(over="ignore", invalid="ignore"):
+                frames, _, contacts = run_logged(p, -v, np.exp(log_m), self.obs.radii, 1.0 / e, self.obs.box,
+                                                 self.obs.dt, self.obs.window)
         except EventLimitError:
+            return None
+        if not np.isfinite(frames).all():
             return None
         return frames[::-1].reshape(-1) - self.target, contacts
 

@@ -85,3 +85,14 @@ def test_cli_writes_one_estimate_a_line(tmp_path, capsys):
     assert math.isclose(first["masses"][1] / first["masses"][0], 2.0, rel_tol=1e-6)
     assert np.array(first["positions"]).shape == (8, 2, 2)
     assert second["restitution"] is None and second["masses"] == [None, None]
+
+
+def test_a_wall_contact_in_a_box_is_fitted_too():
+    # 0 hits 1 head on, 1 bounces off the xmax wall and meets 0 again: e shows in all three
+    pos, vel = np.array([[0.0, 0.0], [1.2, 0.05]]), np.array([[2.0, 0.0], [0.0, 0.0]])
+    box = (-3.0, -3.0, 2.4, 3.0)
+    p, _, contacts = run_logged(pos, vel, np.array([1.0, 0.6]), np.array([0.5, 0.4]), 0.85, box, 0.1, 10)
+    assert [c.partner for c in contacts] == [1, -3, 0]  # a pair, the xmax wall, the pair again
+    est = identify(Observation([0.5, 0.4], p.tolist(), box=list(box)), steps=5)
+    assert math.isclose(est.restitution, 0.85, rel_tol=1e-6)
+    assert math.isclose(est.masses[1] / est.masses[0], 0.6, rel_tol=1e-6)
