@@ -1,4 +1,5 @@
 """usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=naive,true_fd,true_line,fit,bound] [out=R.md]
+                                        [figures=DIR]
                                         [screen=K] [starts=K] [iterations=K]
 
 The table of issue 18 on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
@@ -10,6 +11,7 @@ pairs with their mass ratio within 5 %, and the time per scene (in-process, one 
   seed=     another draw of the suite (default: the held-out seed of conf/identify.yaml)
   methods=  comma-separated rows (default: all)
   out=      also write the table (markdown) to this file
+  figures=  also draw estimated against true mass ratio (fit, bound) and the error in e against σ here
 """
 from __future__ import annotations
 
@@ -47,9 +49,10 @@ LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
 
 
 def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool = False, seed: int | None = None,
-             **fit_settings) -> dict:
+             rows: dict | None = None, **fit_settings) -> dict:
     """{method: {σ: {accuracy, e_error, pairs_within_5pct, seconds_per_scene}}} on the held-out suite
-    (or, with ``seed``, another draw of it: tune there, report on the held-out one)."""
+    (or, with ``seed``, another draw of it: tune there, report on the held-out one). A ``rows`` dict
+    is filled with the per-case scores, {method: {σ: [row, ...]}}, for the figures."""
     from tqdm import tqdm
 
     changes = {k: v for k, v in (("scenes_per_count", scenes), ("seed", seed)) if v is not None}
@@ -60,11 +63,13 @@ def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool =
     for sigma in suite_cfg.noise:
         observations = [observe(c, sigma, suite_cfg.seed, k) for k, c in enumerate(cases)]
         for method in methods:
-            start, rows = time.perf_counter(), []
+            start, kept = time.perf_counter(), []
             for k, (obs, case) in enumerate(tqdm(list(zip(observations, cases)), desc=f"{method} σ={sigma:g}",
                                                  disable=not progress, file=sys.stderr)):
-                rows.append(score(case, METHODS[method](obs, case, k, suite_cfg.steps, fit_cfg), suite_cfg.steps))
-            table[method][sigma] = {**summarise(rows), "seconds_per_scene": (time.perf_counter() - start) / len(cases)}
+                kept.append(score(case, METHODS[method](obs, case, k, suite_cfg.steps, fit_cfg), suite_cfg.steps))
+            table[method][sigma] = {**summarise(kept), "seconds_per_scene": (time.perf_counter() - start) / len(cases)}
+            if rows is not None:
+                rows.setdefault(method, {})[sigma] = kept
     return table
 
 
@@ -91,16 +96,24 @@ def _methods(raw: str) -> tuple:
 
 @cli_main(prog="pignn.identify.evaluate")
 def main(argv: list[str]) -> int:
-    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "seed": int,
+    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "figures": Path, "seed": int,
                            "screen": positive_int, "starts": positive_int, "iterations": positive_int})
     torch.set_num_threads(1)  # small tensors: threads only add contention
     budget = {k: args[k] for k in ("screen", "starts", "iterations") if k in args}
+    rows: dict = {}
     table = evaluate(args.get("methods", tuple(METHODS)), args.get("scenes"), sys.stderr.isatty(), args.get("seed"),
-                     **budget)
+                     rows, **budget)
     text = markdown(table)
     print(text)
     if "out" in args:
         atomic_write_text(args["out"], text + "\n")
+    if "figures" in args:
+        from .figures import e_error_plot, mass_ratio_plot
+
+        for method in [m for m in ("fit", "bound") if m in rows]:
+            mass_ratio_plot(rows[method], args["figures"] / f"mass_ratio_{method}.png", method)
+        e_error_plot({m: rows[m] for m in rows if m in ("naive", "fit", "bound")},
+                     args["figures"] / "e_error.png")
     return 0
 
 

@@ -5,7 +5,8 @@ the exact engine run *backwards* from frame H (velocities negated, restitution 1
 time turns u_n' = −e u_n into u_n = −u_n'/e). Why frame H and not frame 0: the forecast starts
 there, and run backwards from it the latest contact is found whatever the masses, so a wrong mass
 only moves the earlier ones (σ = 0, 9 scenes of an earlier, tighter draw of the suite, seed 7:
-forecast accuracy 0.70 with θ at frame 0, 0.85 at frame H, from the same guesses). The residual is model minus observed frames (m).
+forecast accuracy 0.70 with θ at frame 0, 0.85 at frame H, from the same guesses). The residual
+is model minus observed frames (m).
 
 Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration takes the Jacobian through
 the differentiable frame solver (``solver_model.window_jacobian``: one batched backward pass),

@@ -22,7 +22,8 @@ MASS_RATIO_TOL = 1.05  # a mass ratio within 5 % counts as identified
 
 
 def score(case: ObservedCase, est: Estimate, steps: int) -> dict:
-    """Sufficient statistics of one case: hits, body_frames, e_error (None if no ê), pairs_ok, pairs."""
+    """Sufficient statistics of one case: hits, body_frames, e_error (None if no ê), pairs_ok, pairs,
+    and ratios, the (true, estimated) log mass ratio of each colliding pair, for the figures."""
     h, radii = case.window, case.scene.radii
     truth = case.truth.positions[h:h + steps + 1]
     err = np.linalg.norm(est.positions[1:steps + 1] - truth[1:], axis=-1)  # (steps, N)
@@ -30,9 +31,11 @@ def score(case: ObservedCase, est: Estimate, steps: int) -> dict:
     e_error = None if est.restitution is None else abs(est.restitution - case.scene.restitution)
     pairs = colliding_pairs(case.contacts)
     m, m_hat = case.scene.masses, est.masses
-    ok = sum(abs(math.log(m_hat[i] / m_hat[j]) - math.log(m[i] / m[j])) <= math.log(MASS_RATIO_TOL)
-             for i, j in pairs if np.isfinite(m_hat[i]) and np.isfinite(m_hat[j]))
-    return {"hits": hits, "body_frames": err.size, "e_error": e_error, "pairs_ok": int(ok), "pairs": len(pairs)}
+    ratios = [(math.log(m[i] / m[j]), math.log(m_hat[i] / m_hat[j]) if np.isfinite(m_hat[[i, j]]).all() else math.nan)
+              for i, j in pairs]  # (true, estimated) log mass ratio of each colliding pair; NaN: not identified
+    ok = sum(abs(est - true) <= math.log(MASS_RATIO_TOL) for true, est in ratios)
+    return {"hits": hits, "body_frames": err.size, "e_error": e_error, "pairs_ok": int(ok), "pairs": len(pairs),
+            "ratios": ratios}
 
 
 def summarise(rows: list[dict]) -> dict:

@@ -111,3 +111,10 @@ def test_the_bound_draw_is_the_truth_without_noise_and_seeded_with_it(cases):
     assert abs(exact.restitution - c.scene.restitution) < 1e-12
     noisy = [bound_estimate(observe(c, 0.01, 1, 4), c, CFG.steps, 0, 4) for _ in range(2)]
     assert noisy[0].to_dict() == noisy[1].to_dict() and noisy[0].restitution != c.scene.restitution
+
+
+def test_evaluate_draws_its_figures(tmp_path):
+    from pignn.identify.evaluate import main
+
+    assert main(["scenes=1", "methods=naive,bound", f"figures={tmp_path}"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["e_error.png", "mass_ratio_bound.png"]
