@@ -44,8 +44,12 @@ MIN_TIMING_S = 1.0  # s; each measurement is repeated for this long at least (th
 
 
 def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3, 0.5), mass=(0.5, 5.0),
-                  speed=(0.5, 3.0)) -> Scene:
-    """``n`` disks at area fraction ``packing`` on a jittered lattice, random headings; a Scene."""
+                  speed=(0.5, 3.0), velocity_sigma: float | None = None, boxed: bool = False) -> Scene:
+    """``n`` disks at area fraction ``packing`` on a jittered lattice; a Scene.
+
+    Velocities: random headings at speeds U(``speed``), or N(0, ``velocity_sigma``²) per axis when
+    given (issue 19's scenes). ``boxed``: in the box that just encloses the lattice, else free space.
+    """
     r = rng.uniform(*radius, size=n)
     kx = math.ceil(math.sqrt(n))
     ky = math.ceil(n / kx)
@@ -56,9 +60,13 @@ def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3,
     cells = np.stack(np.meshgrid(np.arange(kx), np.arange(ky)), -1).reshape(-1, 2)[:n]
     jitter = (a / 2 - r - LATTICE_GAP / 2)[:, None]
     pos = (cells + 0.5) * a + rng.uniform(-1.0, 1.0, size=(n, 2)) * jitter
-    angle = rng.uniform(0, 2 * np.pi, size=n)
-    vel = rng.uniform(*speed, size=n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
-    return Scene(pos, vel, rng.uniform(*mass, size=n), r, source=f"lattice N={n} packing={packing:g}")
+    if velocity_sigma is None:
+        angle = rng.uniform(0, 2 * np.pi, size=n)
+        vel = rng.uniform(*speed, size=n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
+    else:
+        vel = rng.normal(0.0, velocity_sigma, size=(n, 2))
+    return Scene(pos, vel, rng.uniform(*mass, size=n), r, box=(0.0, 0.0, kx * a, ky * a) if boxed else None,
+                 source=f"lattice N={n} packing={packing:g}{' boxed' if boxed else ''}")
 
 
 def _mem_mb(key: str) -> float:
@@ -204,19 +212,37 @@ def _full_edges(n_per_scene: int, scenes: int = 1) -> int:
     return scenes * n_per_scene * (n_per_scene - 1)
 
 
+SCALE_PARTS = ("graphs", "solver")  # scale.parts: the graph kinds' cost, and the frame solver at scale (issue 19)
+
+
 def run_scale_bench(cfg: dict, out_dir) -> dict:
-    """The scale suite of ``cfg``; writes scale.md, scale.json, scale.png into ``out_dir``."""
+    """The scale suite of ``cfg``: ``scale.parts`` graphs (scale.md, scale.json, scale.png) and solver
+    (``solver_scale``: solver_scale.md, .json, .png), into ``out_dir``; ``written`` lists the files."""
     sc = cfg["scale"]
+    parts = list(sc.get("parts", SCALE_PARTS))
+    bad = [p for p in parts if p not in SCALE_PARTS]
+    if bad:
+        raise ValueError(f"scale.parts: unknown part {bad[0]!r}; choose from {', '.join(SCALE_PARTS)}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    try:
-        result = _measure_all(cfg, sc)
-    finally:
-        torch.set_num_threads(threads)
-    result["markdown"] = markdown(result, sc)
-    _write(result, out_dir)
+    result = {"markdown": "", "verdict": "", "written": []}
+    if "graphs" in parts:
+        threads = torch.get_num_threads()
+        torch.set_num_threads(int(cfg.get("threads", 1)))
+        try:
+            result = _measure_all(cfg, sc)
+        finally:
+            torch.set_num_threads(threads)
+        result["markdown"] = markdown(result, sc)
+        _write(result, out_dir)
+        result["written"] = [out_dir / name for name in ("scale.md", "scale.json", "scale.png")]
+    if "solver" in parts:
+        from .solver_scale import run_solver_scale
+
+        solver = run_solver_scale(cfg, out_dir)
+        result["solver"] = solver
+        result["markdown"] += "\n### The frame solver at scale\n\n" + solver["markdown"]
+        result["written"] += [out_dir / name for name in ("solver_scale.md", "solver_scale.json", "solver_scale.png")]
     return result
 
 

@@ -45,6 +45,10 @@ def engine_runner(spec: dict):
         from .exact import rollout
 
         return lambda scene, steps: rollout(scene, steps)
+    if spec["engine"] == "solver":
+        from .solver_engine import rollout as batched
+
+        return lambda scene, steps: batched([scene], [steps])[0]
     from .pymunk_engine import rollout, settings_for
 
     options = {k: v for k, v in spec.items() if k not in ("engine", "preset", "substeps")}

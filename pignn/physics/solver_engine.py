@@ -3,6 +3,8 @@
 Every scene of the list is rolled out in one batch, frame by frame, with
 :func:`frame_solver.resolve_frame` (paper eq. 4 at every contact, chains in time order): the
 exact engine's answer to round-off, in torch, for many scenes at once. No network is involved.
+A frame is never allowed to end early: past the solver's event cap it raises
+:class:`~pignn.physics.exact.EventLimitError` naming the scene and the frame, as the exact engine does.
 """
 from __future__ import annotations
 
@@ -11,22 +13,24 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from .frame_solver import resolve_frame
+from .exact import EventLimitError
+from .frame_solver import FrameCapError, resolve_frame
 from .scene import Scene, Trajectory
 
 CHUNK = 4096  # scenes per batch: bounds memory for long .jsonl inputs
 
 
 def rollout(scenes: Sequence[Scene], steps: Sequence[int]) -> list[Trajectory]:
-    """One trajectory per scene, ``steps[k]`` frames for scene k; all scenes share one dt each chunk."""
+    """One trajectory per scene, ``steps[k]`` frames for scene k; all scenes share one dt each chunk.
+    ``collisions`` counts every contact (pairs and walls: the solver counts them together)."""
     out: list[Trajectory] = []
     for lo in range(0, len(scenes), CHUNK):
-        out.extend(_chunk(list(scenes[lo:lo + CHUNK]), list(steps[lo:lo + CHUNK])))
+        out.extend(_chunk(list(scenes[lo:lo + CHUNK]), list(steps[lo:lo + CHUNK]), lo))
     return out
 
 
 @torch.no_grad()
-def _chunk(scenes: list[Scene], steps: list[int]) -> list[Trajectory]:
+def _chunk(scenes: list[Scene], steps: list[int], first: int) -> list[Trajectory]:
     dts = {s.dt for s in scenes}
     if len(dts) > 1:  # one batch advances one clock: split by dt
         return [t for dt in sorted(dts) for t in rollout([s for s in scenes if s.dt == dt],
@@ -39,12 +43,19 @@ def _chunk(scenes: list[Scene], steps: list[int]) -> list[Trajectory]:
     box = None
     if any(s.box is not None for s in scenes):
         box = torch.tensor([s.box if s.box is not None else (np.nan,) * 4 for s in scenes], dtype=torch.float64)
-    ps, vs = [pos], [vel]
-    for _ in range(max(steps)):
-        ev = resolve_frame(ps[-1], vs[-1], mass, radius, e, batch, box, scenes[0].dt, len(scenes))
+    ps, vs, events = [pos], [vel], torch.zeros(len(scenes), dtype=torch.long)
+    for frame in range(1, max(steps) + 1):
+        try:
+            ev = resolve_frame(ps[-1], vs[-1], mass, radius, e, batch, box, scenes[0].dt, len(scenes),
+                               on_cap="raise")
+        except FrameCapError as err:
+            k = err.scenes[0]
+            raise EventLimitError(f"frame solver: scene {first + k} ({scenes[k].source}), frame {frame}: more "
+                                  f"than {err.cap} event iterations in one window of the frame") from None
         ps.append(ev.pos)
         vs.append(ev.vel)
+        events += ev.events * (frame <= torch.tensor(steps))
     p, v = torch.stack(ps).numpy(), torch.stack(vs).numpy()
     bounds = np.concatenate([[0], np.cumsum([s.n for s in scenes])])
-    return [Trajectory(p[: k + 1, a:b].copy(), v[: k + 1, a:b].copy(), dt=s.dt)
-            for s, k, a, b in zip(scenes, steps, bounds[:-1], bounds[1:])]
+    return [Trajectory(p[: k + 1, a:b].copy(), v[: k + 1, a:b].copy(), dt=s.dt, collisions=int(c))
+            for s, k, a, b, c in zip(scenes, steps, bounds[:-1], bounds[1:], events.tolist())]

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENES = ROOT.parent / "shared" / "scenes"
 cli = importlib.import_module("pignn.simulate")  # not `import pignn.simulate`: that name is also the API function
 
-ENGINES = ["exact", "pymunk"]
+ENGINES = ["exact", "solver", "pymunk"]
 
 
 def scene(**changes) -> dict:
