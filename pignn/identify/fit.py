@@ -18,7 +18,7 @@ lowest-cost of (``_starts``) each (log m, e) guess
 
 - the contact-seeded guess (``starts.contact_guess``: mass ratios and e from the velocity changes
   across the contacts seen);
-- m ∝ r² and e = E_DEFAULT;
+- m ∝ r² and e = ``starts.E_GUESS``;
 - ``screen`` seeded random draws,
 
 with each of two states at frame H: a line through each disk's last contact-free frames, and a
@@ -39,7 +39,7 @@ from .config import FitConfig
 from .events import Contact, run_logged
 from .observation import Observation
 from .solver_model import pack, unpack, window_jacobian
-from .starts import contact_guess, first_line_state, last_line_state
+from .starts import E_GUESS, contact_guess, first_line_state, last_line_state
 
 LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer a disk scene
 E_BOUNDS = (0.05, 1.0)  # e; the backward run needs 1/e, and e < 0.05 is a collapse, not a bounce
@@ -47,7 +47,6 @@ DAMPING_START, DAMPING_UP, DAMPING_DOWN = 1e-3, 4.0, 3.0
 DAMPING_TRIES = 12  # damped steps tried per iteration before the start is declared converged
 LOG_MASS_DRAW = (-1.15, 1.15)  # log m of the screen's draws: a factor 10 between the extremes
 E_START = (0.3, 1.0)  # e of the screen's draws
-E_DEFAULT = 0.75  # e of the m ∝ r² start
 COST_FLOOR = 1e-24  # m² per residual: below this the fit has hit round-off
 
 
@@ -126,9 +125,9 @@ def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
     obs = problem.obs
     pos_h, vel_h = last_line_state(obs)
     pos_0, vel_0 = first_line_state(obs)
-    _, _, log_m, e = contact_guess(obs)
+    log_m, e = contact_guess(obs)
     rng = np.random.default_rng(cfg.seed)
-    guesses = [(log_m, e), (np.log(obs.radii**2), E_DEFAULT)]
+    guesses = [(log_m, e), (np.log(obs.radii**2), E_GUESS)]
     guesses += [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(cfg.screen)]
     thetas = []
     for lm, ee in guesses:

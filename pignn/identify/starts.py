@@ -3,8 +3,9 @@
 Between contacts a disk moves on a straight line, so a least-squares line through a run of
 contact-free frames averages the noise away (a two-frame difference does not: at σ = 0.01 m it
 leaves ≈ 0.14 m/s of velocity error). Contacts are read from the positions alone: a pair whose
-gap came within reach of a frame's travel. These give the fit its starts (``contact_guess``) and
-the line-fit baseline its state.
+gap came within reach of a frame's travel, or a visible kink in one disk's path. These give the
+fit its starts (``first_line_state``, ``last_line_state``, ``contact_guess``) and the line-fit
+baseline its state.
 """
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ REACH_FRAMES = 0.6  # a pair "touched" if its smallest gap ≤ this × (|v_i| + 
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top
 MAD_TO_SIGMA = 1.4826  # median absolute deviation → σ of a Gaussian
 E_RANGE = (0.05, 1.0)  # a read-off e is clipped into this range
+E_GUESS = 0.75  # e when no contact shows it: the middle of the e the issue asks for, [0.5, 1]
 KINK_GATE = 4.0  # a second difference above this many of its noise σ's is a velocity change
 KINK_FLOOR = 1e-9  # m: ... and above this one when there is no noise (round-off of exact frames)
 
@@ -123,16 +125,12 @@ def first_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return pos, vel
 
 
-def contact_guess(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """A start for the fit: state at frame 0 from each disk's first run, log masses from the
-    velocity changes across each seen pair contact (momentum: m_i Δv_i·n = −m_j Δv_j·n), e from the
-    normal approach speed before and after. Returns pos, vel (N, 2), log m (N,), e."""
+def contact_guess(obs: Observation) -> tuple[np.ndarray, float]:
+    """(log m (N,), e) read off the seen pair contacts: log mass ratios from the velocity changes
+    across each (momentum: m_i Δv_i·n = −m_j Δv_j·n), e from the normal approach speed before and
+    after; E_GUESS where no contact has a run on both sides."""
     contacts = seen_contacts(obs)
     runs = segments(obs, contacts)
-    pos, vel = obs.observed[0].copy(), (obs.observed[1] - obs.observed[0]) / obs.dt
-    for i, body_runs in enumerate(runs):
-        if body_runs:
-            pos[i], vel[i] = line_fit(obs, i, body_runs[0], 0)
     ratios, es = [], []
     for c in contacts:
         if c.partner < 0:
@@ -150,8 +148,8 @@ def contact_guess(obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray,
         if approach < 0:
             es.append(-((aj - ai) @ n) / approach)
     log_m = _log_masses(obs.radii, ratios)
-    e = float(np.clip(np.median(es), *E_RANGE)) if es else 0.75
-    return pos, vel, log_m, e
+    e = float(np.clip(np.median(es), *E_RANGE)) if es else E_GUESS
+    return log_m, e
 
 
 def _velocity_change(obs, body_runs, body, frame):
