@@ -1,4 +1,4 @@
-# python -m pignn.identify observed=O.jsonl out=F.jsonl [steps=40] [method=fit] [starts=K] [iterations=K]
+# python -m pignn.identify observed=O.jsonl out=F.jsonl [steps=40] [method=fit] [screen=K] [starts=K] [iterations=K]
 # The fit's budget (issue 18): the same numbers serve the CLI, pignn.identify(...) and the evaluation.
 fit:
   screen: 256  # seeded random (masses, e) guesses, each costed by one or two engine runs (≈ 1 ms each)
@@ -13,4 +13,4 @@ suite:  # the held-out observed suite (DESIGN §6 "observed")
   window: 10  # H: frames 0..H are observed
   steps: 40  # forecast frames scored
   noise: [0.0, 0.005, 0.01, 0.02]  # σ in m
-  seed: 1000  # held out: training and tests use other seeds
+  seed: 1000  # held out: tests and tuning (evaluate seed=2000) use other seeds
