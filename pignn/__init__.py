@@ -8,7 +8,7 @@
 """
 from .physics import Scene, Trajectory, simulate
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 __all__ = ["Scene", "Trajectory", "simulate", "load_model", "identify", "__version__"]
 
 

@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import sys
 import time
-import types
 from pathlib import Path
 
+from pignn.cli.callable_module import make_callable
 from pignn.cli.args import choice, cli_main, parse_kv, positive_int
 from pignn.physics.engines import ENGINES, simulate
 from pignn.physics.scene import Scene, Trajectory, read_scenes, write_trajectories
@@ -87,16 +87,9 @@ def _rollout(scenes: list[Scene], engine: str, steps: int | None, options: dict)
     return trajectories
 
 
-class _CallableModule(types.ModuleType):
-    """``import pignn.simulate`` rebinds the package attribute ``pignn.simulate`` (the API
-    function of DESIGN §7) to this module; calling the module keeps ``pignn.simulate(scene, ...)``
-    and a later ``from pignn import simulate`` working."""
-
-    def __call__(self, *args, **kwargs):
-        return simulate(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule
+# ``import pignn.simulate`` rebinds the package attribute ``pignn.simulate`` (the API function of
+# DESIGN §7) to this module; calling the module keeps ``pignn.simulate(scene, ...)`` working.
+make_callable(__name__, simulate)
 
 if __name__ == "__main__":
     sys.exit(main())
