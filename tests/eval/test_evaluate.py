@@ -96,7 +96,7 @@ def test_evaluate_cli_on_an_empty_sweep_exits_2(tmp_path):
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
 def test_residual_false_scores_the_prior_alone(tmp_path):
-    metrics = evaluate_checkpoint(None, tmp_path, {"small": {"n_bodies": [3], "steps": 10}}, n_scenes=3,
+    metrics = evaluate_checkpoint(SHIPPED.parent / "hybrid.ckpt", tmp_path, {"small": {"n_bodies": [3], "steps": 10}}, n_scenes=3,
                                   seed=0, test_split=False, residual=False)
     assert metrics["residual"] is False and 0.0 <= metrics["small/accuracy"] <= 1.0
 
@@ -107,7 +107,7 @@ def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
 
     from pignn.model.checkpoint import load_model, without_residual
 
-    model = load_model(residual=True)
+    model = load_model(SHIPPED.parent / "hybrid.ckpt", residual=True)
     before = [p.detach().clone() for p in model.simulator.parameters()]
     prior = without_residual(model)
     assert prior is not model and prior.simulator is not model.simulator
