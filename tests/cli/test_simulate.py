@@ -299,3 +299,16 @@ def test_parse_kv():
                        (["n=0"], "n=0"), ([], "'a'"), (["a=1", "z=1"], "'z'"), (["=1", "a=1"], "key=value")]:
         with pytest.raises(ValueError, match=word):
             parse_kv(argv, spec, {"a"})
+
+
+def test_the_output_file_gets_the_users_umask(tmp_path):
+    import os
+
+    from pignn.physics.scene import atomic_write_text
+
+    old = os.umask(0o022)
+    try:
+        atomic_write_text(tmp_path / "t.json", "{}\n")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "t.json").stat().st_mode & 0o777 == 0o644
