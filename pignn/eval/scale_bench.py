@@ -28,6 +28,7 @@ import math
 import os
 import pickle
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +68,17 @@ def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3,
         vel = rng.normal(0.0, velocity_sigma, size=(n, 2))
     return Scene(pos, vel, rng.uniform(*mass, size=n), r, box=(0.0, 0.0, kx * a, ky * a) if boxed else None,
                  source=f"lattice N={n} packing={packing:g}{' boxed' if boxed else ''}")
+
+
+@contextmanager
+def torch_threads(n: int):
+    """torch.set_num_threads(n) for the block, restored after it whatever happens."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _mem_mb(key: str) -> float:
@@ -227,12 +239,8 @@ def run_scale_bench(cfg: dict, out_dir) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     result = {"markdown": "", "verdict": "", "written": []}
     if "graphs" in parts:
-        threads = torch.get_num_threads()
-        torch.set_num_threads(int(cfg.get("threads", 1)))
-        try:
+        with torch_threads(cfg.get("threads", 1)):
             result = _measure_all(cfg, sc)
-        finally:
-            torch.set_num_threads(threads)
         result["markdown"] = markdown(result, sc)
         _write(result, out_dir)
         result["written"] = [out_dir / name for name in ("scale.md", "scale.json", "scale.png")]

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..physics.scene import Scene, atomic_write_text
 from .metrics import HEADLINE_TAU
-from .scale_bench import _mem_mb, in_child, lattice_scene
+from .scale_bench import _mem_mb, in_child, lattice_scene, torch_threads
 
 log = logging.getLogger(__name__)
 
@@ -109,15 +109,9 @@ def fitted_exponent(rows: list[dict]) -> float | None:
 
 def run_solver_scale(cfg: dict, out_dir) -> dict:
     """The rows, fits and targets of the module docstring; writes the three files into ``out_dir``."""
-    import torch
-
     sc, seed = cfg["scale"]["solver"], int(cfg["seed"])
-    threads = torch.get_num_threads()
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    try:
+    with torch_threads(cfg.get("threads", 1)):
         rows = _measure(sc, seed)
-    finally:
-        torch.set_num_threads(threads)
     result = {"config": sc, "rows": rows, "fits": _fits(rows)}
     result["targets"] = targets(result, sc)
     result["markdown"] = markdown(result, sc)

@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from ..physics.scene import Scene, Trajectory
+from ..physics.scene import Scene, Trajectory, stack_boxes, stack_scenes
 from .simulator import LearnedSimulator, State
 
 ROLLOUT_CHUNK = 4096  # scenes per batched rollout; bounds memory for long .jsonl inputs
@@ -23,18 +23,12 @@ def state_from_scenes(scenes: Sequence[Scene], device="cpu") -> State:
     scenes = list(scenes)
     if not scenes:
         raise ValueError("state_from_scenes: no scenes given")
-    counts = [s.n for s in scenes]
-    cat = lambda arrs: torch.as_tensor(np.concatenate(arrs), dtype=torch.float64, device=device)
-    box = None
-    if any(s.box is not None for s in scenes):
-        box = torch.tensor([s.box if s.box is not None else (np.nan,) * 4 for s in scenes],
-                           dtype=torch.float64, device=device)
-    return State(pos=cat([s.positions for s in scenes]), vel=cat([s.velocities for s in scenes]),
-                 mass=cat([s.masses for s in scenes]), radius=cat([s.radii for s in scenes]),
-                 restitution=cat([np.full(s.n, s.restitution) for s in scenes]),
-                 batch=torch.repeat_interleave(torch.arange(len(scenes), device=device),
-                                               torch.tensor(counts, device=device)),
-                 box=box)
+    pos, vel, mass, radius, batch = (torch.as_tensor(a, device=device) for a in stack_scenes(scenes))
+    pos, vel, mass, radius = (t.to(torch.float64) for t in (pos, vel, mass, radius))
+    restitution = torch.tensor([s.restitution for s in scenes], dtype=torch.float64, device=device)[batch]
+    boxes = stack_boxes(scenes)
+    box = None if boxes is None else torch.as_tensor(boxes, device=device)
+    return State(pos=pos, vel=vel, mass=mass, radius=radius, restitution=restitution, batch=batch.long(), box=box)
 
 
 def device_of(module: torch.nn.Module) -> torch.device:

@@ -41,16 +41,25 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
     return LearnedSimulator(**args)
 
 
-def uses_events(model_cfg: dict) -> bool:
-    """Whether a model config runs the learned response inside the frame solver's event loop
-    (``kinematics: events``; the run config's validation allows it only with the impulse decoder and
-    no prior). A hybrid or the paper's per-node Δv decoder resolves its frame at once (``frame``)."""
+def kinematics_problem(model_cfg: dict) -> str | None:
+    """Why a model config's ``kinematics`` cannot run (None if it can): ``events`` runs the learned
+    response inside the frame solver's event loop, which needs the impulse decoder and no prior; a
+    hybrid or the paper's per-node Δv decoder resolves its frame at once (``frame``)."""
     kinematics = model_cfg.get("kinematics", "frame")
     if kinematics not in KINEMATICS:
-        raise ValueError(f"model.kinematics must be one of {', '.join(KINEMATICS)}, got {kinematics!r}")
+        return f"must be one of {', '.join(KINEMATICS)}, got {kinematics!r}"
     if kinematics == "events" and (model_cfg["decoder"] != "impulse" or model_cfg["prior"]):
-        raise ValueError("model.kinematics=events needs model.decoder=impulse and model.prior=false")
-    return kinematics == "events"
+        return ("=events needs model.decoder=impulse and model.prior=false (the hybrid and the node decoder "
+                "resolve a frame at once: model.kinematics=frame)")
+    return None
+
+
+def uses_events(model_cfg: dict) -> bool:
+    """Whether a model config runs the learned response inside the event loop; ValueError if it cannot run."""
+    problem = kinematics_problem(model_cfg)
+    if problem:
+        raise ValueError(f"model.kinematics{'' if problem.startswith('=') else ' '}{problem}")
+    return model_cfg.get("kinematics", "frame") == "events"
 
 
 def upgraded(cfg: dict) -> dict:

@@ -343,6 +343,14 @@ def atomic_write_text(path, text: str) -> None:
         raise
 
 
+def stack_boxes(scenes: Iterable[Scene]):
+    """Each scene's box as (B, 4) rows, NaN rows for free space; None when no scene has a box."""
+    scenes = list(scenes)
+    if not any(s.box is not None for s in scenes):
+        return None
+    return np.array([s.box if s.box is not None else (np.nan,) * 4 for s in scenes], dtype=np.float64)
+
+
 def stack_scenes(scenes: Iterable[Scene]):
     """Concatenate scenes into flat arrays plus a per-body scene index (for batched engines)."""
     scenes = list(scenes)

@@ -15,7 +15,7 @@ import torch
 
 from .exact import EventLimitError
 from .frame_solver import FrameCapError, resolve_frame
-from .scene import Scene, Trajectory
+from .scene import Scene, Trajectory, stack_boxes, stack_scenes
 
 CHUNK = 4096  # scenes per batch: bounds memory for long .jsonl inputs
 
@@ -35,14 +35,10 @@ def _chunk(scenes: list[Scene], steps: list[int], first: int) -> list[Trajectory
     if len(dts) > 1:  # one batch advances one clock: split by dt
         return [t for dt in sorted(dts) for t in rollout([s for s in scenes if s.dt == dt],
                                                          [k for s, k in zip(scenes, steps) if s.dt == dt])]
-    cat = lambda arrs: torch.as_tensor(np.concatenate(arrs), dtype=torch.float64)
-    pos, vel = cat([s.positions for s in scenes]), cat([s.velocities for s in scenes])
-    mass, radius = cat([s.masses for s in scenes]), cat([s.radii for s in scenes])
-    e = cat([np.full(s.n, s.restitution) for s in scenes])
-    batch = torch.repeat_interleave(torch.arange(len(scenes)), torch.tensor([s.n for s in scenes]))
-    box = None
-    if any(s.box is not None for s in scenes):
-        box = torch.tensor([s.box if s.box is not None else (np.nan,) * 4 for s in scenes], dtype=torch.float64)
+    pos, vel, mass, radius, batch = (torch.as_tensor(a) for a in stack_scenes(scenes))
+    e = mass.new_tensor(np.array([s.restitution for s in scenes]))[batch]
+    boxes = stack_boxes(scenes)
+    box = None if boxes is None else torch.as_tensor(boxes)
     ps, vs, events = [pos], [vel], torch.zeros(len(scenes), dtype=torch.long)
     for frame in range(1, max(steps) + 1):
         try:

@@ -6,7 +6,7 @@ cover types and ranges, which YAML cannot express.
 from __future__ import annotations
 
 from ..graphs.features import FEATURE_KINDS
-from ..model.checkpoint import KINEMATICS
+from ..model.checkpoint import KINEMATICS, kinematics_problem
 from ..model.decoders import DECODERS as _DECODERS, FORMS, SCALES
 from .losses import WEIGHTED_TERMS
 
@@ -104,9 +104,9 @@ def validate_config(cfg: dict) -> None:
         _fail("model.impulse_form", f"={m['impulse_form']} needs model.decoder=impulse and model.prior=false",
               m["impulse_form"])
     _choice(m["kinematics"], "model.kinematics", KINEMATICS)
-    if m["kinematics"] == "events" and (m["decoder"] != "impulse" or m["prior"]):
-        _fail("model.kinematics", "=events needs model.decoder=impulse and model.prior=false (the hybrid and the "
-              "node decoder resolve a frame at once: model.kinematics=frame)", m["kinematics"])
+    problem = kinematics_problem(m)
+    if problem:
+        _fail("model.kinematics", problem, m["kinematics"])
     if m["kinematics"] == "events" and (m["impulse_form"] != "linear" or m["impulse_scale"] != "global"):
         _fail("model.impulse_form", "and model.impulse_scale shape the frame decoders' outputs; with "
               "model.kinematics=events the contact response has its own units (model/response.py)", m["impulse_form"])
