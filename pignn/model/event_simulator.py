@@ -3,8 +3,8 @@
 One frame (``forward``)::
 
     graph   = contact graph + wall ghosts      pairs and walls that can touch within dt
-    h       = network(features)                once per frame, only on bodies with an edge
     events  = resolve_frame(state, response)   every contact in time order (frame solver)
+    h       = network(features)                on the graph's components that a contact reaches
     J_k     = response(contact k, h)           the network's impulse, at the moment of contact
 
 The kinematics are structure (DESIGN §4): which pair or wall touches next, when, along which
@@ -13,14 +13,24 @@ response is learned (``response.ContactResponse``): e, the masses and the approa
 network as inputs and no formula of eq. 4 is used. A body that nothing can reach within the
 frame has no edge, runs no message passing and moves ballistically, exactly.
 
+The embeddings are computed on demand (:class:`LazyContext`): message passing never crosses from
+one connected component of the contact graph to another, so each component's embeddings are the
+same whether the network sees it alone or with the rest. The first time a contact of a component
+fires, its whole component goes through the network; a component where nothing fires (about half
+the nodes of a crowded box) costs no message passing.
+
 Training goes through the event loop: the solver is differentiable in what the response
 returns, so the loss on the state at the end of the frame reaches every contact's impulse.
 """
 from __future__ import annotations
 
+import numpy as np
+import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from torch import Tensor
 
-from ..physics.frame_solver import resolve_frame
+from ..physics.frame_solver import Contacts, resolve_frame
 from ..physics.neighbours import as_directed
 from .response import ContactResponse
 from .simulator import LearnedSimulator, State, StepOutput, keep_in_box
@@ -39,8 +49,8 @@ class EventSimulator(LearnedSimulator):
     def forward(self, state: State) -> StepOutput:
         """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights."""
         g = self._graph(state)
-        h = self._context(g, len(state.pos))
-        response = lambda contacts: self.decoder(contacts, h)
+        context = LazyContext(self, g, len(state.pos))
+        response = lambda contacts: self.decoder(contacts, context.covering(contacts))
         ev = resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch,
                            state.box, self.dt, state.num_scenes, response=response)
         pos, vel = keep_in_box(ev.pos, ev.vel, state)
@@ -49,14 +59,59 @@ class EventSimulator(LearnedSimulator):
         return StepOutput(pos, vel, ev.vel - state.vel.double(), g.edge_index, int(g.edge_index.shape[1]), ev.pos,
                           ev.pairs, ev.pair_impulse, ev.wall_body, ev.wall_side, ev.wall_impulse)
 
-    def _context(self, g, n: int) -> Tensor | None:
-        """Per-body embeddings (N, H) from the network on this frame's contact graph ``g``; zeros for
-        bodies without an edge; None when the frame has no edge at all (no network runs)."""
-        if not g.pairs.shape[1]:
-            return None
-        x, ea = self.normaliser.node(g.node_x), self.normaliser.edge(g.edge_x)
-        h, _ = self.network(x, as_directed(g.local_pairs), ea)
-        real = g.active < n
-        out = h.new_zeros(n, h.shape[1])
-        return out.index_put((g.active[real],), h[real])
 
+class LazyContext:
+    """Per-body embeddings (N, H) of one frame, run through the network one set of connected
+    components of the contact graph ``g`` at a time, when a contact first needs them.
+
+    Bodies with no edge keep zeros (the response's "no context"); ``h`` is None until some
+    component has run, so a frame where nothing fires runs no network at all. Each update is
+    out of place, so contacts resolved earlier in the frame keep their autograd history.
+    """
+
+    def __init__(self, sim: EventSimulator, g, n: int):
+        self.sim, self.g, self.n = sim, g, n
+        self.h: Tensor | None = None
+        self.done = torch.zeros(len(g.active), dtype=torch.bool, device=g.active.device)
+        self._component: Tensor | None = None
+
+    def covering(self, c: Contacts) -> Tensor | None:
+        """The embeddings, with every component that holds a body of ``c`` computed."""
+        if not self.g.pairs.shape[1]:
+            return None
+        bodies = torch.cat([c.first[c.first >= 0], c.second])
+        slot = torch.searchsorted(self.g.active, bodies).clamp_max(len(self.g.active) - 1)
+        slot = slot[self.g.active[slot] == bodies]  # bodies outside the graph have no context
+        needed = slot[~self.done[slot]]
+        if len(needed):
+            self.of_nodes(torch.isin(self.component, self.component[needed]))
+        return self.h
+
+    @property
+    def component(self) -> Tensor:
+        """(N',) connected-component label of each graph node (bodies and wall ghosts)."""
+        if self._component is None:
+            m, lp = len(self.g.active), self.g.local_pairs.cpu().numpy()
+            adjacency = coo_matrix((np.ones(lp.shape[1]), (lp[0], lp[1])), shape=(m, m))
+            labels = connected_components(adjacency, directed=False)[1]
+            self._component = torch.as_tensor(labels, device=self.g.active.device)
+        return self._component
+
+    def of_nodes(self, chosen: Tensor) -> Tensor | None:
+        """Run the network on the graph nodes ``chosen`` (N',) bool, whole components only, and
+        return the embeddings with theirs filled in."""
+        g, chosen = self.g, chosen & ~self.done
+        if not g.pairs.shape[1] or not chosen.any():
+            return self.h
+        nodes = chosen.nonzero().squeeze(1)
+        local = torch.full_like(g.active, -1).index_put((nodes,), torch.arange(len(nodes), device=nodes.device))
+        keep = chosen[g.local_pairs[0]]  # a pair lies inside one component: one end decides
+        edge_rows = torch.cat([keep, keep])
+        x = self.sim.normaliser.node(g.node_x[nodes])
+        ea = self.sim.normaliser.edge(g.edge_x[edge_rows])
+        h, _ = self.sim.network(x, as_directed(local[g.local_pairs[:, keep]]), ea)
+        real = g.active[nodes] < self.n
+        base = h.new_zeros(self.n, h.shape[1]) if self.h is None else self.h
+        self.h = base.index_put((g.active[nodes][real],), h[real])
+        self.done |= chosen
+        return self.h

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from pignn.model.api import state_from_scenes
-from pignn.model.event_simulator import EventSimulator
+from pignn.model.event_simulator import EventSimulator, LazyContext
 from pignn.model.response import ContactResponse, pair_frame_features
 from pignn.physics.frame_solver import Contacts, eq4_response
 from pignn.physics.scene import Scene
@@ -112,3 +112,45 @@ def test_training_reaches_the_response_through_the_event_loop(small_kwargs):
     out.vel.pow(2).sum().backward()
     head = [p.grad for p in sim.decoder.head.parameters()]
     assert all(g is not None and torch.isfinite(g).all() and float(g.abs().sum()) > 0 for g in head)
+
+
+def _eager(monkeypatch):
+    """Make every frame compute all embeddings before the first contact (the reference)."""
+    def covering(self, contacts):
+        return self.of_nodes(torch.ones(len(self.g.active), dtype=torch.bool))
+    monkeypatch.setattr(LazyContext, "covering", covering)
+
+
+def test_embeddings_on_demand_give_the_frame_of_all_embeddings_at_once(small_kwargs, monkeypatch):
+    scenes = [cluster_scene(s, n=7) for s in range(3)] + [cluster_scene(9, n=9, box=(-0.6, -0.6, 2.6, 2.6))]
+    state = state_from_scenes(scenes)
+    sim = _sim(small_kwargs).train()
+    lazy = sim(state)
+    lazy.vel.pow(2).sum().backward()
+    lazy_grads = [p.grad.clone() for p in sim.decoder.head.parameters()]
+    sim.zero_grad()
+    _eager(monkeypatch)
+    eager = sim(state)
+    eager.vel.pow(2).sum().backward()
+    assert torch.allclose(lazy.vel, eager.vel, rtol=0, atol=1e-12)
+    assert torch.allclose(lazy.pos, eager.pos, rtol=0, atol=1e-12)
+    for a, p in zip(lazy_grads, sim.decoder.head.parameters()):
+        assert torch.allclose(a, p.grad, rtol=1e-5, atol=1e-9)
+
+
+def test_a_component_where_nothing_fires_runs_no_message_passing(small_kwargs, monkeypatch):
+    # bodies 0–1 collide in this frame; bodies 2–3 close 0.01 m of a 0.05 m gap: an edge of the
+    # contact graph (within its margin), but no contact
+    scene = Scene([[0.0, 0.0], [1.05, 0.0], [10.0, 0.0], [11.05, 0.0]],
+                  [[1.0, 0.0], [-1.0, 0.0], [0.05, 0.0], [-0.05, 0.0]], [1.0, 2.0, 1.0, 2.0], [0.5] * 4)
+    sim = _sim(small_kwargs)
+    state = state_from_scenes([scene])
+    graph = sim._graph(state)
+    assert graph.pairs.shape[1] == 2  # both pairs are edges
+    seen = []
+    forward = sim.network.forward
+    monkeypatch.setattr(sim.network, "forward", lambda x, *a: seen.append(len(x)) or forward(x, *a))
+    out = sim(state)
+    assert seen == [2]  # one network call, on bodies 0 and 1 alone
+    assert out.pairs.tolist() == [[0], [1]]
+    assert torch.allclose(out.vel[2:], state.vel[2:].double(), atol=1e-15)
