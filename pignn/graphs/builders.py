@@ -24,7 +24,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from ..physics.neighbours import all_pairs, as_directed, candidate_pairs, safe_norm
+from ..physics.neighbours import all_pairs, as_directed, candidate_pairs, dot, safe_norm
 
 __all__ = ["KINDS", "all_pairs", "as_directed", "candidate_pairs", "safe_norm", "build_graph",
            "contact_graph", "full_graph", "radius_graph", "wall_contacts", "pair_speed",
@@ -51,9 +51,9 @@ def closest_approach(dp: Tensor, dv: Tensor, dt: float) -> tuple[Tensor, Tensor]
     Every division and root is guarded on both branches of ``torch.where`` so that
     gradients through the state (multi-step training) are never NaN.
     """
-    dv2 = (dv * dv).sum(-1)
+    dv2 = dot(dv, dv)
     moving = dv2 > 0
-    t = torch.where(moving, -(dp * dv).sum(-1) / torch.where(moving, dv2, torch.ones_like(dv2)),
+    t = torch.where(moving, -dot(dp, dv) / torch.where(moving, dv2, torch.ones_like(dv2)),
                     torch.zeros_like(dv2))
     t = t.clamp(0.0, dt)
     return safe_norm(dp + dv * t[:, None]), t

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from ..physics.neighbours import dot
 from .builders import closest_approach, safe_norm
 
 EPS_LEN = 1e-12  # m; guards unit() when two centres coincide
@@ -77,9 +78,9 @@ def first_contact_time(dp: Tensor, dv: Tensor, R: Tensor) -> Tensor:
 
     Touching or overlapping pairs give 0. Uses the stable root 2c / (−b + √disc).
     """
-    a = (dv * dv).sum(-1)
-    b = 2 * (dp * dv).sum(-1)
-    c = (dp * dp).sum(-1) - R * R
+    a = dot(dv, dv)
+    b = 2 * dot(dp, dv)
+    c = dot(dp, dp) - R * R
     disc = b * b - 4 * a * c
     hits = (disc >= 0) & (b < 0) & (a > 0) & (c > 0)
     one = torch.ones_like(a)
@@ -101,8 +102,8 @@ def pair_frame(pos: Tensor, vel: Tensor, radius: Tensor, i: Tensor, j: Tensor, d
     n = at / dist.clamp_min(EPS_LEN)[:, None]
     tan = torch.stack([-n[:, 1], n[:, 0]], dim=1)
     now = safe_norm(dp)
-    closing = -(dp * dv).sum(-1) / now.clamp_min(EPS_LEN)
-    return PairFrame(n, tan, t_star, dist - R, now - R, (dv * n).sum(-1), (dv * tan).sum(-1),
+    closing = -dot(dp, dv) / now.clamp_min(EPS_LEN)
+    return PairFrame(n, tan, t_star, dist - R, now - R, dot(dv, n), dot(dv, tan),
                      closing, safe_norm(dv), R)
 
 

@@ -24,14 +24,11 @@ returns, so the loss on the state at the end of the frame reaches every contact'
 """
 from __future__ import annotations
 
-import numpy as np
 import torch
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from torch import Tensor
 
 from ..physics.frame_solver import Contacts, resolve_frame
-from ..physics.neighbours import as_directed
+from ..physics.neighbours import as_directed, clusters
 from .response import ContactResponse
 from .simulator import LearnedSimulator, State, StepOutput, keep_in_box
 
@@ -91,10 +88,7 @@ class LazyContext:
     def component(self) -> Tensor:
         """(N',) connected-component label of each graph node (bodies and wall ghosts)."""
         if self._component is None:
-            m, lp = len(self.g.active), self.g.local_pairs.cpu().numpy()
-            adjacency = coo_matrix((np.ones(lp.shape[1]), (lp[0], lp[1])), shape=(m, m))
-            labels = connected_components(adjacency, directed=False)[1]
-            self._component = torch.as_tensor(labels, device=self.g.active.device)
+            self._component = clusters(len(self.g.active), self.g.local_pairs)
         return self._component
 
     def of_nodes(self, chosen: Tensor) -> Tensor | None:

@@ -26,6 +26,7 @@ import torch
 from torch import Tensor, nn
 
 from ..physics.frame_solver import Contacts
+from ..physics.neighbours import dot
 
 CONTACT_DIM = 5  # the pair-frame features x above, without the context
 MIN_APPROACH = 1e-12  # m/s: the unit a is never 0 (a contact only fires while approaching)
@@ -35,7 +36,7 @@ def pair_frame_features(c: Contacts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """x (K, 5) float64, the tangent t (K, 2), the approach speed a (K,) and s = sign(u·t) (K,)."""
     n, u = c.normal, c.rel_vel
     t = torch.stack([-n[:, 1], n[:, 0]], dim=1)
-    u_n, u_t = (u * n).sum(-1), (u * t).sum(-1)
+    u_n, u_t = dot(u, n), dot(u, t)
     speed = torch.hypot(u_n, u_t).clamp_min(MIN_APPROACH)
     approach = (-u_n).clamp_min(MIN_APPROACH)
     sign = torch.where(u_t < 0, -torch.ones_like(u_t), torch.ones_like(u_t))
@@ -61,7 +62,7 @@ class ContactResponse(nn.Module):
         out = self.head(torch.cat([x.float(), ctx], dim=1)).double()
         g, tau = nn.functional.softplus(out[:, 0]), out[:, 1]
         u = c.rel_vel
-        u_out = (g * approach)[:, None] * c.normal + ((u * t).sum(-1) + tau * approach * sign)[:, None] * t
+        u_out = (g * approach)[:, None] * c.normal + (dot(u, t) + tau * approach * sign)[:, None] * t
         return c.reduced_mass[:, None] * (u_out - u)
 
     def _context(self, c: Contacts, h: Tensor | None, k: int, device) -> Tensor:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .neighbours import safe_norm
+from .neighbours import dot, safe_norm
 
 APPROACH_TOL = 1e-10  # m/s, as in the exact engine: slower normal approach is no approach
 
@@ -21,8 +21,8 @@ def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
     or overlapping and approaching; the discriminant ``|dv|² σ² − (dp × dv)²`` has no cancellation.
     """
     dist = torch.hypot(dp[:, 0], dp[:, 1])
-    b = (dp * dv).sum(-1)
-    a = (dv * dv).sum(-1)
+    b = dot(dp, dv)
+    a = dot(dv, dv)
     cross = dp[:, 0] * dv[:, 1] - dp[:, 1] * dv[:, 0]
     disc = a * sigma**2 - cross**2
     c = (dist - sigma) * (dist + sigma)
@@ -50,7 +50,7 @@ def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
 def pair_impulse(dp: Tensor, dv: Tensor, m_r: Tensor, restitution: Tensor) -> Tensor:
     """Paper eq. 4 at contact: the impulse on body j (−it on i), (P, 2); dp = p_j − p_i, dv = v_j − v_i."""
     n = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
-    return (-(1.0 + restitution) * m_r * (dv * n).sum(-1))[:, None] * n
+    return (-(1.0 + restitution) * m_r * dot(dv, n))[:, None] * n
 
 
 # Unit normal from each wall into the box, sides 0..3 = xmin, ymin, xmax, ymax.
@@ -89,4 +89,4 @@ class Contacts:
 
 def eq4_response(c: Contacts) -> Tensor:
     """Paper eq. 4, J = −(1+e) m_r (u·n) n: the hard-disk answer, and the solver's default."""
-    return (-(1.0 + c.restitution) * c.reduced_mass * (c.rel_vel * c.normal).sum(-1))[:, None] * c.normal
+    return (-(1.0 + c.restitution) * c.reduced_mass * dot(c.rel_vel, c.normal))[:, None] * c.normal

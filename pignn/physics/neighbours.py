@@ -123,9 +123,17 @@ def candidate_pairs(pos: Tensor, batch: Tensor, reach: float | None) -> Tensor:
     return _kdtree_pairs(pos, batch, reach)
 
 
+def dot(a: Tensor, b: Tensor) -> Tensor:
+    """Σ a b over the last axis. For 2-vectors it is written out: torch's reduction over an axis
+    of length 2 costs about 4× two products and an add, which give the same value, bit for bit."""
+    if a.shape[-1] == 2 and b.shape[-1] == 2:
+        return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    return (a * b).sum(-1)
+
+
 def safe_norm(x: Tensor) -> Tensor:
     """|x| over the last axis, with a zero (not NaN) gradient at x = 0."""
-    sq = (x * x).sum(-1)
+    sq = dot(x, x)
     pos = sq > 0
     return torch.where(pos, torch.where(pos, sq, torch.ones_like(sq)).sqrt(), torch.zeros_like(sq))
 
