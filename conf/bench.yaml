@@ -32,7 +32,7 @@ engines:                 # name -> engine (exact | pymunk), pymunk preset and su
   pymunk-corrected-10: {engine: pymunk, preset: corrected, substeps: 10}
   pymunk-corrected-100: {engine: pymunk, preset: corrected, substeps: 100}
   pymunk-corrected-1000: {engine: pymunk, preset: corrected, substeps: 1000}
-prior_alone: true        # also bench each checkpoint with a prior as its prior alone (residual=false: no network runs)
+prior_alone: true        # also bench each checkpoint with a prior as its prior alone (correction=false: no network runs)
 
 targets:
   scene_seconds: 0.1     # one 5-body scene, 50 frames, one CPU core (50x real time)

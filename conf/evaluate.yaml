@@ -8,7 +8,7 @@ sweep: null             # a multirun folder, or a list of them: collect their jo
 sweep_suites: []        # with sweep: also score every job's tested checkpoint on these suites (names below), exact engine, e.g. [pileup_10]
 sweep_n_scenes: 100     # scenes per suite of sweep_suites
 test_split: true        # also score the checkpoint's own test split (regenerated if missing)
-residual: null          # null: as the checkpoint says; false: its prior alone (frame solver, no network); true: with its learned correction
+correction: null          # null: as the checkpoint says; false: its prior alone (frame solver, no network); true: with its learned correction
 n_scenes: 200           # scenes per suite (a suite's own n_scenes overrides it)
 seed: 0
 baselines: true         # also score corrected pymunk (100 and 1,000 substeps) and the chaos floor per suite

@@ -20,9 +20,9 @@ def main(cfg: DictConfig) -> None:
                              int(cfg["sweep_n_scenes"]), int(cfg["seed"]))
         print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
         return
-    residual = None if cfg["residual"] is None else bool(cfg["residual"])
+    correction = None if cfg["correction"] is None else bool(cfg["correction"])
     metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
-                                  int(cfg["seed"]), bool(cfg["test_split"]), residual,
+                                  int(cfg["seed"]), bool(cfg["test_split"]), correction,
                                   bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
                                   tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {})
     scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg["suites"] or {})]

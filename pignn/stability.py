@@ -1,5 +1,5 @@
 """usage: python -m pignn.stability [checkpoint=PATH] [frames=N] [scenes=N] [bodies=N] [seed=N]
-                                [residual=false] [device=cpu|cuda|cuda:N]
+                                [correction=false] [device=cpu|cuda|cuda:N]
 
 How long a learned rollout stays physical: elastic 5-body scenes in a 10 m box, rolled out far
 past the training horizon, each scored by the first frame at which its kinetic energy drifts
@@ -10,7 +10,7 @@ more than 1 % (``pignn.eval.stability``). Prints one summary line.
   scenes=      scenes rolled out, one batch (default 32)
   bodies=      disks per scene (default 5)
   seed=        the scene draw (default 0)
-  residual=    false: the prior alone, without the learned correction (needs model.prior=true);
+  correction=    false: the prior alone, without the learned correction (needs model.prior=true);
                true: with it; default: as the checkpoint says
   device=      where the model runs (default cpu)
 
@@ -24,7 +24,7 @@ from pathlib import Path
 from pignn.cli.args import boolean, cli_main, device, parse_kv, positive_int
 
 SPEC = {"checkpoint": Path, "frames": positive_int, "scenes": positive_int, "bodies": positive_int,
-        "seed": int, "residual": boolean, "device": device}
+        "seed": int, "correction": boolean, "device": device}
 
 
 @cli_main(prog="pignn.stability")
@@ -33,7 +33,7 @@ def main(argv: list[str]) -> int:
     from pignn.model.checkpoint import load_model
 
     args = parse_kv(argv, SPEC)
-    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"), residual=args.get("residual"))
+    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"), correction=args.get("correction"))
     out = stable_frames(model, args.get("frames", 2000), args.get("scenes", 32), args.get("bodies", 5),
                         args.get("seed", 0))
     print(f"pignn.stability: {out}")

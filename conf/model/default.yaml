@@ -8,7 +8,7 @@ kinematics: events       # events: the impulse decoder answers each contact insi
                          # (model/event_simulator.py: exact kinematics, learned response); frame: one impulse per
                          # edge for the whole frame, from the start-of-frame graph (the paper's layout)
 prior: false             # true: the hybrid (+experiment=hybrid): the frame solver's eq. 4 answer plus a learned correction
-residual: true           # hybrid only; false: its prior alone, no network runs
+correction: true           # hybrid only; false: its prior alone, no network runs
 
 impulse_scale: global     # kinematics=frame: units of the pair decoders' outputs: global (the fitted RMS speed) | pair (each pair's |dv|)
 impulse_form: linear      # kinematics=frame: linear (J = m_r s (a n + b tan)) | polar (learned length ratio; energy exact at ratio 1)

@@ -59,7 +59,7 @@ def rollout_model(simulator, scenes):
 
 def baseline_rows(scenes, truths, model_preds, model_seconds, simulator=None) -> list[dict]:
     """The model beside constant velocity, the 1-substep pymunk engine, the frame solver and the exact engine on the
-    same scenes; with ``simulator`` (one with a prior and a residual) also its prior alone, so that
+    same scenes; with ``simulator`` (one with a prior and a correction) also its prior alone, so that
     every report says what the learned correction adds on this truth."""
     rows = []
 
@@ -69,8 +69,8 @@ def baseline_rows(scenes, truths, model_preds, model_seconds, simulator=None) ->
                      "ms_per_scene": 1e3 * seconds / len(scenes)})
 
     add("PI-GNN (this run)", model_preds, model_seconds)
-    if simulator is not None and getattr(simulator, "prior", False) and getattr(simulator, "residual", False):
-        preds, seconds = rollout_model(simulator.without_residual(), scenes)
+    if simulator is not None and getattr(simulator, "prior", False) and getattr(simulator, "correction", False):
+        preds, seconds = rollout_model(simulator.without_correction(), scenes)
         add("its prior alone (frame solver, no network)", preds, seconds)
     t0 = time.perf_counter()
     add("constant velocity", constant_velocity_batch(scenes), time.perf_counter() - t0)

@@ -125,7 +125,7 @@ def load_variants(cfg: dict) -> tuple[list[Variant], list[str]]:
 
     Returns (variants, notes on checkpoints that could not be loaded).
     """
-    from ..model.checkpoint import load_model, simulator_from_config, without_residual
+    from ..model.checkpoint import load_model, simulator_from_config, without_correction
 
     paths = [Path(p) for p in cfg.get("checkpoints") or []]
     if cfg.get("shipped", True) and SHIPPED.is_file() and SHIPPED.resolve() not in [p.resolve() for p in paths]:
@@ -142,10 +142,10 @@ def load_variants(cfg: dict) -> tuple[list[Variant], list[str]]:
             continue
         variants.append(Variant(_variant_name(path), model.simulator, True,
                                 {"checkpoint": str(path), **_describe(model.config)}))
-        if cfg.get("prior_alone", True) and model.simulator.prior and model.simulator.residual:
-            alone = without_residual(model).simulator
+        if cfg.get("prior_alone", True) and model.simulator.prior and model.simulator.correction:
+            alone = without_correction(model).simulator
             variants.append(Variant(_variant_name(path) + " prior alone", alone, True,
-                                    {"checkpoint": f"{path} (residual=false)", **_describe(model.config)}))
+                                    {"checkpoint": f"{path} (correction=false)", **_describe(model.config)}))
     if not variants:
         torch.manual_seed(int(cfg["seed"]))
         sim = simulator_from_config(cfg)

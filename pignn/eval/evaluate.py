@@ -121,14 +121,14 @@ def suites_section(rows: list, baselines: bool) -> str:
 
 
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
-                        test_split: bool = True, residual: bool | None = None, baselines: bool = True,
+                        test_split: bool = True, correction: bool | None = None, baselines: bool = True,
                         baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
                         test_data: dict | None = None) -> dict:
     from ..model.checkpoint import load_model
 
     if baselines and (isinstance(baseline_scenes, bool) or int(baseline_scenes) < 1):
         raise ValueError(f"evaluate: 'baseline_scenes' must be a positive integer, got {baseline_scenes!r}")
-    model = load_model(checkpoint, residual=residual)  # None: as the checkpoint says
+    model = load_model(checkpoint, correction=correction)  # None: as the checkpoint says
     cfg = model.config
     metrics, figures, sections = {}, {}, {}
     if test_split:
@@ -138,7 +138,7 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     metrics.update(suite_metrics)
     sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
     metrics["checkpoint"] = str(model.path)
-    metrics["residual"] = bool(model.simulator.residual)
+    metrics["correction"] = bool(model.simulator.correction)
     write_metrics_json(run_dir, metrics)
     write_report(run_dir, metrics, figures, f"pignn evaluation: {Path(model.path).name}", sections)
     return metrics

@@ -1,6 +1,6 @@
 """How long a learned rollout stays physical: frames before the energy of an elastic scene drifts.
 
-    python -m pignn.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5] [residual=false]
+    python -m pignn.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5] [correction=false]
 
 (``python -m pignn.eval.stability`` still works: an alias of that CLI.)
 

@@ -7,6 +7,7 @@ checkpoint (``pignn/pretrained/pignn.ckpt``) is the same layout, stripped of opt
 from __future__ import annotations
 
 import copy
+import warnings
 from pathlib import Path
 
 import torch
@@ -18,12 +19,33 @@ from .simulator import LearnedSimulator
 KINEMATICS = ("events", "frame")
 
 SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
+
+# The checkpoint schema, written beside the run config as ckpt["pignn"] = {"schema": N, "kind": K}.
+# Version 1 (no "pignn" entry) is every checkpoint written before the key renames below.
+SCHEMA_VERSION = 2
+KINDS = ("model", "hybrid", "identify")  # learned model, solver + learned correction, observed-scene inference
+# Keys renamed between schema versions, old -> new, applied in order to an older checkpoint's config
+# before anything is filled in: a renamed key keeps its value (a solver-only checkpoint with
+# model.residual=false stays correction=false: its network must not start running).
+RENAMED_KEYS = {1: {("model", "residual"): ("model", "correction")}}
 # Keys added to the run config after checkpoints were first written, each with the value that
 # reproduces such a checkpoint (what the code did before the key existed). Only a config read from
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
-CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "residual"): True, ("graph", "contact_chain"): False,
+CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "correction"): True, ("graph", "contact_chain"): False,
                        ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear",
                        ("loss", "velocity_l1"): 0.0, ("model", "kinematics"): "frame"}
+
+
+def checkpoint_kind(cfg: dict) -> str:
+    """What a run config trains: ``identify`` (its ``task``), ``hybrid`` (a prior under the network) or ``model``."""
+    if cfg.get("task") == "identify":
+        return "identify"
+    return "hybrid" if (cfg.get("model") or {}).get("prior") else "model"
+
+
+def schema_entry(cfg: dict) -> dict:
+    """The ``ckpt["pignn"]`` entry every checkpoint of this version carries."""
+    return {"schema": SCHEMA_VERSION, "kind": checkpoint_kind(cfg)}
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:
@@ -34,7 +56,7 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
                 decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
                 radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
                 dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
-                prior=m["prior"], residual=m["residual"],
+                prior=m["prior"], correction=m["correction"],
                 impulse_scale=m["impulse_scale"], impulse_form=m["impulse_form"])
     if uses_events(m):
         return EventSimulator(**args)
@@ -62,9 +84,14 @@ def uses_events(model_cfg: dict) -> bool:
     return model_cfg.get("kinematics", "frame") == "events"
 
 
-def upgraded(cfg: dict) -> dict:
-    """A checkpoint's run config with the keys of :data:`CHECKPOINT_UPGRADES` it predates (a new dict)."""
+def upgraded(cfg: dict, schema: int = SCHEMA_VERSION) -> dict:
+    """A checkpoint's run config brought to this schema (a new dict): keys renamed since ``schema``
+    (:data:`RENAMED_KEYS`), then the keys of :data:`CHECKPOINT_UPGRADES` it predates filled in."""
     cfg = copy.deepcopy(cfg)
+    for version in range(schema, SCHEMA_VERSION):
+        for (section, old), (new_section, new) in RENAMED_KEYS.get(version, {}).items():
+            if old in cfg.get(section, {}):
+                cfg.setdefault(new_section, {})[new] = cfg[section].pop(old)
     for (section, key), value in CHECKPOINT_UPGRADES.items():
         cfg.setdefault(section, {}).setdefault(key, value)
     return cfg
@@ -82,22 +109,35 @@ def read_checkpoint(path) -> tuple[dict, dict]:
     cfg = (ckpt.get("hyper_parameters") or {}).get("cfg") if isinstance(ckpt, dict) else None
     if not isinstance(cfg, dict) or "state_dict" not in ckpt:
         raise ValueError(f"{path}: not a pignn checkpoint (no hyper_parameters.cfg / state_dict)")
+    entry = ckpt.get("pignn") or {"schema": 1}
+    schema = entry.get("schema")
+    if not isinstance(schema, int) or not 1 <= schema <= SCHEMA_VERSION:
+        raise ValueError(f"{path}: checkpoint schema {schema!r} is not one this pignn reads (1..{SCHEMA_VERSION}); "
+                         "a newer pignn wrote it")
+    kind = entry.get("kind", checkpoint_kind(cfg))
+    if kind == "identify":
+        raise ValueError(f"{path}: an identify checkpoint (observed-scene inference): load it with "
+                         "pignn.identify(..., checkpoint=PATH), not as a simulator")
     state = {k.removeprefix("sim."): v for k, v in ckpt["state_dict"].items() if k.startswith("sim.")}
-    return upgraded(cfg), state
+    return upgraded(cfg, schema), state
 
 
-def load_model(path=None, device="cpu", residual: bool | None = None) -> PretrainedModel:
+def load_model(path=None, device="cpu", correction: bool | None = None, residual: bool | None = None) -> PretrainedModel:
     """The shipped learned model (``pignn.ckpt``), or the checkpoint at ``path``.
 
-    ``residual`` (hybrid checkpoints only): None runs the model as its checkpoint says; False its
-    prior alone (the frame solver, no network); True its learned correction too."""
+    ``correction`` (hybrid checkpoints only): None runs the model as its checkpoint says; False its
+    prior alone (the frame solver, no network); True its learned correction too. ``residual`` is
+    its old name: it still works, with a DeprecationWarning."""
+    if residual is not None:
+        warnings.warn("load_model(residual=...) is now load_model(correction=...)", DeprecationWarning, stacklevel=2)
+        correction = residual if correction is None else correction
     if path is None:
         if not SHIPPED.is_file():
             raise ValueError(f"no shipped checkpoint at {SHIPPED}; pass a path")
         path = SHIPPED
     cfg, state = read_checkpoint(path)
-    if residual is not None:  # residual=false without a prior: LearnedSimulator refuses it, naming the key
-        cfg["model"]["residual"] = bool(residual)
+    if correction is not None:  # correction=false without a prior: LearnedSimulator refuses it, naming the key
+        cfg["model"]["correction"] = bool(correction)
     sim = simulator_from_config(cfg)
     sim.load_state_dict(state)
     model = PretrainedModel.from_simulator(sim.eval(), device=device)
@@ -106,26 +146,27 @@ def load_model(path=None, device="cpu", residual: bool | None = None) -> Pretrai
     return model
 
 
-def without_residual(model: PretrainedModel) -> PretrainedModel:
+def without_correction(model: PretrainedModel) -> PretrainedModel:
     """The same model without its learned correction: the prior (the frame solver) alone.
 
-    For measuring what training adds on top of the prior (``residual=false`` in evaluate and
+    For measuring what training adds on top of the prior (``correction=false`` in evaluate and
     the stability probe). Returns a new model: the argument keeps its trained weights."""
-    simulator = model.simulator.without_residual()
+    simulator = model.simulator.without_correction()
     prior = copy.copy(model)  # keeps what load_model attached (config, path)
     prior.simulator = simulator.eval()
     return prior
 
 
-def export_checkpoint(src, dst, residual: bool | None = None) -> Path:
-    """Strip a training checkpoint to what inference needs (config + simulator weights); ``residual``
+def export_checkpoint(src, dst, correction: bool | None = None) -> Path:
+    """Strip a training checkpoint to what inference needs (config + simulator weights); ``correction``
     (None: as trained) sets whether the exported model runs its learned correction by default."""
     cfg, state = read_checkpoint(src)
-    if residual is not None:
-        cfg["model"]["residual"] = bool(residual)
+    if correction is not None:
+        cfg["model"]["correction"] = bool(correction)
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_suffix(".tmp")
-    torch.save({"hyper_parameters": {"cfg": cfg}, "state_dict": {f"sim.{k}": v for k, v in state.items()}}, tmp)
+    torch.save({"hyper_parameters": {"cfg": cfg}, "pignn": schema_entry(cfg),
+                "state_dict": {f"sim.{k}": v for k, v in state.items()}}, tmp)
     tmp.replace(dst)
     return dst

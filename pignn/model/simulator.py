@@ -115,7 +115,7 @@ class LearnedSimulator(nn.Module):
 
     def __init__(self, hidden=128, layers=3, heads=8, attention=True, decoder="impulse",
                  graph_kind="contact", features="invariant", radius_cutoff=2.0, contact_margin=0.1,
-                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False, residual=True, impulse_scale="global",
+                 dt=0.1, contact_chain=CONTACT_CHAIN, prior=False, correction=True, impulse_scale="global",
                  impulse_form="linear"):
         super().__init__()
         if graph_kind not in KINDS:
@@ -127,16 +127,16 @@ class LearnedSimulator(nn.Module):
         self.config = dict(hidden=hidden, layers=layers, heads=heads, attention=attention,
                            decoder=decoder, graph_kind=graph_kind, features=features,
                            radius_cutoff=radius_cutoff, contact_margin=contact_margin, dt=dt,
-                           contact_chain=contact_chain, prior=prior, residual=residual,
+                           contact_chain=contact_chain, prior=prior, correction=correction,
                            impulse_scale=impulse_scale, impulse_form=impulse_form)
         self.graph_kind, self.features, self.dt = graph_kind, features, float(dt)
         self.radius_cutoff, self.contact_margin = float(radius_cutoff), float(contact_margin)
         self.contact_chain = bool(contact_chain)
         self.prior = bool(prior)
-        # False: the frame solver's answer alone, and no network runs (without_residual, residual=false)
-        self.residual = bool(residual)
-        if not (self.prior or self.residual):
-            raise ValueError("model.residual=false needs model.prior=true (nothing would be left to predict)")
+        # False: the frame solver's answer alone, and no network runs (without_correction, correction=false)
+        self.correction = bool(correction)
+        if not (self.prior or self.correction):
+            raise ValueError("model.correction=false needs model.prior=true (nothing would be left to predict)")
         self.normaliser = Normaliser(NODE_DIM[features], EDGE_DIM[features])
         self.network = EncodeProcess(NODE_DIM[features], EDGE_DIM[features], hidden, layers, heads,
                                      attention)
@@ -174,7 +174,7 @@ class LearnedSimulator(nn.Module):
         """The graph the network sees and, with the prior, the solved frame it corrects.
 
         With the prior the graph is the frame's contacts: the pairs and walls the solver saw
-        touch (for graph.kind=full|radius, the builder's pairs as well, the residual staying
+        touch (for graph.kind=full|radius, the builder's pairs as well, the correction staying
         gated to real contacts). A body that touches nothing in the frame has no edge."""
         if not self.prior:
             return self._graph(s), None
@@ -212,18 +212,18 @@ class LearnedSimulator(nn.Module):
         return _Graph(ei, pairs, body_pairs.shape[1], wb, ws, active, lp, frame, inv_mass, node_x,
                       edge_x, e[lp[0]])
 
-    def without_residual(self) -> "LearnedSimulator":
+    def without_correction(self) -> "LearnedSimulator":
         """A copy that runs the prior (the frame solver) alone and no network; this one is unchanged."""
         if not self.prior:
-            raise ValueError("residual=false needs a model with model.prior=true (there is no prior to keep)")
+            raise ValueError("correction=false needs a model with model.prior=true (there is no prior to keep)")
         alone = copy.deepcopy(self)
-        alone.residual = False
+        alone.correction = False
         return alone
 
     # --- one frame ------------------------------------------------------------------------
     def forward(self, state: State) -> StepOutput:
         """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights."""
-        if self.prior and not self.residual:
+        if self.prior and not self.correction:
             return self._solver_step(state)
         g, ev = self._graph_and_prior(state)
         n = len(state.pos)

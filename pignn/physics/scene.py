@@ -167,11 +167,12 @@ class Scene:
         return text
 
     def with_state(self, positions, velocities) -> "Scene":
-        """The same bodies, moved to a new state given by a user: validated like any scene."""
+        """The same bodies, moved to a new state given by a user: validated like any scene (see
+        :meth:`with_state_unchecked` for states from inside the pipeline)."""
         return Scene(positions, velocities, self.masses, self.radii, self.restitution,
                      self.box, self.steps, self.dt, self.source)
 
-    def moved_to(self, positions, velocities) -> "Scene":
+    def with_state_unchecked(self, positions, velocities) -> "Scene":
         """The same bodies at a state from inside the pipeline (a truth or rollout frame).
 
         Not validated: such a state is not user input, and pymunk at corrected settings still
@@ -181,7 +182,7 @@ class Scene:
         pos = np.array(positions, dtype=np.float64)
         vel = np.array(velocities, dtype=np.float64)
         if pos.shape != self.positions.shape or vel.shape != self.velocities.shape:
-            raise ValueError(f"{self.source}: moved_to needs ({self.n}, 2) positions and velocities, "
+            raise ValueError(f"{self.source}: with_state_unchecked needs ({self.n}, 2) positions and velocities, "
                              f"got {pos.shape} and {vel.shape}")
         pos.setflags(write=False)
         vel.setflags(write=False)

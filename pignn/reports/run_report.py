@@ -71,7 +71,7 @@ def _attention_figure(sim, scenes, truths, path, candidates: int = 50):
     best = None
     for s, t in zip(scenes[:candidates], truths[:candidates]):
         for k in range(0, t.steps, 2):
-            state = state_from_scenes([s.moved_to(t.positions[k], t.velocities[k])])
+            state = state_from_scenes([s.with_state_unchecked(t.positions[k], t.velocities[k])])
             edges, alphas = sim.attention_weights(state)
             n_body = int(((edges[0] < s.n) & (edges[1] < s.n)).sum()) if edges.numel() else 0
             if alphas and (best is None or n_body > best[0]):

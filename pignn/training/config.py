@@ -113,7 +113,7 @@ def validate_config(cfg: dict) -> None:
     if m["impulse_scale"] == "pair" and m["decoder"] in GLOBAL_FRAME_DECODERS:
         _fail("model.impulse_scale", "=pair needs a pair-frame decoder (model.decoder=impulse or equivariant)",
               m["impulse_scale"])
-    for key, value in (("model.prior", m["prior"]), ("model.residual", m["residual"]),
+    for key, value in (("model.prior", m["prior"]), ("model.correction", m["correction"]),
                        ("graph.contact_chain", cfg["graph"]["contact_chain"])):
         if not isinstance(value, bool):
             _fail(key, "must be true or false", value)
@@ -124,8 +124,8 @@ def validate_config(cfg: dict) -> None:
               "rotation-invariant); use graph.features=paper or model.decoder=equivariant", m["decoder"])
     if m["prior"] and m["decoder"] != "impulse":
         _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
-    if not m["residual"] and not m["prior"]:
-        _fail("model.residual", "false needs model.prior=true (nothing would be left to predict)", m["residual"])
+    if not m["correction"] and not m["prior"]:
+        _fail("model.correction", "false needs model.prior=true (nothing would be left to predict)", m["correction"])
     for term in (*WEIGHTED_TERMS, "noise"):
         _number(cfg, f"loss.{term}", low=0)
     _number(cfg, "optim.lr", low=0, strict_low=True)

@@ -9,7 +9,7 @@ import torch
 from torch_geometric.data import Batch
 
 from ..data.datamodule import epoch_seed
-from ..model.checkpoint import simulator_from_config
+from ..model.checkpoint import schema_entry, simulator_from_config
 from ..model.simulator import State
 from . import losses
 
@@ -84,6 +84,9 @@ class PIGNNModule(L.LightningModule):
 
     def test_step(self, batch, batch_idx):
         return self._step(batch, "test")
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["pignn"] = schema_entry(self.cfg)  # the schema version and kind (model/checkpoint.py)
 
     def on_train_start(self):
         # after a checkpoint is restored, before any epoch hook (LearningRateMonitor logs the

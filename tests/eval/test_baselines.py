@@ -10,7 +10,7 @@ from pignn.physics.sampler import SamplerConfig, sample_scenes
 
 def _sim():
     torch.manual_seed(0)
-    return LearnedSimulator(hidden=16, heads=2, layers=1, prior=True)  # residual starts at zero
+    return LearnedSimulator(hidden=16, heads=2, layers=1, prior=True)  # correction starts at zero
 
 
 def test_rollout_model_leaves_the_callers_simulator_alone():

@@ -1,5 +1,5 @@
 """The speed and scale benches end to end on a tiny configuration, with a tiny untrained simulator
-that starts as the eq. 4 prior (model.prior=true: the learned residual starts at zero)."""
+that starts as the eq. 4 prior (model.prior=true: the learned correction starts at zero)."""
 from __future__ import annotations
 
 import json
@@ -90,7 +90,7 @@ def test_speed_bench_loads_a_checkpoint(tmp_path):
     assert [(v.name, v.trained) for v in variants] == [("gnn run/best", True), ("gnn run/best prior alone", True)]
     assert not notes
     assert variants[0].info["checkpoint"] == str(path) and variants[0].info["hidden"] == 16
-    assert variants[0].sim.residual and not variants[1].sim.residual  # the second runs no network
+    assert variants[0].sim.correction and not variants[1].sim.correction  # the second runs no network
     only, _ = load_variants({**cfg, "checkpoints": [str(path)], "prior_alone": False})
     assert [v.name for v in only] == ["gnn run/best"]
 

@@ -97,20 +97,20 @@ def test_evaluate_cli_on_an_empty_sweep_exits_2(tmp_path):
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
 def test_residual_false_scores_the_prior_alone(tmp_path):
     metrics = evaluate_checkpoint(SHIPPED.parent / "hybrid.ckpt", tmp_path, {"small": {"n_bodies": [3], "steps": 10}}, n_scenes=3,
-                                  seed=0, test_split=False, residual=False)
-    assert metrics["residual"] is False and 0.0 <= metrics["small/accuracy"] <= 1.0
+                                  seed=0, test_split=False, correction=False)
+    assert metrics["correction"] is False and 0.0 <= metrics["small/accuracy"] <= 1.0
 
 
 def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
-    """Issue 9: ``prior = without_residual(model)`` must not zero the trained model in place."""
+    """Issue 9: ``prior = without_correction(model)`` must not zero the trained model in place."""
     import torch
 
-    from pignn.model.checkpoint import load_model, without_residual
+    from pignn.model.checkpoint import load_model, without_correction
 
-    model = load_model(SHIPPED.parent / "hybrid.ckpt", residual=True)
+    model = load_model(SHIPPED.parent / "hybrid.ckpt", correction=True)
     before = [p.detach().clone() for p in model.simulator.parameters()]
-    prior = without_residual(model)
+    prior = without_correction(model)
     assert prior is not model and prior.simulator is not model.simulator
     for p, q in zip(before, model.simulator.parameters()):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
-    assert model.simulator.residual and not prior.simulator.residual
+    assert model.simulator.correction and not prior.simulator.correction

@@ -127,7 +127,7 @@ def test_every_report_figure_draws_a_truth_frame_that_overlaps(tmp_path):
     scene, truth = _overlapping_truth()
     with pytest.raises(ValueError, match="overlap"):  # as user input the frame is refused...
         scene.with_state(truth.positions[2], truth.velocities[2])
-    moved = scene.moved_to(truth.positions[2], truth.velocities[2])  # ...inside the pipeline it moves
+    moved = scene.with_state_unchecked(truth.positions[2], truth.velocities[2])  # ...inside the pipeline it moves
     np.testing.assert_array_equal(moved.positions, truth.positions[2])
     torch.manual_seed(0)
     sim = LearnedSimulator(hidden=16, layers=1, heads=2, prior=True).eval()

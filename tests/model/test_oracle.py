@@ -1,4 +1,4 @@
-"""The eq. 4 prior (model.prior=true, residual still zero) is the exact engine for one frame.
+"""The eq. 4 prior (model.prior=true, correction still zero) is the exact engine for one frame.
 
 This checks the pair frame, the signs, the −t*·J position correction, the wall ghosts and
 the sequential resolution of shared contacts together, through the real decoder."""
@@ -77,7 +77,7 @@ def test_a_near_miss_gets_no_edge_and_no_impulse_whatever_the_weights():
 
 
 def test_a_chain_pair_gets_a_learned_impulse():
-    """Issue 10: B → C, caused inside the frame by A → B, was gated to zero residual before."""
+    """Issue 10: B → C, caused inside the frame by A → B, was gated to zero correction before."""
     import torch
 
     scene = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],

@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from pignn.eval.metrics import aggregate
-from pignn.model.checkpoint import SHIPPED, load_model, without_residual
+from pignn.model.checkpoint import SHIPPED, load_model, without_correction
 from pignn.physics import quantities as q
 from pignn.physics.engines import simulate
 from pignn.physics.sampler import SamplerConfig, sample_scenes
@@ -95,15 +95,15 @@ def test_the_shipped_model_is_a_network_no_solver_decides_its_contacts():
 
 
 def test_the_hybrid_prior_alone_is_the_exact_engine_frame_by_frame():
-    """without_residual(hybrid) really drops the correction: it then follows the exact engine to
+    """without_correction(hybrid) really drops the correction: it then follows the exact engine to
     round-off on a pile-up (chains inside frames), frame by frame."""
     path = PRETRAINED / "hybrid.ckpt"
     if not path.is_file():
         pytest.skip("hybrid.ckpt is not shipped in this checkout")
     scenes, truths = suite("pileup_10")
-    prior = without_residual(load_model(path))
+    prior = without_correction(load_model(path))
     for s, t in zip(scenes[:2], truths[:2]):
         for k in range(0, s.steps, 5):
-            one = prior.rollout(s.moved_to(t.positions[k], t.velocities[k]), steps=1)
+            one = prior.rollout(s.with_state_unchecked(t.positions[k], t.velocities[k]), steps=1)
             np.testing.assert_allclose(one.positions[1], t.positions[k + 1], atol=1e-9)
             np.testing.assert_allclose(one.velocities[1], t.velocities[k + 1], atol=1e-9)

@@ -32,7 +32,7 @@ def test_a_crowded_500_disk_box_matches_the_exact_engine_frame_by_frame():
     truth = rollout(scene, 10)
     worst, events = 0.0, 0
     for k in range(10):
-        state = scene.moved_to(truth.positions[k], truth.velocities[k])
+        state = scene.with_state_unchecked(truth.positions[k], truth.velocities[k])
         (traj,) = simulate([state], steps=1, engine="solver")
         worst = max(worst, np.abs(traj.positions[1] - truth.positions[k + 1]).max(),
                     np.abs(traj.velocities[1] - truth.velocities[k + 1]).max())

@@ -130,14 +130,14 @@ def test_the_config_is_the_one_source_of_model_defaults():
 
     cfg = compose(TINY_MODEL)
     sim = simulator_from_config(cfg)
-    for key in ("prior", "residual", "attention", "decoder", "hidden"):
+    for key in ("prior", "correction", "attention", "decoder", "hidden"):
         assert sim.config[key] == cfg["model"][key], key
     assert sim.config["contact_chain"] == cfg["graph"]["contact_chain"]
     old = compose(TINY_MODEL)
     for section, key in CHECKPOINT_UPGRADES:
         del old[section][key]
     filled = upgraded(old)
-    assert filled["model"]["prior"] is False and filled["model"]["residual"] is True
+    assert filled["model"]["prior"] is False and filled["model"]["correction"] is True
     assert "prior" not in old["model"]  # a new dict: the argument is unchanged
     simulator_from_config(filled)
 
