@@ -23,126 +23,144 @@ def _fail(key, message, value):
     raise ValueError(f"config: {key} {message}, got {value!r}")
 
 
-def _number(cfg, key, low=None, high=None, strict_low=False, integer=False):
-    section, _, name = key.rpartition(".")
-    node = cfg
-    for part in section.split(".") if section else []:
-        node = node[part]
-    value = node[name]
-    kind = int if integer else (int, float)
-    if isinstance(value, bool) or not isinstance(value, kind):
-        _fail(key, "must be " + ("an integer" if integer else "a number"), value)
-    if low is not None and (value <= low if strict_low else value < low):
-        _fail(key, f"must be {'>' if strict_low else '>='} {low}", value)
-    if high is not None and value > high:
-        _fail(key, f"must be <= {high}", value)
-    return value
+# --- what one value may be: each check returns its complaint, or None -----------------------------
+def number(low=None, high=None, strict_low=False, integer=False):
+    def check(value):
+        if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+            return "must be " + ("an integer" if integer else "a number")
+        if low is not None and (value <= low if strict_low else value < low):
+            return f"must be {'>' if strict_low else '>='} {low}"
+        if high is not None and value > high:
+            return f"must be <= {high}"
+        return None
+    return check
 
 
-def _range(cfg, key, low, high=None):
-    value = cfg["data"][key]
-    if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-        _fail(f"data.{key}", "must be [low, high]", value)
-    if value[0] > value[1] or value[0] < low or (high is not None and value[1] > high):
-        _fail(f"data.{key}", f"must satisfy {low} <= low <= high" + (f" <= {high}" if high is not None else ""), value)
+def integer(low=None, high=None):
+    return number(low, high, integer=True)
 
 
-def _counts(value, key):
+def choice(options):
+    return lambda value: None if value in options else f"must be one of {', '.join(options)}"
+
+
+def boolean(value):
+    return None if isinstance(value, bool) else "must be true or false"
+
+
+def span(low, high=None, positive=False):
+    """[low, high] with bounds ``low <= low <= high <= high`` (lower bound > 0 with ``positive``)."""
+    def check(value):
+        if not isinstance(value, (list, tuple)) or len(value) != 2 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+            return "must be [low, high]"
+        if value[0] > value[1] or value[0] < low or (high is not None and value[1] > high):
+            return f"must satisfy {low} <= low <= high" + (f" <= {high}" if high is not None else "")
+        if positive and value[0] <= 0:
+            return "lower bound must be > 0"
+        return None
+    return check
+
+
+def counts(value):
     if not isinstance(value, (list, tuple)) or not value or not all(
             isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in value):
-        _fail(key, "must be a non-empty list of body counts >= 1", value)
+        return "must be a non-empty list of body counts >= 1"
+    return None
 
 
-def _choice(value, key, options):
-    if value not in options:
-        _fail(key, f"must be one of {', '.join(options)}", value)
+def box(value):
+    if value is None or (isinstance(value, (list, tuple)) and len(value) == 4
+                         and value[2] > value[0] and value[3] > value[1]):
+        return None
+    return "must be null or [xmin, ymin, xmax, ymax] with xmax > xmin, ymax > ymin"
+
+
+def optional(check):
+    return lambda value: None if value is None else check(value)
+
+
+# --- the schema: every checked key, once ----------------------------------------------------------
+SCHEMA = {
+    "seed": integer(),
+    "data.engine": choice(ENGINES),
+    "data.n_train": integer(1), "data.n_val": integer(1), "data.n_test": integer(1),
+    "data.n_bodies": counts, "data.test_n_bodies": optional(counts),
+    "data.mass": span(0, positive=True), "data.radius": span(0, positive=True), "data.speed": span(0),
+    "data.restitution": span(0, 1),
+    "data.dt": number(0, strict_low=True), "data.steps": integer(1), "data.substeps": integer(1),
+    "data.batch_size": integer(1), "data.quiet_share": number(0, 1),
+    "data.box": box, "data.box_share": number(0, 1),
+    "data.workers": integer(1), "data.num_workers": integer(0),
+    "graph.kind": choice(GRAPH_KINDS), "graph.features": choice(FEATURES),
+    "graph.radius_cutoff": number(0, strict_low=True), "graph.contact_margin": number(0),
+    "graph.contact_chain": boolean,
+    "model.hidden": integer(1), "model.layers": integer(0), "model.heads": integer(1),
+    "model.attention": boolean, "model.decoder": choice(DECODERS),
+    "model.impulse_scale": choice(SCALES), "model.impulse_form": choice(FORMS),
+    "model.kinematics": choice(KINEMATICS), "model.prior": boolean, "model.correction": boolean,
+    **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise")},
+    "optim.lr": number(0, strict_low=True), "optim.weight_decay": number(0),
+    "optim.scheduler": choice(SCHEDULERS), "optim.min_lr_ratio": number(0, 1),
+    "eval.rollout_scenes": integer(1),
+    "threads": optional(integer(1)),
+    "trainer.gradient_clip_val": optional(number(0)),
+}
+
+
+def _model_rules(cfg: dict):
+    """(key, complaint, value) for each way the model's keys can contradict each other."""
+    m, features = cfg["model"], cfg["graph"]["features"]
+    frame_shape = m["impulse_form"] != "linear" or m["impulse_scale"] != "global"
+    yield ("model.hidden", f"must be a multiple of model.heads ({m['heads']})", m["hidden"]) if (
+        m["attention"] and m["hidden"] % m["heads"]) else None
+    yield ("model.impulse_form", f"={m['impulse_form']} needs model.decoder=impulse and model.prior=false",
+           m["impulse_form"]) if m["impulse_form"] != "linear" and (m["decoder"] != "impulse" or m["prior"]) else None
+    problem = kinematics_problem(m)
+    yield ("model.kinematics", problem, m["kinematics"]) if problem else None
+    yield ("model.impulse_form", "and model.impulse_scale shape the frame decoders' outputs; with "
+           "model.kinematics=events the contact response has its own units (model/response.py)",
+           m["impulse_form"]) if m["kinematics"] == "events" and frame_shape else None
+    yield ("model.impulse_scale", "=pair needs a pair-frame decoder (model.decoder=impulse or equivariant)",
+           m["impulse_scale"]) if m["impulse_scale"] == "pair" and m["decoder"] in GLOBAL_FRAME_DECODERS else None
+    # invariant node and edge features + a global-frame Δv: a rotated scene gets the same Δv, so the
+    # best such model predicts Δv ≈ 0
+    yield ("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
+           "rotation-invariant); use graph.features=paper or model.decoder=equivariant",
+           m["decoder"]) if m["decoder"] in GLOBAL_FRAME_DECODERS and features == "invariant" else None
+    yield ("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)",
+           m["prior"]) if m["prior"] and m["decoder"] != "impulse" else None
+    yield ("model.correction", "false needs model.prior=true (nothing would be left to predict)",
+           m["correction"]) if not m["correction"] and not m["prior"] else None
+
+
+def _run_rules(cfg: dict):
+    """(key, complaint, value) for the keys whose bounds depend on another key, or on their presence."""
+    d, t = cfg["data"], cfg["trainer"]
+    yield ("data.unroll", integer(1, d["steps"])(d["unroll"]), d["unroll"])
+    if t.get("max_epochs") is not None and t["max_epochs"] != -1:
+        yield ("trainer.max_epochs", integer(1)(t["max_epochs"]), t["max_epochs"])
+    if "patience" in cfg:  # the old +patience= override: refuse it rather than ignore it
+        yield ("patience", "is callbacks.early_stopping.patience now", cfg["patience"])
+    if (cfg.get("callbacks") or {}).get("early_stopping"):
+        patience = cfg["callbacks"]["early_stopping"]["patience"]
+        yield ("callbacks.early_stopping.patience", integer(0)(patience), patience)
+
+
+def _value(cfg: dict, key: str):
+    node = cfg
+    for part in key.split("."):
+        node = (node or {}).get(part) if isinstance(node, dict) else None
+    return node
 
 
 def validate_config(cfg: dict) -> None:
-    """Raise ValueError naming the first bad key of a plain (resolved) run config."""
-    _number(cfg, "seed", integer=True)
-    d = cfg["data"]
-    _choice(d["engine"], "data.engine", ENGINES)
-    for split in ("train", "val", "test"):
-        _number(cfg, f"data.n_{split}", low=1, integer=True)
-    _counts(d["n_bodies"], "data.n_bodies")
-    if d.get("test_n_bodies") is not None:
-        _counts(d["test_n_bodies"], "data.test_n_bodies")
-    _range(cfg, "mass", 0)
-    _range(cfg, "radius", 0)
-    _range(cfg, "speed", 0)
-    _range(cfg, "restitution", 0, 1)
-    if cfg["data"]["mass"][0] <= 0 or cfg["data"]["radius"][0] <= 0:
-        _fail("data.mass/data.radius", "lower bounds must be > 0", (d["mass"], d["radius"]))
-    _number(cfg, "data.dt", low=0, strict_low=True)
-    _number(cfg, "data.steps", low=1, integer=True)
-    _number(cfg, "data.substeps", low=1, integer=True)
-    _number(cfg, "data.unroll", low=1, high=d["steps"], integer=True)
-    _number(cfg, "data.batch_size", low=1, integer=True)
-    _number(cfg, "data.quiet_share", low=0, high=1)
-    if d["box"] is not None and (not isinstance(d["box"], (list, tuple)) or len(d["box"]) != 4
-                                 or d["box"][2] <= d["box"][0] or d["box"][3] <= d["box"][1]):
-        _fail("data.box", "must be null or [xmin, ymin, xmax, ymax] with xmax > xmin, ymax > ymin", d["box"])
-    _number(cfg, "data.box_share", low=0, high=1)
-    _choice(cfg["graph"]["kind"], "graph.kind", GRAPH_KINDS)
-    _choice(cfg["graph"]["features"], "graph.features", FEATURES)
-    _number(cfg, "graph.radius_cutoff", low=0, strict_low=True)
-    _number(cfg, "graph.contact_margin", low=0)
-    m = cfg["model"]
-    _number(cfg, "model.hidden", low=1, integer=True)
-    _number(cfg, "model.layers", low=0, integer=True)
-    _number(cfg, "model.heads", low=1, integer=True)
-    if not isinstance(m["attention"], bool):
-        _fail("model.attention", "must be true or false", m["attention"])
-    if m["attention"] and m["hidden"] % m["heads"]:
-        _fail("model.hidden", f"must be a multiple of model.heads ({m['heads']})", m["hidden"])
-    _choice(m["decoder"], "model.decoder", DECODERS)
-    _choice(m["impulse_scale"], "model.impulse_scale", SCALES)
-    _choice(m["impulse_form"], "model.impulse_form", FORMS)
-    if m["impulse_form"] != "linear" and (m["decoder"] != "impulse" or m["prior"]):
-        _fail("model.impulse_form", f"={m['impulse_form']} needs model.decoder=impulse and model.prior=false",
-              m["impulse_form"])
-    _choice(m["kinematics"], "model.kinematics", KINEMATICS)
-    problem = kinematics_problem(m)
-    if problem:
-        _fail("model.kinematics", problem, m["kinematics"])
-    if m["kinematics"] == "events" and (m["impulse_form"] != "linear" or m["impulse_scale"] != "global"):
-        _fail("model.impulse_form", "and model.impulse_scale shape the frame decoders' outputs; with "
-              "model.kinematics=events the contact response has its own units (model/response.py)", m["impulse_form"])
-    if m["impulse_scale"] == "pair" and m["decoder"] in GLOBAL_FRAME_DECODERS:
-        _fail("model.impulse_scale", "=pair needs a pair-frame decoder (model.decoder=impulse or equivariant)",
-              m["impulse_scale"])
-    for key, value in (("model.prior", m["prior"]), ("model.correction", m["correction"]),
-                       ("graph.contact_chain", cfg["graph"]["contact_chain"])):
-        if not isinstance(value, bool):
-            _fail(key, "must be true or false", value)
-    if m["decoder"] in GLOBAL_FRAME_DECODERS and cfg["graph"]["features"] == "invariant":
-        # invariant node and edge features + a global-frame Δv: a rotated scene gets the same Δv, so
-        # the best such model predicts Δv ≈ 0 (issue 11, §1)
-        _fail("model.decoder", "=node cannot express a direction with graph.features=invariant (every input is "
-              "rotation-invariant); use graph.features=paper or model.decoder=equivariant", m["decoder"])
-    if m["prior"] and m["decoder"] != "impulse":
-        _fail("model.prior", "needs model.decoder=impulse (the prior is a pair impulse)", m["prior"])
-    if not m["correction"] and not m["prior"]:
-        _fail("model.correction", "false needs model.prior=true (nothing would be left to predict)", m["correction"])
-    for term in (*WEIGHTED_TERMS, "noise"):
-        _number(cfg, f"loss.{term}", low=0)
-    _number(cfg, "optim.lr", low=0, strict_low=True)
-    _number(cfg, "optim.weight_decay", low=0)
-    _choice(cfg["optim"]["scheduler"], "optim.scheduler", SCHEDULERS)
-    _number(cfg, "optim.min_lr_ratio", low=0, high=1)
-    _number(cfg, "data.workers", low=1, integer=True)
-    _number(cfg, "data.num_workers", low=0, integer=True)
-    _number(cfg, "eval.rollout_scenes", low=1, integer=True)
-    if cfg.get("threads") is not None:
-        _number(cfg, "threads", low=1, integer=True)
-    t = cfg["trainer"]
-    if t.get("max_epochs") is not None and t["max_epochs"] != -1:
-        _number(cfg, "trainer.max_epochs", low=1, integer=True)
-    if t.get("gradient_clip_val") is not None:
-        _number(cfg, "trainer.gradient_clip_val", low=0)
-    if "patience" in cfg:  # the old +patience= override: refuse it rather than ignore it
-        _fail("patience", "is callbacks.early_stopping.patience now", cfg["patience"])
-    if (cfg.get("callbacks") or {}).get("early_stopping"):
-        _number(cfg, "callbacks.early_stopping.patience", low=0, integer=True)
+    """Raise ValueError naming the first bad key of a plain (resolved) run config: :data:`SCHEMA`
+    value by value, then the rules between keys."""
+    for key, check in SCHEMA.items():
+        complaint = check(_value(cfg, key))
+        if complaint:
+            _fail(key, complaint, _value(cfg, key))
+    for rule in (*_run_rules(cfg), *_model_rules(cfg)):
+        if rule and rule[1]:
+            _fail(*rule)
