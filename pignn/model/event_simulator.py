@@ -30,7 +30,7 @@ from torch import Tensor
 from ..physics.frame_solver import Contacts, resolve_frame
 from ..physics.neighbours import as_directed, clusters
 from .response import ContactResponse
-from .simulator import LearnedSimulator, State, StepOutput, keep_in_box
+from .simulator import LearnedSimulator, State, StepOutput, clamp_to_box
 
 
 class EventSimulator(LearnedSimulator):
@@ -50,7 +50,7 @@ class EventSimulator(LearnedSimulator):
         response = lambda contacts: self.decoder(contacts, context.covering(contacts))
         ev = resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch,
                            state.box, self.dt, state.num_scenes, response=response)
-        pos, vel = keep_in_box(ev.pos, ev.vel, state)
+        pos, vel = clamp_to_box(ev.pos, state), ev.vel  # no safety net reads e (DESIGN §4)
         # edge_index: the graph's body-body edges (what message passing ran on, and what the collision
         # loss checks for overlap); pairs: the ones that touched inside the frame
         return StepOutput(pos, vel, ev.vel - state.vel.double(), g.edge_index, int(g.edge_index.shape[1]), ev.pos,

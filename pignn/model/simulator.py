@@ -352,6 +352,20 @@ def _pair_prior(ev: FrameEvents, g: "_Graph", n: int) -> PairPrior:
                      torch.cat([time, ev.wall_time]))
 
 
+def clamp_to_box(pos: Tensor, state: State) -> Tensor:
+    """Safety net of a model with exact kinematics: positions clamped into the box, nothing else.
+
+    The event loop finds every wall contact, so a body can only be outside by round-off; the net
+    reads no e and touches no velocity (a body left moving outward meets the wall at the start
+    of the next frame, and the learned response answers it). Free-space scenes are untouched."""
+    if state.box is None:
+        return pos
+    bb = state.box[state.batch].to(pos)
+    r = state.radius.to(pos)[:, None]
+    lo, hi = bb[:, :2] + r, bb[:, 2:] - r
+    return torch.where(torch.isfinite(bb[:, :2]), torch.minimum(torch.maximum(pos, lo), hi), pos)
+
+
 def keep_in_box(pos: Tensor, vel: Tensor, state: State) -> tuple[Tensor, Tensor]:
     """Safety net: a body past a wall is reflected back inside (by e × its excursion, then
     clamped to the box) and its outward normal velocity reversed and scaled by e.

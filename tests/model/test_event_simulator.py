@@ -154,3 +154,18 @@ def test_a_component_where_nothing_fires_runs_no_message_passing(small_kwargs, m
     assert seen == [2]  # one network call, on bodies 0 and 1 alone
     assert out.pairs.tolist() == [[0], [1]]
     assert torch.allclose(out.vel[2:], state.vel[2:].double(), atol=1e-15)
+
+
+def test_the_event_models_safety_net_clamps_positions_and_reads_no_e():
+    from pignn.model.simulator import State, clamp_to_box
+
+    def state(e):
+        return State(pos=torch.zeros(2, 2, dtype=torch.float64), vel=torch.zeros(2, 2, dtype=torch.float64),
+                     mass=torch.ones(2, dtype=torch.float64), radius=torch.full((2,), 0.5, dtype=torch.float64),
+                     restitution=torch.full((2,), e, dtype=torch.float64), batch=torch.tensor([0, 1]),
+                     box=torch.tensor([[0, 0, 4, 4], [np.nan] * 4], dtype=torch.float64))
+    pos = torch.tensor([[0.5 - 1e-13, 3.9], [-9.0, 9.0]], dtype=torch.float64)
+    clamped = clamp_to_box(pos, state(0.5))
+    assert torch.equal(clamped[0], torch.tensor([0.5, 3.5], dtype=torch.float64))
+    assert torch.equal(clamped[1], pos[1])  # free space: untouched
+    assert torch.equal(clamp_to_box(pos, state(1.0)), clamped)  # e plays no part
