@@ -24,7 +24,8 @@ def main(cfg: DictConfig) -> None:
     metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
                                   int(cfg["seed"]), bool(cfg["test_split"]), correction,
                                   bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
-                                  tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {})
+                                  tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {},
+                                  bool(cfg["horizon"]))
     scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg["suites"] or {})]
     if "accuracy" in metrics:
         scores.insert(0, f"test split {metrics['accuracy']:.4f}")

@@ -123,7 +123,7 @@ def suites_section(rows: list, baselines: bool) -> str:
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
                         test_split: bool = True, correction: bool | None = None, baselines: bool = True,
                         baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
-                        test_data: dict | None = None) -> dict:
+                        test_data: dict | None = None, horizon: bool = False) -> dict:
     from ..model.checkpoint import load_model
 
     if baselines and (isinstance(baseline_scenes, bool) or int(baseline_scenes) < 1):
@@ -132,7 +132,7 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     cfg = model.config
     metrics, figures, sections = {}, {}, {}
     if test_split:
-        metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections, test_data))
+        metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections, test_data, horizon))
     suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
                                           baseline_substeps, figures, run_dir)
     metrics.update(suite_metrics)
@@ -144,9 +144,11 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     return metrics
 
 
-def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict | None = None) -> dict:
+def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict | None = None,
+                        horizon: bool = False) -> dict:
     """The checkpoint's own test split, or another (``test_data``: overrides of its data config);
-    generated if the cache is not there."""
+    generated if the cache is not there. ``horizon``: also the rates by rollout frame and one step
+    from the truth (eval/horizon.py)."""
     from ..data.dataset import RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
     from .figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
     from .baselines import baseline_rows
@@ -170,6 +172,12 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict 
     sections["Against baselines (test split)"] = markdown_table(
         baseline_rows(scenes, truths, preds, seconds, model.simulator),
         ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene"))
+    if horizon:
+        from .horizon import horizon_metrics, horizon_section
+
+        by_horizon = horizon_metrics(model, scenes, truths, preds)
+        sections["Physics rates by horizon (test split)"] = horizon_section(by_horizon)
+        m = {**m, **by_horizon}
     return m
 
 
