@@ -3,8 +3,9 @@
 Most frames of a free-space scene are ballistic; with the contact graph they
 carry no learning signal at all (no edge, exact free flight). Training on
 every frame would spend almost all its time on them, so a window is kept when
-a pair can touch (swept-disk test, with margin) or a disk can reach a wall
-within one of its frames, plus a seeded sample of quiet windows so that the
+a pair can touch (swept-disk test, with margin) or a disk moving toward a wall
+can reach it within one of its frames (the contact kernel's tests, the ones the
+contact graph uses), plus a seeded sample of quiet windows so that the
 full-graph and node-decoder variants still learn to leave free bodies alone.
 """
 from __future__ import annotations
@@ -14,29 +15,35 @@ import torch
 from torch.utils.data import Dataset
 from torch_geometric.data import Data
 
+from ..physics.contact_kernel import pairs_can_touch, walls_can_touch
+
 
 def contact_frames(pos, vel, radius, dt, margin, box=None) -> np.ndarray:
     """Which frames (T+1,) hold a pair (or a wall) that can be touched within dt.
 
-    pos, vel (N, T+1, 2); radius (N,); box (4,) or None/NaN. Dense over pairs: for the
+    pos, vel (N, T+1, 2); radius (N,); box (4,) or None/NaN; arrays or tensors. The contact
+    kernel's swept tests (the contact graph's own) over every pair and frame at once: for the
     small scenes of a training set that is faster than a tree per frame.
     """
-    n = len(pos)
-    active = np.zeros(pos.shape[1], dtype=bool)
+    p, v, r = (_float64(a) for a in (pos, vel, radius))
+    n, frames = p.shape[:2]
+    active = torch.zeros(frames, dtype=torch.bool)
     if n > 1:
-        i, j = np.triu_indices(n, 1)
-        dp = pos[j] - pos[i]  # (P, T+1, 2)
-        dv = vel[j] - vel[i]
-        speed2 = np.maximum((dv * dv).sum(-1), 1e-300)
-        t_min = np.clip(-(dp * dv).sum(-1) / speed2, 0.0, dt)
-        closest = np.linalg.norm(dp + dv * t_min[..., None], axis=-1)
-        active |= (closest <= (radius[i] + radius[j])[:, None] + margin).any(axis=0)
-    if box is not None and np.all(np.isfinite(box)):
-        lo, hi = np.asarray(box[:2]), np.asarray(box[2:])
-        reach = radius[:, None, None] + margin + np.abs(vel) * dt
-        near = ((pos - lo < reach) | (hi - pos < reach)).any(axis=(0, 2))
-        active |= near
-    return active
+        i, j = torch.triu_indices(n, n, 1)
+        sigma = (r[i] + r[j])[:, None].expand(-1, frames).reshape(-1)
+        dp, dv = (p[j] - p[i]).reshape(-1, 2), (v[j] - v[i]).reshape(-1, 2)
+        active |= pairs_can_touch(dp, dv, sigma, dt, margin).reshape(-1, frames).any(0)
+    box = None if box is None else _float64(box)
+    if box is not None and bool(torch.isfinite(box).all()):
+        rows = box.expand(n * frames, 4)
+        reach = walls_can_touch(p.reshape(-1, 2), v.reshape(-1, 2), r.repeat_interleave(frames), rows, dt, margin)
+        active |= reach.reshape(n, frames, 4).any(2).any(0)
+    return active.numpy()
+
+
+def _float64(a) -> torch.Tensor:
+    # torch.tensor copies: a Trajectory's arrays are read-only, which torch.as_tensor warns about
+    return a.double() if isinstance(a, torch.Tensor) else torch.tensor(np.asarray(a), dtype=torch.float64)
 
 
 def select_windows(dataset, length: int, dt: float, margin: float, quiet_share: float,
@@ -46,8 +53,7 @@ def select_windows(dataset, length: int, dt: float, margin: float, quiet_share: 
     rows = []
     for s in range(len(dataset)):
         d = dataset[s]
-        act = contact_frames(d.pos.numpy(), d.vel.numpy(), d.radius.numpy(), dt, margin,
-                             d.box.numpy()[0])
+        act = contact_frames(d.pos, d.vel, d.radius, dt, margin, d.box[0])
         steps = d.pos.shape[1] - 1
         starts = np.arange(steps - length + 1)
         hit = np.array([act[t:t + length].any() for t in starts])

@@ -10,7 +10,8 @@ layout to find an edge's reverse without a search. No edge ever joins two
 scenes (``batch (N,)`` gives the scene of each body).
 
 Candidate pairs come from physics/neighbours.py (dense all-pairs or one k-d tree, by size).
-Either search is followed by the exact float64 test of the builder.
+Either search is followed by the exact float64 test of the builder, the contact kernel's swept
+tests (physics/contact_kernel.py), which the training windows use too.
 
 Measured on sampler scenes along exact trajectories (2–5 bodies, free space): the
 full graph has 2.9 directed edges per body-frame, the contact graph ~0.04. The
@@ -24,11 +25,11 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from ..physics.contact_kernel import pairs_can_touch, walls_can_touch
 from ..physics.neighbours import all_pairs, as_directed, candidate_pairs, safe_norm
 
 __all__ = ["KINDS", "all_pairs", "as_directed", "candidate_pairs", "safe_norm", "build_graph",
-           "contact_graph", "full_graph", "radius_graph", "wall_contacts", "pair_speed",
-           "closest_approach"]
+           "contact_graph", "full_graph", "radius_graph", "wall_contacts", "pair_speed"]
 
 KINDS = ("full", "radius", "contact")
 
@@ -43,20 +44,6 @@ def radius_graph(pos: Tensor, batch: Tensor, cutoff: float) -> Tensor:
     pairs = candidate_pairs(pos, batch, cutoff)
     d = safe_norm((pos[pairs[1]] - pos[pairs[0]]).double())
     return as_directed(pairs[:, d < cutoff])
-
-
-def closest_approach(dp: Tensor, dv: Tensor, dt: float) -> tuple[Tensor, Tensor]:
-    """min over t in [0, dt] of |dp + dv t|, and the t that attains it; each (P,).
-
-    Every division and root is guarded on both branches of ``torch.where`` so that
-    gradients through the state (multi-step training) are never NaN.
-    """
-    dv2 = (dv * dv).sum(-1)
-    moving = dv2 > 0
-    t = torch.where(moving, -(dp * dv).sum(-1) / torch.where(moving, dv2, torch.ones_like(dv2)),
-                    torch.zeros_like(dv2))
-    t = t.clamp(0.0, dt)
-    return safe_norm(dp + dv * t[:, None]), t
 
 
 def contact_graph(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, dt: float,
@@ -80,9 +67,7 @@ def contact_graph(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, dt: f
     reach = float(2 * r.max() + margin + (14 if chain else 2) * vmax * dt)
     pairs = candidate_pairs(pos, batch, reach)
     i, j = pairs
-    dv = v[j] - v[i]
-    dmin, _ = closest_approach(p[j] - p[i], dv, dt)
-    keep = dmin <= r[i] + r[j] + margin
+    keep = pairs_can_touch(p[j] - p[i], v[j] - v[i], r[i] + r[j], dt, margin)
     if chain:
         kick = 2 * pair_speed(pairs[:, keep], v)
         if extra_kick is not None:
@@ -108,19 +93,14 @@ def wall_contacts(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, box: 
 
     box (B, 4) (xmin, ymin, xmax, ymax), NaN rows for free space. Returns
     ``body (K,)`` and ``side (K,)`` in 0..3 = xmin, ymin, xmax, ymax, sorted by (body, side).
-    The test: gap to the wall minus the approach speed times dt <= margin; ``extra_speed (N,)``
-    adds to the approach speed (a body that a pair can kick this frame: see contact_graph).
+    The test is the kernel's :func:`walls_can_touch`; ``extra_speed (N,)`` adds to the approach
+    speed (a body that a pair can kick this frame: see contact_graph).
     """
     empty = torch.zeros(0, dtype=torch.long, device=pos.device)
     if box is None or len(pos) == 0:
         return empty, empty
-    bb = box[batch].double()  # (N, 4)
-    p, v, r = pos.double(), vel.double(), radius.double()[:, None]
-    gap = torch.cat([p - bb[:, :2] - r, bb[:, 2:] - p - r], dim=1)  # (N, 4)
-    toward = torch.cat([-v, v], dim=1).clamp_min(0.0)  # speed toward each wall
-    if extra_speed is not None:
-        toward = toward + extra_speed.to(toward)[:, None]
-    reach = (gap - toward * dt) <= margin  # NaN (free space) compares False
+    reach = walls_can_touch(pos.double(), vel.double(), radius.double(), box[batch].double(), dt, margin,
+                            extra_speed)
     body, side = reach.nonzero(as_tuple=True)
     return body, side
 

@@ -13,8 +13,8 @@ the network learn (tests/model/test_oracle.py checks both against the exact engi
 
 Pair frame of an undirected pair (i, j), dp = p_j − p_i, dv = v_j − v_i,
 R = r_i + r_j:
-    t*  = first contact time along current velocities if it lies in [0, dt],
-          else the time of closest approach clipped to [0, dt];
+    t*  = first contact time along current velocities if it lies in [0, dt] (the contact
+          kernel's, the frame solver's own), else the time of closest approach clipped to [0, dt];
     n   = unit(dp + dv t*)   (from i to j: the normal at the predicted contact),
     tan = rot90(n).
 Everything expressed in (n, tan) is invariant under rotations and translations.
@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from .builders import closest_approach, safe_norm
+from ..physics.contact_kernel import closest_approach, contact_time
+from ..physics.neighbours import safe_norm
 
 EPS_LEN = 1e-12  # m; guards unit() when two centres coincide
 FEATURE_KINDS = ("invariant", "paper")
@@ -72,29 +73,12 @@ class PairFrame:
     R: Tensor  # (P,) m, r_i + r_j
 
 
-def first_contact_time(dp: Tensor, dv: Tensor, R: Tensor) -> Tensor:
-    """Smallest t >= 0 with |dp + dv t| = R, or +inf if the pair never touches; (P,).
-
-    Touching or overlapping pairs give 0. Uses the stable root 2c / (−b + √disc).
-    """
-    a = (dv * dv).sum(-1)
-    b = 2 * (dp * dv).sum(-1)
-    c = (dp * dp).sum(-1) - R * R
-    disc = b * b - 4 * a * c
-    hits = (disc >= 0) & (b < 0) & (a > 0) & (c > 0)
-    one = torch.ones_like(a)
-    root = torch.where(disc > 0, torch.where(disc > 0, disc, one).sqrt(), torch.zeros_like(a))
-    denom = torch.where(hits, -b + root, one)  # > 0 where it hits; guarded elsewhere (NaN-free grads)
-    t = torch.where(hits, 2 * c / denom, torch.full_like(a, float("inf")))
-    return torch.where(c <= 0, torch.zeros_like(t), t)
-
-
 def pair_frame(pos: Tensor, vel: Tensor, radius: Tensor, i: Tensor, j: Tensor, dt: float) -> PairFrame:
     """The pair frame of pairs (i, j) over node arrays pos/vel (N', 2), radius (N',)."""
     dp, dv = (pos[j] - pos[i]).double(), (vel[j] - vel[i]).double()
     R = (radius[i] + radius[j]).double()
     _, t_ca = closest_approach(dp, dv, dt)
-    t_hit = first_contact_time(dp, dv, R)
+    t_hit = contact_time(dp, dv, R)
     t_star = torch.where(t_hit <= dt, t_hit, t_ca)
     at = dp + dv * t_star[:, None]
     dist = safe_norm(at)

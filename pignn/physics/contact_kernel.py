@@ -1,7 +1,10 @@
-"""The torch contact kernel: when two disks (or a disk and a wall) touch, and what a contact hands
-to a response. The frame solver's event loop (``event_loop.py``) and ``frame_solver.py`` share it;
-``exact.py`` states the same facts in NumPy on purpose (the independent reference), and
-``tests/physics/test_twins.py`` holds the two together.
+"""The torch contact kernel: when two disks (or a disk and a wall) touch, whether they can touch
+within a frame, what a contact's impulse is, and the conserved quantities a loss compares.
+
+Every torch caller uses these: the frame solver's event loop (``event_loop.py``), the graph
+builders and features, the training windows and the losses. ``exact.py`` states the contact
+and wall times again in NumPy on purpose: it is the independent reference, and
+``tests/physics/test_kernel_vs_exact.py`` holds the kernel against it.
 """
 from __future__ import annotations
 
@@ -10,15 +13,16 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from .exact import APPROACH_TOL
 from .neighbours import safe_norm
-
-APPROACH_TOL = 1e-10  # m/s, as in the exact engine: slower normal approach is no approach
 
 
 def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
-    """Time (s) until ``|dp + dv t| = sigma``; inf for pairs not approaching. Torch twin of
-    ``exact.contact_times`` (the tests hold the two together): 0 for pairs already touching
-    or overlapping and approaching; the discriminant ``|dv|² σ² − (dp × dv)²`` has no cancellation.
+    """Time (s) until ``|dp + dv t| = sigma``; inf for pairs not approaching (normal approach
+    slower than ``APPROACH_TOL``). dp = p_j − p_i, dv = v_j − v_i (P, 2), sigma = r_i + r_j (P,).
+    0 for pairs already touching or overlapping and approaching; the discriminant
+    ``|dv|² σ² − (dp × dv)²`` has no cancellation, so grazing hits are decided to round-off.
+    Every branch is finite, so gradients through dp, dv and sigma are NaN-free (for dp ≠ 0).
     """
     dist = torch.hypot(dp[:, 0], dp[:, 1])
     b = (dp * dv).sum(-1)
@@ -36,7 +40,8 @@ def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
 
 def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
     """Time (s) until each disk touches each wall of its box, (M, 4) for xmin, ymin, xmax, ymax;
-    inf where it does not move at that wall or has no box (NaN row). Twin of ``exact.wall_times``."""
+    inf where it does not move at that wall or has no box (NaN row). pos, vel (M, 2); radius (M,);
+    box (M, 4), each body's box row."""
     lo, hi = box[:, :2] + radius[:, None], box[:, 2:] - radius[:, None]
     inf = torch.full_like(pos, torch.inf)
     to_lo, to_hi = vel < -APPROACH_TOL, vel > APPROACH_TOL
@@ -51,6 +56,60 @@ def pair_impulse(dp: Tensor, dv: Tensor, m_r: Tensor, restitution: Tensor) -> Te
     """Paper eq. 4 at contact: the impulse on body j (−it on i), (P, 2); dp = p_j − p_i, dv = v_j − v_i."""
     n = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
     return (-(1.0 + restitution) * m_r * (dv * n).sum(-1))[:, None] * n
+
+
+def closest_approach(dp: Tensor, dv: Tensor, dt: float) -> tuple[Tensor, Tensor]:
+    """min over t in [0, dt] of |dp + dv t|, and the t that attains it; each (P,).
+
+    Every division and root is guarded on both branches of ``torch.where`` so that
+    gradients through the state (multi-step training) are never NaN.
+    """
+    dv2 = (dv * dv).sum(-1)
+    moving = dv2 > 0
+    t = torch.where(moving, -(dp * dv).sum(-1) / torch.where(moving, dv2, torch.ones_like(dv2)),
+                    torch.zeros_like(dv2))
+    t = t.clamp(0.0, dt)
+    return safe_norm(dp + dv * t[:, None]), t
+
+
+def pairs_can_touch(dp: Tensor, dv: Tensor, sigma: Tensor, dt: float, margin: float) -> Tensor:
+    """The swept-disk test, (P,) bool: do two disks flying ballistically for ``dt`` come within
+    ``sigma + margin`` of each other (centre to centre)? dp, dv (P, 2), sigma = r_i + r_j (P,)."""
+    closest, _ = closest_approach(dp, dv, dt)
+    return closest <= sigma + margin
+
+
+def walls_can_touch(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor, dt: float, margin: float,
+                    extra_speed: Tensor | None = None) -> Tensor:
+    """The swept wall test, (M, 4) bool for xmin, ymin, xmax, ymax: can each disk come within
+    ``margin`` of each wall of its box within ``dt``? Only motion toward a wall counts (a disk
+    moving away cannot reach it); ``extra_speed (M,)`` adds to that approach speed (a body a pair
+    may kick inside the frame). pos, vel (M, 2); radius (M,); box (M, 4), NaN rows (free space)
+    give False."""
+    r = radius[:, None]
+    gap = torch.cat([pos - box[:, :2] - r, box[:, 2:] - pos - r], dim=1)
+    toward = torch.cat([-vel, vel], dim=1).clamp_min(0.0)
+    if extra_speed is not None:
+        toward = toward + extra_speed.to(toward)[:, None]
+    return (gap - toward * dt) <= margin
+
+
+def kinetic_energy(vel: Tensor, mass: Tensor, batch: Tensor, num_scenes: int) -> Tensor:
+    """E = ½ Σ m |v|² per scene (B,); vel (N, 2), mass (N,), batch (N,) long."""
+    per_body = 0.5 * mass * (vel * vel).sum(-1)
+    return per_body.new_zeros(num_scenes).index_add(0, batch, per_body)
+
+
+def momentum(vel: Tensor, mass: Tensor, batch: Tensor, num_scenes: int) -> Tensor:
+    """P = Σ m v per scene (B, 2)."""
+    per_body = mass[:, None] * vel
+    return per_body.new_zeros(num_scenes, 2).index_add(0, batch, per_body)
+
+
+def momentum_scale(vel: Tensor, mass: Tensor, batch: Tensor, num_scenes: int) -> Tensor:
+    """Σ m_i |v_i| per scene (B,): the denominator of the momentum error (DESIGN §6)."""
+    per_body = mass * vel.norm(dim=-1)
+    return per_body.new_zeros(num_scenes).index_add(0, batch, per_body)
 
 
 # Unit normal from each wall into the box, sides 0..3 = xmin, ymin, xmax, ymax.

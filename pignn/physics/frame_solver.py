@@ -45,7 +45,8 @@ from typing import Callable
 import torch
 from torch import Tensor
 
-from .contact_kernel import Contacts, contact_time, eq4_response, pair_impulse, wall_time  # noqa: F401 (API)
+from .contact_kernel import (Contacts, contact_time, eq4_response, kinetic_energy,  # noqa: F401 (API)
+                             pair_impulse, wall_time)
 from .event_loop import EventLoop, LoopResult
 from .frame_windows import Window, merged
 from .neighbours import BodyTree, candidate_pairs, clusters, safe_norm
@@ -143,7 +144,7 @@ class _Frame:
         self.dt, self.b, self.response, self.n = dt, b, response, len(p)
         speed = safe_norm(v.detach())
         zeros = torch.zeros(b, dtype=p.dtype, device=p.device)
-        energy = zeros.index_add(0, batch, 0.5 * m.detach() * speed**2)
+        energy = kinetic_energy(v.detach(), m.detach(), batch, b)
         self.limit = (2.0 * energy[batch] / m.detach()).sqrt()
         sizes = torch.bincount(batch, minlength=b) if len(batch) else zeros.long()
         self.split = bool(len(sizes)) and int(sizes.max()) > SPLIT_MIN_BODIES

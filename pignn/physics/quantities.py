@@ -1,7 +1,8 @@
 """Conserved quantities and contact violations, in one place.
 
-Shared by the engine tests, the audit, the training losses (via the torch
-versions in ``pignn.training.losses``) and the metrics of DESIGN §6. Arrays may
+Shared by the engine tests, the audit and the metrics of DESIGN §6, in NumPy; the
+training losses use the torch statements of the contact kernel
+(``physics/contact_kernel.py``), and ``tests/physics/test_kernel_vs_exact.py`` holds the two together. Arrays may
 carry leading frame axes: positions/velocities (..., N, 2), masses/radii (N,).
 """
 from __future__ import annotations

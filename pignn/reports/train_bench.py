@@ -15,6 +15,7 @@ import torch
 from ..data.datamodule import RolloutDataModule
 from ..eval.report import markdown_table
 from ..model.checkpoint import simulator_from_config
+from ..physics.contact_kernel import kinetic_energy, momentum_scale
 from ..training import losses
 from ..training.module import state_of
 
@@ -46,10 +47,11 @@ def run_train_bench(cfg: dict, out_dir: Path, rounds: int = 5, batches: int = 10
 
     def step(sim, opt, batch):
         state = state_of(batch, 0)
-        e = losses.kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
+        e = kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
+        p = momentum_scale(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
         out = sim(state)
         terms = losses.step_terms(out.pos_raw, out.vel, batch.pos[:, 1], batch.vel[:, 1], state.mass,
-                                  state.radius, state.batch, batch.num_graphs, out.edge_index, state.box, e, e)
+                                  state.radius, state.batch, batch.num_graphs, out.edge_index, state.box, e, p)
         opt.zero_grad()
         sum(terms.values()).backward()
         opt.step()

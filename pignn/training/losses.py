@@ -15,22 +15,13 @@ same thing whatever the units:
 from __future__ import annotations
 
 import torch
-from torch_geometric.utils import scatter
+
+from ..physics.contact_kernel import kinetic_energy, momentum
 
 VELOCITY_SCALE = 1.0  # m/s: speeds in the default data are 0.5–3 m/s
 TERMS = ("pred", "velocity_l1", "energy", "momentum", "collision")
 WEIGHTED_TERMS = TERMS[1:]  # each weighted by conf/loss/<term>; pred has weight 1
 L1_SMOOTH = 1e-6  # m/s: √(|x|² + ε²) − ε has a finite gradient at a zero error
-
-
-def kinetic_energy(vel, mass, batch, num_graphs):
-    """E per scene (B,) from vel (N, 2), mass (N,), batch (N,)."""
-    return scatter(0.5 * mass * (vel * vel).sum(-1), batch, dim=0, dim_size=num_graphs, reduce="sum")
-
-
-def momentum(vel, mass, batch, num_graphs):
-    """P per scene (B, 2)."""
-    return scatter(mass[:, None] * vel, batch, dim=0, dim_size=num_graphs, reduce="sum")
 
 
 def pair_penetration(pos, radius, edge_index):

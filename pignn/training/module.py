@@ -11,6 +11,7 @@ from torch_geometric.data import Batch
 from ..data.datamodule import epoch_seed
 from ..model.checkpoint import simulator_from_config
 from ..model.simulator import State
+from ..physics.contact_kernel import kinetic_energy, momentum_scale
 from . import losses
 
 log = logging.getLogger(__name__)
@@ -43,9 +44,8 @@ class PIGNNModule(L.LightningModule):
         if stage == "train" and self.noise > 0:
             noise = torch.randn(state.pos.shape, generator=self._noise_gen, dtype=state.pos.dtype)
             state.pos = state.pos + self.noise * noise.to(state.pos.device)
-        e_scale = losses.kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
-        p_scale = torch.zeros(batch.num_graphs, dtype=state.vel.dtype, device=state.vel.device).index_add_(
-            0, state.batch, state.mass * state.vel.norm(dim=-1)).clamp_min(1e-12)
+        e_scale = kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
+        p_scale = momentum_scale(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
         totals = dict.fromkeys(losses.TERMS, 0.0)
         frames = batch.pos.shape[1] - 1
         for k in range(1, frames + 1):
