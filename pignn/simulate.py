@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from pignn.cli.callable_module import make_callable
-from pignn.cli.args import choice, cli_main, parse_kv, positive_int
+from pignn.cli.args import choice, cli_main, parse_kv, positive_int, show_progress
 from pignn.physics.engines import ENGINES, simulate
 from pignn.physics.scene import Scene, Trajectory, read_scenes, write_trajectories
 
@@ -31,7 +31,6 @@ SUFFIXES = (".json", ".jsonl")
 SPEC = {"scene": Path, "engine": choice(*ENGINES), "out": Path,
         "steps": positive_int, "substeps": positive_int}
 REQUIRED = {"scene", "engine", "out"}
-PROGRESS_MIN_SCENES = 20  # below this a bar is noise
 
 
 @cli_main(prog="pignn.simulate")
@@ -77,7 +76,7 @@ def _rollout(scenes: list[Scene], engine: str, steps: int | None, options: dict)
             return simulate(scenes, steps, engine, **options)
         except EventLimitError as err:
             raise ValueError(str(err)) from None
-    quiet = len(scenes) < PROGRESS_MIN_SCENES or not sys.stderr.isatty()
+    quiet = not show_progress(len(scenes))
     trajectories: list[Trajectory] = []
     for s in tqdm(scenes, unit="scene", file=sys.stderr, disable=quiet):
         try:

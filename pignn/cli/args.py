@@ -21,6 +21,7 @@ import sys
 from typing import Callable, Iterable, Mapping
 
 EXIT_BAD_INPUT = 2
+PROGRESS_MIN_SCENES = 20  # below this a progress bar is noise
 
 _WHAT = {int: "an integer", float: "a number"}
 
@@ -53,6 +54,11 @@ def parse_kv(argv: Iterable[str], spec: Mapping[str, Callable], required: Iterab
     if missing:
         raise ValueError(f"missing required key {missing[0]!r} ({missing[0]}=...)")
     return values
+
+
+def show_progress(count: int) -> bool:
+    """Whether a CLI working through ``count`` scenes draws a progress bar (on a terminal only)."""
+    return count >= PROGRESS_MIN_SCENES and sys.stderr.isatty()
 
 
 def positive_int(raw: str) -> int:

@@ -25,9 +25,8 @@ from ..physics.engines import engine_runner
 from ..physics.pymunk_engine import PRESETS
 from ..physics.pymunk_engine import rollout as pymunk_rollout
 from ..physics.sampler import SamplerConfig, sample_scenes
-from ..physics.scene import Scene, atomic_write_text
+from ..physics.scene import Scene, atomic_write_text, is_elastic
 
-ELASTIC_TOL = 1e-12  # restitution this close to 1 counts as elastic
 ERR_FLOOR = 1e-9  # m; position errors below this are drawn at the floor of the log plot
 
 
@@ -113,7 +112,7 @@ def scene_metrics(scene, traj, ref) -> dict:
     m, r = scene.masses, scene.radii
     energy = q.kinetic_energy(traj.velocities, m)
     e0 = float(energy[0])
-    if abs(scene.restitution - 1.0) < ELASTIC_TOL:
+    if is_elastic(scene.restitution):
         drift = np.abs(energy - e0) / e0
     else:
         drift = np.abs(energy - q.kinetic_energy(ref.velocities, m)) / e0
@@ -150,7 +149,7 @@ def summary(rows: list, reference: str, frames: list) -> str:
     """'What each fix buys', computed from the rows (means over every condition and body count)."""
     def mean(engine, key, frame=None, elastic=None):
         vals = [r[key] if frame is None else r[key][str(frame)] for r in rows if r["engine"] == engine
-                and (elastic is None or elastic == (abs(r["restitution"] - 1.0) < ELASTIC_TOL))]
+                and (elastic is None or elastic == is_elastic(r["restitution"]))]
         vals = [v for v in vals if v is not None]
         return float(np.mean(vals)) if vals else float("nan")
 

@@ -30,7 +30,6 @@ from ..physics.sampler import SamplerConfig, sample_scenes
 from ..physics.scene import atomic_write_text
 from .metrics import HEADLINE_TAU, aggregate
 
-SHIPPED = Path(__file__).resolve().parents[1] / "pretrained" / "pignn.ckpt"
 
 
 @dataclass
@@ -125,7 +124,7 @@ def load_variants(cfg: dict) -> tuple[list[Variant], list[str]]:
 
     Returns (variants, notes on checkpoints that could not be loaded).
     """
-    from ..model.checkpoint import load_model, simulator_from_config, without_residual
+    from ..model.checkpoint import SHIPPED, load_model, simulator_from_config, without_residual
 
     paths = [Path(p) for p in cfg.get("checkpoints") or []]
     if cfg.get("shipped", True) and SHIPPED.is_file() and SHIPPED.resolve() not in [p.resolve() for p in paths]:

@@ -14,7 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from .metrics import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, scene_errors
+from .metrics import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, scene_errors
 
 LOG_FLOOR = 1e-12  # errors below this are drawn at it on log axes (0 has no logarithm)
 DPI = 120
@@ -180,7 +180,7 @@ def side_by_side_gif(scene, rollouts: dict, path, px_per_m: float = 14.0, max_fr
                 d.center = P[f, i] if np.isfinite(P[f, i]).all() else (np.nan, np.nan)
             depth = float(penetration(P[f], r))
             title.set_text(f"{name}\nt = {f * scene.dt:.1f} s, overlap {depth:.2f} r")
-            title.set_color("red" if depth > 0.05 else "black")
+            title.set_color("red" if depth > PENETRATION_TOL else "black")
             out += disks + [title]
         return out
 

@@ -35,6 +35,7 @@ from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
 from ..physics.quantities import kinetic_energy, momentum, momentum_scale, penetration, wall_penetration
+from ..physics.scene import is_elastic
 
 ACCURACY_TAUS = (0.1, 0.25, 0.5, 1.0)  # thresholds on err / r
 HEADLINE_TAU = 0.5  # err ≤ 0.5 r: the headline "accuracy"
@@ -119,7 +120,7 @@ def scene_stats(errors: dict, restitution: float = 1.0, box=None, diverged: bool
     eps_e, eps_p, pen = errors["energy_error"], errors["momentum_error"], errors["penetration"]
     diverged = bool(diverged) or not (np.isfinite(er).all() and np.isfinite(eps_e).all()
                                       and np.isfinite(eps_p).all())
-    s = {"n_bodies": n, "elastic": float(restitution == 1.0), "box": float(box is not None),
+    s = {"n_bodies": n, "elastic": float(is_elastic(restitution)), "box": float(box is not None),
          "body_frames": er.size, "sum_err_r": er.sum(), "final_bodies": n, "sum_final_err_r": er[-1].sum(),
          "frames": T, "sum_energy": eps_e.sum(), "max_energy": eps_e.max(),
          "sum_momentum": eps_p.sum(), "max_momentum": eps_p.max(), "sum_pen": pen.sum(), "max_pen": pen.max(),
@@ -251,8 +252,9 @@ class RolloutMetrics(Metric):
         one (xmin, ymin, xmax, ymax) for all, (B, 4) with NaN/inf rows for free scenes, or a
         list of boxes/None; restitution a float or (B,); diverged None, a bool or (B,).
         Torch tensors or numpy arrays, on any device. Give float64 to match :func:`aggregate`
-        bit for bit; float32 inputs give the same metrics to float32 precision. ``e == 1``
-        exactly counts as elastic. Log with ``self.log_dict(metric.compute())``.
+        bit for bit; float32 inputs give the same metrics to float32 precision. ``e`` within
+        ``ELASTIC_TOL`` of 1 counts as elastic (``physics.scene.is_elastic``). Log with
+        ``self.log_dict(metric.compute())``.
         """
         arrays = [_np(a) for a in (pred_pos, pred_vel, true_pos, true_vel, mass, radius)]
         n_total = len(arrays[4])

@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from pignn.cli.args import choice, cli_main, parse_kv, positive_int
+from pignn.cli.args import choice, cli_main, parse_kv, positive_int, show_progress
 
 from .api import METHODS, identify
 from .estimate import write_estimates
@@ -30,7 +30,6 @@ from .observation import read_observations
 SPEC = {"observed": Path, "out": Path, "steps": positive_int, "method": choice(*METHODS),
         "screen": positive_int, "starts": positive_int, "iterations": positive_int}
 REQUIRED = {"observed", "out"}
-PROGRESS_MIN_SCENES = 20  # below this a bar is noise
 
 
 @cli_main(prog="pignn.identify")
@@ -53,7 +52,7 @@ def main(argv: list[str]) -> int:
     # keys not given keep the API's defaults
     options = {k: args[k] for k in ("steps", "method", "screen", "starts", "iterations") if k in args}
     start = time.perf_counter()
-    progress = len(observations) >= PROGRESS_MIN_SCENES and sys.stderr.isatty()
+    progress = show_progress(len(observations))
     estimates = identify(observations, progress=progress, **options)
     write_estimates(out, estimates)
     seconds = time.perf_counter() - start

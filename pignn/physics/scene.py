@@ -18,6 +18,12 @@ import numpy as np
 DEFAULT_DT = 0.1  # s, one frame
 DEFAULT_STEPS = 50  # frames in a rollout
 OVERLAP_TOL = 1e-9  # m; touching disks (gap within this) are allowed, overlapping ones are not
+ELASTIC_TOL = 1e-12  # restitution this close to 1 counts as elastic (a value read back from text may miss 1)
+
+
+def is_elastic(restitution: float) -> bool:
+    """Whether a scene's e counts as elastic: the one rule of the audit, the metrics and the tests."""
+    return abs(float(restitution) - 1.0) < ELASTIC_TOL
 
 
 def _number(x, name: str, where: str) -> float:

@@ -10,7 +10,7 @@ import torch
 from pignn.eval.baselines import constant_velocity, constant_velocity_batch
 from pignn.eval.metrics import (ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, RolloutMetrics,
                                 aggregate, errors_from_arrays, scene_errors, valid_time)
-from pignn.physics.scene import Scene, Trajectory
+from pignn.physics.scene import Scene, Trajectory, is_elastic
 
 
 def two_apart(steps=10, box=None, restitution=1.0):
@@ -191,6 +191,16 @@ def test_group_keys_present_where_the_scenes_are():
     assert m["n_scenes_free"] + m["n_scenes_box"] == 9
     elastic_only = aggregate([scenes[0]], [truths[0]], [preds[0]])
     assert "accuracy_elastic" in elastic_only and "accuracy_inelastic" not in elastic_only
+
+
+@pytest.mark.parametrize("e, elastic", [(1.0, True), (1.0 - 1e-15, True), (1.0 - 1e-9, False), (0.9, False)])
+def test_elastic_group_is_the_audits_rule(e, elastic):
+    """One rule (physics.scene.is_elastic) for the metrics' groups and the audit's rows."""
+    s = two_apart(restitution=e)
+    truth = constant_velocity(s)  # the disks fly apart: no contact
+    m = aggregate([s], [truth], [copy(truth)])
+    assert ("n_scenes_elastic" in m) == elastic and ("n_scenes_inelastic" in m) == (not elastic)
+    assert is_elastic(e) == elastic
 
 
 def test_diverged_rollout_fails_every_threshold():
