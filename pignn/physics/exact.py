@@ -1,5 +1,11 @@
 """Exact event-driven hard-disk solver: the ground truth of DESIGN §2.
 
+It is the independent reference, in NumPy on purpose: the torch contact kernel
+(``contact_kernel.py``), which the frame solver, the graphs, the training windows and
+the losses share, states the contact and wall times again, and
+``tests/physics/test_kernel_vs_exact.py`` holds the kernel against this module.
+Only ``APPROACH_TOL`` is shared: a tolerance is a definition, not an implementation.
+
 Disks fly freely between contacts; every contact time is found in closed form
 and contacts are resolved one at a time, strictly in time order, with the
 impulse of paper eq. 4, ``J = -(1+e) m_r (v_rel . n) n``; walls reflect the

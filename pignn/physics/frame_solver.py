@@ -81,7 +81,7 @@ class FrameEvents:
     the first contact time; wall_body, wall_side (K,) the walls touched (side 0..3 = xmin, ymin,
     xmax, ymax), wall_impulse, wall_shift (K, 2) the same for the impulse each wall gave its body,
     wall_time (K,). events (B,) contacts per scene; capped (B,) scenes that hit MAX_EVENTS_PER_FRAME
-    (their capped window ended ballistically); resolved (B,) scenes where a cluster was re-solved
+    (their capped window ended ballistically); re_solved (B,) scenes where a cluster was re-solved
     because a body outran its speed bound.
     """
 
@@ -98,7 +98,7 @@ class FrameEvents:
     wall_time: Tensor
     events: Tensor
     capped: Tensor
-    resolved: Tensor
+    re_solved: Tensor
 
 
 def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restitution: Tensor,
@@ -153,7 +153,7 @@ class _Frame:
         else:
             ref = zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS
         self.bound = torch.minimum(speed + ref[batch], self.limit)
-        self.resolved = torch.zeros(b, dtype=torch.bool, device=p.device)
+        self.re_solved = torch.zeros(b, dtype=torch.bool, device=p.device)
         self.tree: BodyTree | None = None
         self.pairs = self._candidates(p, 0.0)
         self.windows: list[Window] = []
@@ -193,7 +193,7 @@ class _Frame:
             # a response that adds energy (a learned one may) can pass √(2E/m): then only the peak counts
             raised = torch.where(peak < self.limit, torch.minimum(RAISE_SPEEDS * peak, self.limit), RAISE_SPEEDS * peak)
             self.bound = torch.where(over, raised, self.bound)
-            self.resolved[self.batch[over]] = True
+            self.re_solved[self.batch[over]] = True
             self.pairs = self._candidates(p, t0, over.nonzero().flatten())
             fresh, redo = self._solve_units(p, v, t0, span, over, self._units(p, span))
             window = window.spliced(fresh, redo, self.n)
@@ -298,7 +298,7 @@ class _Frame:
         capped = torch.zeros(self.b, dtype=torch.bool, device=p.device)
         capped[self.batch[rep[torch.cat([w.unit_capped for w in ws])]]] = True
         return FrameEvents(p, v, torch.stack([pi, pj]), p_imp, p_shift, p_time, wb, side, w_imp, w_shift, w_time,
-                           count, capped, self.resolved)
+                           count, capped, self.re_solved)
 
 
 def _in_batch_ids(response, bodies: Tensor):

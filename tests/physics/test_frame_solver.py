@@ -136,7 +136,7 @@ def test_a_body_that_outruns_its_budget_is_resolved_rigorously():
     scene = Scene([[0.0, 0.0], [0.41, 0.0], [0.82, 0.0], [1.23, 0.0], [3.13, 0.0]],
                   [[3.0, 0.0]] + [[0.0, 0.0]] * 4, [1000.0, 10.0, 0.1, 0.001, 1.0], [0.2] * 5)
     out = fs.resolve_frame(*_batch([scene], [(scene.positions, scene.velocities)]), 0.1, 1)
-    assert out.resolved.tolist() == [True]
+    assert out.re_solved.tolist() == [True]
     truth = rollout(scene, 1)
     assert truth.collisions >= 2  # light → third disk happened inside the frame
     np.testing.assert_allclose(out.vel.numpy(), truth.velocities[1], atol=ROUND_OFF)

@@ -108,7 +108,7 @@ def test_the_re_solve_is_local():
         mp.setattr(fs._Frame, "_solve_units", spy)
         out = _one_frame(scene)
     _agrees_with_exact(scene, out)
-    assert out.resolved.tolist() == [True]
+    assert out.re_solved.tolist() == [True]
     redone = [n for again, n in solved if again]
     assert redone and max(redone) <= 5  # the chain's five disks, not the scene's 405
 
@@ -170,6 +170,6 @@ def test_gradcheck_through_windows_clusters_and_a_re_solve(monkeypatch):
     log_m = torch.tensor([2.0, 0.0, -2.0, 0.0], dtype=torch.float64)  # heavy → light → lighter: speeds grow
     e = torch.tensor(0.8, dtype=torch.float64)
     out = fs.resolve_frame(pos, vel, log_m.exp(), radius, e.expand(4), batch, box, 0.1, 1)
-    assert out.resolved.tolist() == [True] and len(out.wall_body) == 1 and out.pairs.shape[1] == 2
+    assert out.re_solved.tolist() == [True] and len(out.wall_body) == 1 and out.pairs.shape[1] == 2
     inputs = (pos.requires_grad_(), vel.requires_grad_(), log_m.requires_grad_(), e.requires_grad_())
     assert torch.autograd.gradcheck(f, inputs, eps=1e-7, atol=1e-6)
