@@ -26,7 +26,7 @@ def compose(overrides=()):
     return OmegaConf.to_container(cfg, resolve=True)
 
 
-TINY = ["data.n_train=40", "data.n_val=8", "data.n_test=8", "data.steps=20", "data.workers=1",
+TINY = ["data.n_train=40", "data.n_val=8", "data.n_test=8", "data.steps=20", "data.gen_workers=1",
         "data.batch_size=16", "model.hidden=16", "model.heads=2", "model.layers=1",
         "trainer.max_epochs=1", "trainer.enable_progress_bar=false", "eval.rollout_scenes=8",
         "trainer.accelerator=cpu"]  # the CPU tests stay on the CPU when the machine has a GPU

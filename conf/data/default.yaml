@@ -22,8 +22,10 @@ mixture: null            # null, or a list of {share: S, <field>: value, ...}: e
                          # its fields overriding the ones above (conf/experiment/shipped.yaml)
 steps: 50
 dt: 0.1                  # s
-workers: 2               # generation processes
+gen_workers: 2           # generation processes
 batch_size: 128          # training windows per batch
 unroll: 2                # frames per training window (the unrolled loss)
 quiet_share: 0.05        # share of contact-free windows kept for training (models without the contact graph must learn to leave free bodies alone)
-num_workers: 0           # DataLoader workers
+loader_workers: 0        # DataLoader workers
+workers: null            # old name of gen_workers: still read, with a warning (pignn/data/dataset.py RENAMED_KEYS)
+num_workers: null        # old name of loader_workers: the same

@@ -7,7 +7,7 @@ import lightning as L
 import torch
 from torch_geometric.loader import DataLoader
 
-from .dataset import RolloutDataset, dataset_summary, ensure_dataset
+from .dataset import RolloutDataset, data_key, dataset_summary, ensure_dataset
 from .windows import WindowDataset, select_windows
 
 log = logging.getLogger(__name__)
@@ -82,7 +82,7 @@ class RolloutDataModule(L.LightningDataModule):
         windows = self.windows(split)
         sampler = EpochShuffle(windows, self.seed) if shuffle else None
         return DataLoader(windows, batch_size=int(self.cfg["batch_size"]), sampler=sampler,
-                          num_workers=int(self.cfg.get("num_workers", 0)))
+                          num_workers=int(data_key(self.cfg, "loader_workers", 0)))
 
     def train_dataloader(self):
         return self._loader("train", shuffle=True)

@@ -19,6 +19,7 @@ import os
 import shutil
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,25 @@ def engine_version(engine: str) -> str:
 
         return f"pymunk-{pymunk.version}-{h.hexdigest()[:12]}"
     return f"{engine}-{h.hexdigest()[:12]}"
+
+
+# data.* keys renamed: old name -> name now. The old one is still read (configs, command lines and
+# checkpoints of earlier runs), with one warning a process; conf/data/default.yaml keeps it as null.
+RENAMED_KEYS = {"workers": "gen_workers", "num_workers": "loader_workers"}
+_warned_renames: set[str] = set()
+
+
+def data_key(data_cfg, name: str, default):
+    """``data_cfg[name]``, or the value set under its old name (see :data:`RENAMED_KEYS`)."""
+    old = next((k for k, new in RENAMED_KEYS.items() if new == name), None)
+    if old is not None and data_cfg.get(old) is not None:
+        if old not in _warned_renames:
+            _warned_renames.add(old)
+            warnings.warn(f"config: data.{old} is now data.{name}; the old name still works for now",
+                          FutureWarning, stacklevel=2)
+        return data_cfg[old]
+    value = data_cfg.get(name)
+    return default if value is None else value
 
 
 def generator_config(data_cfg) -> dict:
@@ -200,7 +220,7 @@ def ensure_dataset(data_cfg, workers: int | None = None, progress: bool = True) 
             aside = folder.with_name(f".{folder.name}.bad-{int(time.time())}")
             os.rename(folder, aside)
             shutil.rmtree(aside, ignore_errors=True)
-        _build(folder, gen, data_cfg.get("workers", 1) if workers is None else workers, progress)
+        _build(folder, gen, data_key(data_cfg, "gen_workers", 1) if workers is None else workers, progress)
     return folder
 
 

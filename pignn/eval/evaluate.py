@@ -147,11 +147,12 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
 def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict | None = None) -> dict:
     """The checkpoint's own test split, or another (``test_data``: overrides of its data config);
     generated if the cache is not there."""
-    from ..data.dataset import RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
+    from ..data.dataset import RENAMED_KEYS, RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
     from .figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
     from .baselines import baseline_rows
 
-    data_cfg = {**cfg["data"], **(test_data or {})}
+    # a checkpoint's worker counts change nothing here, and older ones name them the old way (no warning)
+    data_cfg = {k: v for k, v in {**cfg["data"], **(test_data or {})}.items() if k not in RENAMED_KEYS}
     folder = ensure_dataset(data_cfg)
     data = list(RolloutDataset(folder, "test"))
     dt = float(cfg["data"]["dt"])

@@ -132,8 +132,9 @@ def validate_config(cfg: dict) -> None:
     _number(cfg, "optim.weight_decay", low=0)
     _choice(cfg["optim"]["scheduler"], "optim.scheduler", SCHEDULERS)
     _number(cfg, "optim.min_lr_ratio", low=0, high=1)
-    _number(cfg, "data.workers", low=1, integer=True)
-    _number(cfg, "data.num_workers", low=0, integer=True)
+    for old, name, low in (("workers", "gen_workers", 1), ("num_workers", "loader_workers", 0)):
+        # the old name, where set, is the one read (data.dataset.data_key): check that one
+        _number(cfg, f"data.{old if d.get(old) is not None else name}", low=low, integer=True)
     _number(cfg, "eval.rollout_scenes", low=1, integer=True)
     if cfg.get("threads") is not None:
         _number(cfg, "threads", low=1, integer=True)

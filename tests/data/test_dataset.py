@@ -1,14 +1,16 @@
 """The dataset cache: deterministic, keyed by config, never loads a corrupted or partial folder."""
 import hashlib
+import warnings
 
 import numpy as np
 import pytest
 
-from pignn.data.dataset import RolloutDataset, dataset_dir, ensure_dataset, verify_dataset
+from pignn.data import dataset
+from pignn.data.dataset import RolloutDataset, data_key, dataset_dir, ensure_dataset, verify_dataset
 
 
 def small(cfg, **changes):
-    d = dict(cfg["data"], n_train=12, n_val=4, n_test=4, steps=10, engine="exact", workers=1)
+    d = dict(cfg["data"], n_train=12, n_val=4, n_test=4, steps=10, engine="exact", gen_workers=1)
     d.update(changes)
     return d
 
@@ -19,7 +21,7 @@ def digest(folder):
 
 def test_same_seed_and_config_give_bit_identical_data(tiny_cfg, tmp_path):
     a = ensure_dataset(small(tiny_cfg, root=str(tmp_path / "a")), progress=False)
-    b = ensure_dataset(small(tiny_cfg, root=str(tmp_path / "b"), workers=2), progress=False)
+    b = ensure_dataset(small(tiny_cfg, root=str(tmp_path / "b"), gen_workers=2), progress=False)
     assert a.name == b.name
     assert digest(a) == digest(b)
 
@@ -100,3 +102,15 @@ def test_changed_engine_gets_a_new_cache(tiny_cfg, tmp_path, monkeypatch):
     assert dataset_dir(small(tiny_cfg, engine="pymunk")) == pymunk_before  # pymunk's sources did not change
     monkeypatch.setattr(pymunk, "version", pymunk.version + ".post1")
     assert dataset_dir(small(tiny_cfg, engine="pymunk")) != pymunk_before
+
+
+def test_old_worker_keys_are_read_with_one_warning(monkeypatch):
+    monkeypatch.setattr(dataset, "_warned_renames", set())
+    old = {"workers": 3, "gen_workers": 2, "num_workers": None, "loader_workers": 1}
+    with pytest.warns(FutureWarning, match=r"data\.workers is now data\.gen_workers"):
+        assert data_key(old, "gen_workers", 1) == 3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert data_key(old, "gen_workers", 1) == 3  # warned once
+        assert data_key(old, "loader_workers", 0) == 1  # the old name unset: the new one
+        assert data_key({"gen_workers": None}, "gen_workers", 1) == 1

@@ -250,7 +250,9 @@ RANGE_CHECKED = [
     ("optim.scheduler=linear", "optim.scheduler"),
     ("optim.weight_decay=-1", "optim.weight_decay"),
     ("eval.rollout_scenes=0", "eval.rollout_scenes"),
-    ("data.workers=0", "data.workers"),
+    ("data.gen_workers=0", "data.gen_workers"),
+    ("data.loader_workers=-1", "data.loader_workers"),
+    ("data.workers=0", "data.workers"),  # the old names still work, and are checked under their name
     ("data.num_workers=-1", "data.num_workers"),
     ("threads=-1", "threads"),
 ]
