@@ -3,7 +3,8 @@ hidden: 128
 layers: 3
 heads: 8
 attention: true          # false: plain MessagePassing of the same width (ablation)
-decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv)
+decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv) | equivariant (per-node Δv
+                         # summed over its edges in their pair frames: rotation-equivariant, momentum not conserved)
 kinematics: events       # events: the impulse decoder answers each contact inside the frame solver's event loop
                          # (model/event_simulator.py: exact kinematics, learned response); frame: one impulse per
                          # edge for the whole frame, from the start-of-frame graph (the paper's layout)

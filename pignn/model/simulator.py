@@ -17,9 +17,11 @@ State is integrated in float64; the network runs in float32.
 Collisions between frames: a contact at t* inside the frame gives the exact
 p(dt) = p + v' dt − t* Δv; the impulse decoder builds that −t*·J term in (with t*
 from the pair frame) and learns the rest, with the same ±1/m structure as the
-impulse, so the centre of mass stays exactly ballistic. Chains inside one frame
-(A hits B, B then hits C or a wall) are covered only with ``contact_chain=True``
-(the contact graph's second pass); without it such a hit is resolved a frame late.
+impulse, so the centre of mass stays exactly ballistic. Here (``kinematics=frame``) a
+chain inside one frame (A hits B, B then hits C or a wall) gets its second edge only from
+the contact graph's optional second pass (``contact_chain``, off: it cost one-step accuracy);
+without it that hit comes a frame late. The default event model (``event_simulator.py``)
+finds chained contacts in the frame solver's own loop and needs no second pass.
 """
 from __future__ import annotations
 

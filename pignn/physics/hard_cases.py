@@ -1,7 +1,7 @@
 """The hard scenes of the stability issue, as functions returning :class:`Scene` objects.
 
-Tests (``tests/physics/test_hard_cases.py``, ``tests/model/test_hard_cases_model.py``),
-benchmarks and docs share them::
+The tests (``tests/physics/test_hard_cases.py``, ``tests/model/test_hard_cases_model.py``)
+and the README's known limits cite them::
 
     from pignn.physics.hard_cases import HARD_CASES
     scene = HARD_CASES["mass_ratio_1e4"]()
