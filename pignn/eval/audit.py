@@ -36,7 +36,7 @@ def run_audit(cfg: dict, out_dir) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     frames = [int(k) for k in cfg["error_frames"] if 0 < int(k) <= int(cfg["steps"])]
-    runners = {name: _runner(spec) for name, spec in cfg["engines"].items()}
+    runners = {name: engine_runner(spec) for name, spec in cfg["engines"].items()}
     blocks = [(c, int(n)) for c in cfg["conditions"] for n in cfg["n_bodies"]]
     total = len(blocks) * int(cfg["n_scenes"]) * len(runners)
     rows, curves = [], {}
@@ -65,9 +65,6 @@ def _check(cfg: dict) -> None:
     for name, spec in cfg["engines"].items():
         if spec.get("engine") not in ("pymunk", "exact"):
             raise ValueError(f"audit config: engines.{name}.engine must be pymunk or exact")
-
-
-_runner = engine_runner  # one definition, in pignn.physics.engines
 
 
 def _scenes(cfg: dict, cond: str, n: int) -> list:

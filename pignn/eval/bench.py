@@ -57,7 +57,7 @@ def run_bench(cfg: dict, out_dir, variants: list[Variant] | None = None) -> dict
         if variants is None:
             variants, skipped = load_variants(cfg)
         scenes = bench_scenes(cfg)
-        exact = _engine_runner({"engine": "exact"})
+        exact = engine_runner({"engine": "exact"})
         truths = [exact(s, int(cfg["steps"])) for s in scenes]
         rows = []
         for name, spec in cfg["engines"].items():
@@ -202,9 +202,6 @@ def _sequential(roll, scenes, repeats: int) -> float:
     return float(sum(_best(lambda s=s: roll(s), repeats) for s in scenes))
 
 
-_engine_runner = engine_runner  # one definition, in pignn.physics.engines
-
-
 def _row(method, kind, device, batch, frames, seconds, accuracy, **extra) -> dict:
     row = {"method": method, "kind": kind, "device": device, "batch": batch,
            "scene_frames_per_s": frames / seconds, "latency_ms": None, "accuracy": accuracy}
@@ -216,7 +213,7 @@ def _row(method, kind, device, batch, frames, seconds, accuracy, **extra) -> dic
 
 def measure_engine(name: str, spec: dict, scenes, truths, cfg: dict) -> dict:
     """One row: accuracy over every scene, speed from a sequential loop over ``timing_scenes``."""
-    steps, run = int(cfg["steps"]), _engine_runner(spec)
+    steps, run = int(cfg["steps"]), engine_runner(spec)
     preds = truths if spec["engine"] == "exact" else [run(s, steps) for s in scenes]
     timed = scenes[: int(cfg.get("timing_scenes", len(scenes)))]
     seconds = _sequential(lambda s: run(s, steps), timed, int(cfg["repeats"]))

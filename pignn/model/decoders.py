@@ -112,8 +112,7 @@ class ImpulseDecoder(nn.Module):
         return self.mlp(torch.cat([h[i] + h[j], e[:p] + e[p:]], dim=-1)).double()
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
-                vel_scale: Tensor, dt: float, restitution: Tensor | None = None,
-                prior: PairPrior | None = None) -> tuple[Tensor, Tensor, Tensor]:
+                vel_scale: Tensor, dt: float, prior: PairPrior | None = None) -> tuple[Tensor, Tensor, Tensor]:
         i, j = pairs
         out = self.coefficients(h, e, pairs, frame)
         inv_i, inv_j = inv_mass[i], inv_mass[j]
@@ -179,8 +178,7 @@ class NodeDecoder(nn.Module):
         self.mlp = mlp(hidden, hidden, 4)
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
-                vel_scale: Tensor, dt: float, restitution: Tensor | None = None,
-                prior: PairPrior | None = None) -> tuple[Tensor, Tensor, None]:
+                vel_scale: Tensor, dt: float, prior: PairPrior | None = None) -> tuple[Tensor, Tensor, None]:
         out = self.mlp(h).double()
         return vel_scale * out[:, :2], vel_scale * dt * out[:, 2:], None
 
@@ -213,8 +211,7 @@ class EquivariantNodeDecoder(nn.Module):
         self.mlp = mlp(3 * hidden, hidden, 4)
 
     def forward(self, h: Tensor, e: Tensor, pairs: Tensor, frame: PairFrame, inv_mass: Tensor,
-                vel_scale: Tensor, dt: float, restitution: Tensor | None = None,
-                prior: PairPrior | None = None) -> tuple[Tensor, Tensor, None]:
+                vel_scale: Tensor, dt: float, prior: PairPrior | None = None) -> tuple[Tensor, Tensor, None]:
         i, j = pairs
         p = pairs.shape[1]
         target = torch.cat([i, j])  # edge j→i has target i: e[p:]; edge i→j has target j: e[:p]

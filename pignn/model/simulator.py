@@ -109,7 +109,6 @@ class _Graph:
     inv_mass: Tensor  # (N',) of active nodes
     node_x: Tensor  # (N', F_node) float64
     edge_x: Tensor  # (2P, F_edge) float64
-    pair_e: Tensor  # (P,) restitution of each pair's scene
 
 
 class LearnedSimulator(nn.Module):
@@ -211,8 +210,7 @@ class LearnedSimulator(nn.Module):
         node_x = node_features(self.features, pos, vel, mass, radius, e, is_ghost)
         edge_x = edge_features(self.features, frame, pos, lp[0], lp[1], inv_mass, e[lp[0]], is_wall,
                                self.dt)
-        return _Graph(ei, pairs, body_pairs.shape[1], wb, ws, active, lp, frame, inv_mass, node_x,
-                      edge_x, e[lp[0]])
+        return _Graph(ei, pairs, body_pairs.shape[1], wb, ws, active, lp, frame, inv_mass, node_x, edge_x)
 
     def without_residual(self) -> "LearnedSimulator":
         """A copy that runs the prior (the frame solver) alone and no network; this one is unchanged."""
@@ -238,7 +236,7 @@ class LearnedSimulator(nn.Module):
             h, e = self.network(x, edge_index, ea)
             prior = None if ev is None else _pair_prior(ev, g, n)
             dv_l, dp_l, imp = self.decoder(h, e, g.local_pairs, g.frame, g.inv_mass,
-                                           self.normaliser.vel_scale, self.dt, g.pair_e, prior)
+                                           self.normaliser.vel_scale, self.dt, prior)
             real = g.active < n
             dv = dv.index_put((g.active[real],), dv_l[real])
             dp = dp.index_put((g.active[real],), dp_l[real])

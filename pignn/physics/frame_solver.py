@@ -45,8 +45,7 @@ from typing import Callable
 import torch
 from torch import Tensor
 
-from .contact_kernel import (Contacts, contact_time, eq4_response, kinetic_energy,  # noqa: F401 (API)
-                             pair_impulse, wall_time)
+from .contact_kernel import Contacts, eq4_response, kinetic_energy  # noqa: F401 (Contacts: the response's API)
 from .event_loop import EventLoop, LoopResult
 from .frame_windows import Window, merged
 from .neighbours import BodyTree, candidate_pairs, clusters, safe_norm

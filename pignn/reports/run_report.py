@@ -6,7 +6,6 @@ on rank 0 after testing; training itself does not know the report (this room sta
 from __future__ import annotations
 
 import logging
-import time
 from pathlib import Path
 
 from ..eval.baselines import BASELINE_COLUMNS, baseline_rows, rollout_model

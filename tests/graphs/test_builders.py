@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 import torch
 
-from pignn.graphs import builders
 from pignn.physics import neighbours
 from pignn.graphs.builders import (build_graph, contact_graph, full_graph, radius_graph,
                                    wall_contacts)

@@ -241,7 +241,7 @@ def polar_impulse(a, b, log_ratio, frame, inv_i, inv_j):
 def test_polar_form_reproduces_eq4():
     """The elastic and an inelastic eq. 4 impulse are expressible: (a, b) aim u at its eq. 4 value and
     ℓ is the log of its speed ratio; the form then gives eq. 4 to round-off."""
-    from pignn.physics.frame_solver import pair_impulse
+    from pignn.physics.contact_kernel import pair_impulse
 
     pos, vel, radius, pairs, inv_mass, frame = contact_pairs()
     i, j = pairs
