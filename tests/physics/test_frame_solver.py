@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from pignn.physics import frame_solver as fs
-from pignn.physics.exact import contact_times, rollout, wall_times
+from pignn.physics.exact import rollout
 from pignn.physics.sampler import SamplerConfig, sample_scenes
 from pignn.physics.scene import Scene
 
@@ -55,21 +55,6 @@ def _frame_by_frame(scenes, steps):
         v1 = np.concatenate([t.velocities[k + 1] for t in truths])
         worst = max(worst, float(np.abs(out.pos.numpy() - p1).max()), float(np.abs(out.vel.numpy() - v1).max()))
     return worst, outs
-
-
-def test_contact_and_wall_times_match_the_exact_engine():
-    rng = np.random.default_rng(0)
-    dp, dv = rng.normal(size=(2000, 2)) * 2, rng.normal(size=(2000, 2)) * 3
-    sigma = rng.uniform(0.2, 2.0, 2000)
-    got = fs.contact_time(torch.tensor(dp), torch.tensor(dv), torch.tensor(sigma)).numpy()
-    want = contact_times(dp, dv, sigma)
-    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
-    assert np.isfinite(want).sum() > 200  # both hits and misses are exercised
-    np.testing.assert_allclose(got, want, rtol=1e-14)
-    box = (-3.0, -2.0, 4.0, 5.0)
-    pos, vel, r = rng.uniform(-1, 2, (500, 2)), rng.normal(size=(500, 2)), rng.uniform(0.1, 0.5, 500)
-    got = fs.wall_time(torch.tensor(pos), torch.tensor(vel), torch.tensor(r), torch.tensor([box] * 500))
-    np.testing.assert_allclose(got.numpy(), wall_times(pos, vel, r, box), rtol=1e-15)
 
 
 def test_three_disk_chain_in_one_frame():

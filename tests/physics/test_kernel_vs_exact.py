@@ -64,6 +64,19 @@ def test_contact_time_matches_the_exact_engine(cases):
     _assert_same_times(got, truth)
 
 
+def test_on_random_pairs_and_walls_the_kernel_is_the_exact_engine_to_round_off():
+    """The kernel and the reference share the formula, so random cases agree to a few ulps."""
+    rng = np.random.default_rng(0)
+    dp, dv, sigma = rng.normal(size=(2000, 2)) * 2, rng.normal(size=(2000, 2)) * 3, rng.uniform(0.2, 2.0, 2000)
+    got, want = kernel.contact_time(_t(dp), _t(dv), _t(sigma)).numpy(), contact_times(dp, dv, sigma)
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    np.testing.assert_allclose(got, want, rtol=1e-14)
+    box = (-3.0, -2.0, 4.0, 5.0)
+    pos, vel, r = rng.uniform(-1, 2, (500, 2)), rng.normal(size=(500, 2)), rng.uniform(0.1, 0.5, 500)
+    got = kernel.wall_time(_t(pos), _t(vel), _t(r), _t([box] * 500)).numpy()
+    np.testing.assert_allclose(got, wall_times(pos, vel, r, box), rtol=1e-15)
+
+
 def test_slow_approach_below_the_tolerance_is_no_approach():
     dp, sigma = np.array([[1.0, 0.0], [1.0, 0.0]]), np.array([1.0, 1.0])
     dv = np.array([[-0.1 * APPROACH_TOL, 0.0], [-10 * APPROACH_TOL, 0.0]])  # touching
