@@ -91,7 +91,8 @@ SCHEMA = {
     "data.dt": number(0, strict_low=True), "data.steps": integer(1), "data.substeps": integer(1),
     "data.batch_size": integer(1), "data.quiet_share": number(0, 1),
     "data.box": box, "data.box_share": number(0, 1),
-    "data.workers": integer(1), "data.num_workers": integer(0),
+    "data.gen_workers": integer(1), "data.loader_workers": integer(0),
+    "data.workers": optional(integer(1)), "data.num_workers": optional(integer(0)),  # old names, still read
     "graph.kind": choice(GRAPH_KINDS), "graph.features": choice(FEATURES),
     "graph.radius_cutoff": number(0, strict_low=True), "graph.contact_margin": number(0),
     "graph.contact_chain": boolean,

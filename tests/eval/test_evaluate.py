@@ -101,7 +101,7 @@ def test_residual_false_scores_the_prior_alone(tmp_path):
     assert metrics["correction"] is False and 0.0 <= metrics["small/accuracy"] <= 1.0
 
 
-def test_without_residual_returns_a_new_model_and_leaves_its_argument_trained():
+def test_without_correction_returns_a_new_model_and_leaves_its_argument_trained():
     """Issue 9: ``prior = without_correction(model)`` must not zero the trained model in place."""
     import torch
 
