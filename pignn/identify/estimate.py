@@ -75,14 +75,22 @@ def forecast(obs: Observation, pos, vel, masses, e: float, steps: int, start: in
 
 def from_fit(obs: Observation, result: FitResult, steps: int) -> Estimate:
     """The estimate a fit gives: groups from its contact sequence, uncertainties from its Jacobian."""
-    pos, vel, log_m, e = unpack(result.theta, obs.n)
-    group, identified = contact_groups(obs.n, result.contacts)
-    masses = gauged_masses(np.where(identified, np.exp(log_m), obs.radii**2), obs.radii, group)
-    collided = bool(result.contacts)
-    p, v = forecast(obs, pos, vel, masses, float(e), steps, start=obs.window)
     log_std, e_std = _standard_errors(result, obs.n)
+    return from_theta(obs, result.theta, result.contacts, steps, log_std, e_std)
+
+
+def from_theta(obs: Observation, theta: np.ndarray, contacts: list[Contact], steps: int,
+               log_std: np.ndarray | None = None, e_std: float | None = None) -> Estimate:
+    """The estimate of θ (state at frame H, log m, e) whose backward run fired ``contacts``: groups from
+    those contacts, masses gauged per group, the exact forecast from frame H."""
+    pos, vel, log_m, e = unpack(theta, obs.n)
+    group, identified = contact_groups(obs.n, contacts)
+    masses = gauged_masses(np.where(identified, np.exp(log_m), obs.radii**2), obs.radii, group)
+    collided = bool(contacts)
+    p, v = forecast(obs, pos, vel, masses, float(e), steps, start=obs.window)
     return Estimate(np.where(identified, masses, np.nan), float(e) if collided else None, group, identified,
-                    p, v, np.where(identified, log_std, np.nan), e_std if collided else None)
+                    p, v, None if log_std is None else np.where(identified, log_std, np.nan),
+                    e_std if collided else None)
 
 
 def _standard_errors(result: FitResult, n: int) -> tuple[np.ndarray, float]:

@@ -117,6 +117,29 @@ def fit(obs: Observation, cfg: FitConfig) -> FitResult:
                      [run.cost for run in runs])
 
 
+def refine(obs: Observation, theta: np.ndarray, iterations: int, tol: float = 0.0) -> FitResult:
+    """At most ``iterations`` Levenberg–Marquardt iterations from one θ (``refine=K`` of the learned
+    guess); no screen, no other start."""
+    problem = _Problem(obs)
+    run = _Run.start(problem, theta)
+    if run is None:
+        raise ValueError(f"{obs.source}: the engine cannot run the window from this guess")
+    for _ in range(iterations):
+        if run.done:
+            break
+        run.step(problem, problem.jacobians(run.theta[None])[0], tol)
+    return FitResult(run.theta, run.cost, run.contacts, problem.jacobians(run.theta[None])[0], [run.cost])
+
+
+def backward_contacts(obs: Observation, theta: np.ndarray) -> tuple[np.ndarray, float, list[Contact]] | None:
+    """(θ clipped to the fit's bounds, its cost, the contacts its backward run fires), or None where
+    the engine cannot run the window from θ."""
+    problem = _Problem(obs)
+    theta = problem.clip(theta)
+    out = problem.residual(theta)
+    return None if out is None else (theta, float(out[0] @ out[0]), out[1])
+
+
 def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
     """θ of each start, the lowest-cost of: each (log m, e) guess (the contact-seeded one, m ∝ r²,
     ``cfg.screen`` random draws: log m ~ U(LOG_MASS_DRAW), e ~ U(E_START)) with two states at frame

@@ -125,13 +125,25 @@ def first_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return pos, vel
 
 
-def contact_guess(obs: Observation) -> tuple[np.ndarray, float]:
-    """(log m (N,), e) read off the seen pair contacts: log mass ratios from the velocity changes
-    across each (momentum: m_i Δv_i·n = −m_j Δv_j·n), e from the normal approach speed before and
-    after; E_GUESS where no contact has a run on both sides."""
+@dataclass(frozen=True)
+class PairReading:
+    """What one seen pair contact shows: ``log_ratio`` = log(m_body / m_partner) from momentum along the
+    normal (None when the changes do not point apart), ``e`` from the normal speeds (None when the
+    pair was not approaching)."""
+
+    body: int
+    partner: int
+    frame: int
+    log_ratio: float | None
+    e: float | None
+
+
+def pair_readings(obs: Observation) -> list[PairReading]:
+    """Each seen pair contact with a contact-free run on both sides, read with momentum
+    (m_i Δv_i·n = −m_j Δv_j·n) and Newton's law of restitution (u_n' = −e u_n)."""
     contacts = seen_contacts(obs)
     runs = segments(obs, contacts)
-    ratios, es = [], []
+    out = []
     for c in contacts:
         if c.partner < 0:
             continue
@@ -142,11 +154,19 @@ def contact_guess(obs: Observation) -> tuple[np.ndarray, float]:
         n = obs.observed[c.frame, c.partner] - obs.observed[c.frame, c.body]
         n /= np.linalg.norm(n)
         di, dj = (ai - bi) @ n, (aj - bj) @ n
-        if di < 0 < dj:  # i pushed back along −n, j along +n: a usable contact
-            ratios.append((c.body, c.partner, np.log(dj / -di)))
         approach = (bj - bi) @ n
-        if approach < 0:
-            es.append(-((aj - ai) @ n) / approach)
+        out.append(PairReading(c.body, c.partner, c.frame,
+                               float(np.log(dj / -di)) if di < 0 < dj else None,  # pushed apart along n
+                               float(-((aj - ai) @ n) / approach) if approach < 0 else None))
+    return out
+
+
+def contact_guess(obs: Observation) -> tuple[np.ndarray, float]:
+    """(log m (N,), e) read off the seen pair contacts (:func:`pair_readings`); E_GUESS where no
+    contact has a run on both sides."""
+    readings = pair_readings(obs)
+    ratios = [(c.body, c.partner, c.log_ratio) for c in readings if c.log_ratio is not None]
+    es = [c.e for c in readings if c.e is not None]
     log_m = _log_masses(obs.radii, ratios)
     e = float(np.clip(np.median(es), *E_RANGE)) if es else E_GUESS
     return log_m, e

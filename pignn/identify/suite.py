@@ -45,7 +45,7 @@ def observed_suite(cfg: SuiteConfig, seed: int | None = None) -> list[ObservedCa
     """``cfg.scenes_per_count`` cases per body count, in order of ``cfg.n_bodies``."""
     counts = [n for n in cfg.n_bodies for _ in range(cfg.scenes_per_count)]
     streams = np.random.SeedSequence(cfg.seed if seed is None else seed).spawn(len(counts))
-    return [_draw(n, cfg.window, cfg.steps, np.random.default_rng(s)) for n, s in zip(counts, streams)]
+    return [draw_case(n, cfg.window, cfg.steps, np.random.default_rng(s)) for n, s in zip(counts, streams)]
 
 
 def observe(case: ObservedCase, sigma: float, seed: int, index: int) -> Observation:
@@ -57,9 +57,12 @@ def observe(case: ObservedCase, sigma: float, seed: int, index: int) -> Observat
                                source=f"observed[{index}]")
 
 
-def _draw(n: int, window: int, steps: int, rng: np.random.Generator) -> ObservedCase:
+def draw_case(n: int, window: int, steps: int, rng: np.random.Generator,
+              restitution: tuple = RESTITUTION) -> ObservedCase:
+    """One case of ``n`` disks where every disk collides by frame ``window``, e ~ U(restitution);
+    the learned identifier's training scenes come from here too (other seeds, a wider e range)."""
     for _ in range(MAX_TRIES):
-        scene = _candidate(n, rng)
+        scene = _candidate(n, rng, restitution)
         if scene is None:
             continue
         try:
@@ -79,7 +82,7 @@ def _all_collide(n: int, contacts: list[Contact]) -> bool:
     return len(touched) == n
 
 
-def _candidate(n: int, rng: np.random.Generator) -> Scene | None:
+def _candidate(n: int, rng: np.random.Generator, restitution: tuple) -> Scene | None:
     side = SIDE + SIDE_PER_ROOT_N * np.sqrt(n)
     radii = rng.uniform(*RADIUS, n)
     pos = _place(radii, side, rng)
@@ -88,7 +91,7 @@ def _candidate(n: int, rng: np.random.Generator) -> Scene | None:
     target = rng.normal(0.0, AIM_SPREAD * side, 2)
     angle = np.arctan2(*(target - pos).T[::-1]) + rng.normal(0.0, AIM_NOISE, n)
     vel = rng.uniform(*SPEED, n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-    return Scene(pos, vel, rng.uniform(*MASS, n), radii, float(rng.uniform(*RESTITUTION)), steps=1)
+    return Scene(pos, vel, rng.uniform(*MASS, n), radii, float(rng.uniform(*restitution)), steps=1)
 
 
 def _place(radii: np.ndarray, side: float, rng: np.random.Generator) -> np.ndarray | None:

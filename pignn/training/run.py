@@ -71,8 +71,8 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     if resume is None:
         fit_normaliser(module, dm)
     trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir),
-                        logger=_built(cfg.get("logger"), save_dir=str(run_dir)) or False,
-                        callbacks=_built(cfg.get("callbacks"), dirpath=str(ckpt_dir)))
+                        logger=built_from_specs(cfg.get("logger"), save_dir=str(run_dir)) or False,
+                        callbacks=built_from_specs(cfg.get("callbacks"), dirpath=str(ckpt_dir)))
     _refuse_ddp_in_multirun(trainer)
     t1 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=resume)
@@ -93,7 +93,7 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     return metrics
 
 
-def _built(specs: dict | None, **paths) -> list:
+def built_from_specs(specs: dict | None, **paths) -> list:
     """The objects a config group describes (``callbacks``, ``logger``: name -> ``_target_`` spec), built
     with hydra.utils.instantiate; a null entry is left out, and a path key left null (``dirpath``,
     ``save_dir``) is filled with the run's own folder from ``paths``."""

@@ -93,15 +93,15 @@ def test_callbacks_and_logger_are_built_from_config(tmp_path):
     from lightning.pytorch.loggers import TensorBoardLogger
 
     from pignn.training.callbacks import ResumableEarlyStopping
-    from pignn.training.run import _built
+    from pignn.training.run import built_from_specs
 
     cfg = compose(["callbacks.early_stopping.patience=3", "callbacks.lr_monitor=null"])
-    callbacks = _built(cfg["callbacks"], dirpath=str(tmp_path / "checkpoints"))
+    callbacks = built_from_specs(cfg["callbacks"], dirpath=str(tmp_path / "checkpoints"))
     assert [type(c) for c in callbacks] == [ModelCheckpoint, ResumableEarlyStopping]
     assert callbacks[0].dirpath == str(tmp_path / "checkpoints") and callbacks[0].monitor == "val/accuracy"
     assert callbacks[1].patience == 3
-    assert isinstance(_built(compose()["callbacks"])[2], LearningRateMonitor)
-    (logger,) = _built(cfg["logger"], save_dir=str(tmp_path))
+    assert isinstance(built_from_specs(compose()["callbacks"])[2], LearningRateMonitor)
+    (logger,) = built_from_specs(cfg["logger"], save_dir=str(tmp_path))
     assert isinstance(logger, TensorBoardLogger) and Path(logger.log_dir) == tmp_path / "tensorboard"
 
 
@@ -110,11 +110,11 @@ def test_a_resumed_run_takes_the_configured_patience_and_keeps_its_counters():
     callbacks.early_stopping.patience on a resuming command changed nothing."""
     from lightning.pytorch.callbacks import EarlyStopping
 
-    from pignn.training.run import _built
+    from pignn.training.run import built_from_specs
 
     saved = EarlyStopping(monitor="val/accuracy", mode="max", patience=3)
     saved.wait_count, saved.best_score = 3, saved.best_score.new_tensor(0.91)
-    (resumed,) = _built(compose(["callbacks.early_stopping.patience=20", "callbacks.lr_monitor=null",
+    (resumed,) = built_from_specs(compose(["callbacks.early_stopping.patience=20", "callbacks.lr_monitor=null",
                                  "callbacks.model_checkpoint=null"])["callbacks"])
     resumed.load_state_dict(saved.state_dict())
     assert resumed.patience == 20 and resumed.wait_count == 3 and float(resumed.best_score) == pytest.approx(0.91)

@@ -1,0 +1,125 @@
+"""What the learned identifier reads off an observed window: NumPy arrays, no torch, no learning.
+
+The network corrects a kinematic reading of the window (``starts``), so the features hold that
+reading as well as the raw tracks:
+
+- the base state at frame H (a line through each disk's last contact-free frames) and the base
+  (log m, e) read off the contacts seen (momentum along the normal, approach and separation speeds);
+- per body: its track relative to its own position at frame H over the last ``SLOTS`` frames, its
+  velocity lines before and after its contacts, the finite difference at H, r, σ, H;
+- per pair that came within ``CLOSE_GAP`` of touching (both directions): their relative track,
+  the gap per frame, the pair's own mass-ratio and e readings.
+
+Vectors are kept apart from scalars (``*_vec`` (…, C, 2)) so that training can rotate a scene
+(the physics has no preferred direction) without recomputing anything. Everything is relative
+(to frame H, to a body, to a pair), so a translated window gives the same features.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .observation import Observation
+from .starts import (contact_guess, finite_difference, first_line_state, kinks, last_line_state,
+                     noise_level, pair_readings)
+
+SLOTS = 16  # frames of track the network sees: the last SLOTS of the window (H ≤ 15 fits whole)
+CLOSE_GAP = 0.5  # m: a pair whose smallest gap in the window (less 4 σ) falls below this gets an edge
+NOISE_GATE = 4.0  # σ's of gap noise allowed on top of CLOSE_GAP
+NOISE_SCALE = 0.01  # m: σ as the network sees it, σ / NOISE_SCALE
+NODE_VEC, NODE_SCALAR = SLOTS + 4, SLOTS + 6
+EDGE_VEC, EDGE_SCALAR = SLOTS + 1, SLOTS + 8
+
+
+@dataclass(frozen=True)
+class WindowFeatures:
+    """node_vec (N, NODE_VEC, 2), node_scalar (N, NODE_SCALAR), edge_index (2, E), edge_vec (E, EDGE_VEC, 2),
+    edge_scalar (E, EDGE_SCALAR); the base reading: base_pos, base_vel (N, 2) at frame H, base_log_m (N,),
+    base_e."""
+
+    node_vec: np.ndarray
+    node_scalar: np.ndarray
+    edge_index: np.ndarray
+    edge_vec: np.ndarray
+    edge_scalar: np.ndarray
+    base_pos: np.ndarray
+    base_vel: np.ndarray
+    base_log_m: np.ndarray
+    base_e: float
+
+
+def window_features(obs: Observation) -> WindowFeatures:
+    """The features of one observed window (a few ms: line fits and the contacts seen)."""
+    pos, vel = last_line_state(obs)
+    log_m, e = contact_guess(obs)
+    node_vec, node_scalar = _node_features(obs, pos, vel, log_m, e)
+    edge_index, edge_vec, edge_scalar = _edge_features(obs, vel)
+    return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e)
+
+
+def _slots(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """The last SLOTS frames, (SLOTS, N, 2), the latest last; zeros and mask 0 where the window is shorter."""
+    x = obs.observed[-SLOTS:]
+    out = np.zeros((SLOTS, obs.n, 2))
+    out[SLOTS - len(x):] = x
+    mask = np.zeros(SLOTS)
+    mask[SLOTS - len(x):] = 1.0
+    return out, mask
+
+
+def _node_features(obs: Observation, pos, vel, log_m, e) -> tuple[np.ndarray, np.ndarray]:
+    x, mask = _slots(obs)
+    x_h = obs.observed[-1]
+    track = (x - x_h) * mask[:, None, None]  # (SLOTS, N, 2) relative to frame H
+    _, vel_first = first_line_state(obs)
+    _, vel_fd = finite_difference(obs)
+    vec = np.concatenate([track.transpose(1, 0, 2),
+                          np.stack([vel, vel_first, vel_fd, (pos - x_h) / NOISE_SCALE], axis=1)], axis=1)
+    sigma = noise_level(obs)
+    bent = kinks(obs).sum(axis=0)
+    scalar = np.column_stack([np.broadcast_to(mask, (obs.n, SLOTS)), obs.radii, np.full(obs.n, sigma / NOISE_SCALE),
+                              np.full(obs.n, obs.window / SLOTS), log_m - np.log(obs.radii**2),
+                              np.full(obs.n, e), bent / obs.window])
+    return vec, scalar
+
+
+def close_pairs(obs: Observation) -> np.ndarray:
+    """(2, E) ordered pairs (both directions) whose smallest gap in the window came below CLOSE_GAP."""
+    i, j = np.triu_indices(obs.n, k=1)
+    x, r = obs.observed, obs.radii
+    gap = np.linalg.norm(x[:, j] - x[:, i], axis=-1).min(axis=0) - r[i] - r[j]
+    near = gap <= CLOSE_GAP + NOISE_GATE * noise_level(obs)
+    i, j = i[near], j[near]
+    return np.stack([np.concatenate([i, j]), np.concatenate([j, i])]).astype(np.int64)
+
+
+def _edge_features(obs: Observation, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    edge_index = close_pairs(obs)
+    src, dst = edge_index
+    x, mask = _slots(obs)
+    r = obs.radii
+    rel = (x[:, dst] - x[:, src]) * mask[:, None, None]  # (SLOTS, E, 2)
+    gap = (np.linalg.norm(rel, axis=-1) - r[src] - r[dst]) / (r[src] + r[dst]) * mask[:, None]
+    full_gap = np.linalg.norm(obs.observed[:, dst] - obs.observed[:, src], axis=-1) - r[src] - r[dst]
+    reading = _pair_table(obs, edge_index)
+    vec = np.concatenate([rel.transpose(1, 0, 2), (vel[dst] - vel[src])[:, None]], axis=1)
+    scalar = np.column_stack([gap.T, full_gap.min(axis=0, initial=np.inf) / (r[src] + r[dst]),
+                              full_gap.argmin(axis=0) / obs.window,
+                              np.log(r[dst] / r[src]), reading])
+    return edge_index, vec.reshape(len(src), EDGE_VEC, 2), scalar.reshape(len(src), EDGE_SCALAR)
+
+
+def _pair_table(obs: Observation, edge_index: np.ndarray) -> np.ndarray:
+    """(E, 5) per ordered pair (i → j): log(m_j / m_i) read off their contact and a flag, its e and a flag,
+    and the number of times the pair was seen touching; zeros where there is no reading."""
+    table = {}
+    for c in pair_readings(obs):
+        for a, b, sign in ((c.body, c.partner, -1.0), (c.partner, c.body, 1.0)):
+            row = table.setdefault((a, b), np.zeros(5))
+            if c.log_ratio is not None:
+                row[0], row[1] = sign * c.log_ratio, 1.0  # log_ratio is log(m_body / m_partner)
+            if c.e is not None:
+                row[2], row[3] = c.e, 1.0
+            row[4] += 1.0
+    return np.array([table.get((int(a), int(b)), np.zeros(5)) for a, b in edge_index.T]).reshape(-1, 5)

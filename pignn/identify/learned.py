@@ -1,0 +1,104 @@
+"""``method=learned``: amortised inference, one network pass for a whole batch of windows.
+
+Three calls, as in learning_to_simulate: the window's features (``features.py``, NumPy), the
+network (``network.py``, corrections to the kinematic reading), then physics: θ = the corrected
+state at frame H, log m, e; its backward run through the exact engine gives the contacts (and so
+the groups, as for ``method=fit``), and the exact engine forecasts from it. ``refine=K`` then runs
+K Levenberg–Marquardt iterations of ``fit.py`` from θ.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch_geometric.data import Batch, Data
+
+from .estimate import Estimate, from_fit, from_theta
+from .features import WindowFeatures, window_features
+from .fit import E_BOUNDS, backward_contacts, refine
+from .network import POS_SCALE, VEL_SCALE, IdentifyNet
+from .observation import Observation
+from .solver_model import pack
+
+PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "identify.ckpt"
+CHECKPOINT_KIND = "pignn.identify"  # the marker an identify checkpoint carries in its hyper-parameters
+
+
+def as_graph(feat: WindowFeatures) -> Data:
+    """One window as a PyG graph (float32 features; the base reading rides along for the loss)."""
+    f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+    return Data(node_vec=f32(feat.node_vec), node_scalar=f32(feat.node_scalar),
+                edge_index=torch.as_tensor(feat.edge_index), edge_vec=f32(feat.edge_vec),
+                edge_scalar=f32(feat.edge_scalar), num_nodes=len(feat.node_vec))
+
+
+def network_inputs(batch, rotation: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """x (N, F_node), edge_attr (E, F_edge), the vector features turned by ``rotation`` (B, 2, 2) of
+    their graph first (training's augmentation), then flattened beside the scalars."""
+    node_vec, edge_vec = batch.node_vec, batch.edge_vec
+    if rotation is not None:
+        node_vec = torch.einsum("nij,ncj->nci", rotation[batch.batch], node_vec)
+        edge_vec = torch.einsum("nij,ncj->nci", rotation[batch.batch[batch.edge_index[0]]], edge_vec)
+    x = torch.cat([node_vec.flatten(1), batch.node_scalar], dim=-1)
+    edge_attr = torch.cat([edge_vec.flatten(1), batch.edge_scalar], dim=-1)
+    return x, edge_attr
+
+
+def load_identifier(path=None) -> IdentifyNet:
+    """The network of an identify checkpoint (``pretrained/identify.ckpt`` when ``path`` is None)."""
+    path = Path(path) if path is not None else PRETRAINED
+    if not path.is_file():
+        raise ValueError(f"checkpoint={path}: no such file")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        hp = ckpt["hyper_parameters"]["cfg"]
+        assert hp["kind"] == CHECKPOINT_KIND
+    except Exception:
+        raise ValueError(f"checkpoint={path}: not an identify checkpoint (python -m pignn.train "
+                         "+experiment=identify makes one)") from None
+    net = IdentifyNet(hp["node_dim"], hp["edge_dim"], hp["hidden"], hp["layers"])
+    net.load_state_dict({k.removeprefix("net."): v for k, v in ckpt["state_dict"].items() if k.startswith("net.")})
+    return net.eval()
+
+
+@torch.no_grad()
+def learned_thetas(net: IdentifyNet, observations: list[Observation]) -> list[tuple]:
+    """Per window (θ (5N+1,), log-m standard deviation (N,), e standard deviation): one batched pass."""
+    feats = [window_features(obs) for obs in observations]
+    batch = Batch.from_data_list([as_graph(f) for f in feats])
+    x, edge_attr = network_inputs(batch)
+    out = net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
+    out = {k: v.double().numpy() for k, v in out.items()}
+    thetas, start = [], 0
+    for k, f in enumerate(feats):
+        rows = slice(start, start + len(f.base_pos))
+        start = rows.stop
+        state = out["state"][rows]
+        e = float(np.clip(f.base_e + out["e"][k], *E_BOUNDS))
+        theta = pack(f.base_pos + POS_SCALE * state[:, :2], f.base_vel + VEL_SCALE * state[:, 2:],
+                     f.base_log_m + out["log_m"][rows], e)
+        thetas.append((theta, np.exp(0.5 * out["log_m_var"][rows]), float(np.exp(0.5 * out["e_var"][k]))))
+    return thetas
+
+
+def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,
+                      net: IdentifyNet | None = None) -> list[Estimate]:
+    """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it)."""
+    net = net if net is not None else load_identifier(checkpoint)
+    out = []
+    for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations)):
+        run = backward_contacts(obs, theta) or backward_contacts(obs, _base_theta(obs))
+        if run is None:
+            raise ValueError(f"{obs.source}: the engine cannot run the window from the learned guess")
+        if refine_iterations:
+            out.append(from_fit(obs, refine(obs, run[0], refine_iterations), steps))
+        else:
+            out.append(from_theta(obs, run[0], run[2], steps, log_std, e_std))
+    return out
+
+
+def _base_theta(obs: Observation) -> np.ndarray:
+    """The kinematic reading alone: where the network's guess is one the engine cannot run."""
+    f = window_features(obs)
+    return pack(f.base_pos, f.base_vel, f.base_log_m, f.base_e)

@@ -1,0 +1,168 @@
+"""``python -m pignn.train +experiment=identify``: the learned identifier's training run.
+
+The LightningModule has one ``_step`` for every stage: per-body state (Δp, Δv at frame H), log m
+centred in each true group (only ratios within a group are identifiable), the scene's e, and the
+log-variance heads (a Gaussian NLL on the detached errors, so the variances never pull the means).
+Training turns each scene by a random angle (the physics has no preferred direction).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import lightning as L
+import torch
+from torch.nn.functional import huber_loss
+from torch_geometric.loader import DataLoader
+from torch_geometric.utils import scatter
+
+from pignn.eval.report import write_metrics_json
+
+from .dataset import cached_split
+from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
+from .learned import CHECKPOINT_KIND, network_inputs
+from .network import POS_SCALE, IdentifyNet
+from .score import MASS_RATIO_TOL
+
+MASS_UNIT = 0.05  # log m error the loss counts as 1 (a 5 % ratio error)
+E_UNIT = 0.05  # e error the loss counts as 1
+TERMS = ("state", "mass", "restitution", "variance")
+
+
+class IdentifyModule(L.LightningModule):
+    """The network and its loss; ``cfg`` is the run's ``identify`` section (plain containers)."""
+
+    def __init__(self, cfg: dict):
+        super().__init__()
+        cfg = {**cfg, "kind": CHECKPOINT_KIND, "node_dim": 2 * NODE_VEC + NODE_SCALAR,
+               "edge_dim": 2 * EDGE_VEC + EDGE_SCALAR}
+        self.save_hyperparameters({"cfg": cfg})
+        self.cfg = cfg
+        self.net = IdentifyNet(cfg["node_dim"], cfg["edge_dim"], cfg["hidden"], cfg["layers"])
+        self.test_metrics: dict = {}
+
+    def _step(self, batch, stage: str) -> torch.Tensor:
+        rotation = _random_rotations(batch.num_graphs, self.device) if stage == "train" else None
+        x, edge_attr = network_inputs(batch, rotation)
+        out = self.net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
+        terms, errors = _loss_terms(out, batch, rotation)
+        weights = self.cfg["loss"]
+        total = sum(weights[name] * terms[name] for name in TERMS)
+        for name, value in {**terms, "total": total}.items():
+            self.log(f"{stage}/loss_{name}", value, batch_size=batch.num_graphs, on_epoch=True,
+                     on_step=False, prog_bar=name == "total")
+        if stage != "train":
+            self.log(f"{stage}/e_error", errors["e"].abs().mean(), batch_size=batch.num_graphs)
+            self.log(f"{stage}/mass_within_5pct", (errors["mass"].abs() <= math.log(MASS_RATIO_TOL)).float().mean(),
+                     batch_size=batch.num_graphs)
+            self.log(f"{stage}/pos_error_mm", 1e3 * errors["pos"].mean(), batch_size=batch.num_graphs)
+        return total
+
+    def training_step(self, batch, _):
+        return self._step(batch, "train")
+
+    def validation_step(self, batch, _):
+        self._step(batch, "val")
+
+    def test_step(self, batch, _):
+        self._step(batch, "test")
+
+    def on_test_epoch_end(self):
+        self.test_metrics = {k.removeprefix("test/"): float(v) for k, v in self.trainer.callback_metrics.items()
+                             if k.startswith("test/")}
+
+    def configure_optimizers(self):
+        opt = torch.optim.AdamW(self.parameters(), lr=self.cfg["lr"], weight_decay=self.cfg["weight_decay"])
+        steps = self.trainer.estimated_stepping_batches
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(int(steps), 1),
+                                                           eta_min=self.cfg["lr"] * self.cfg["min_lr_ratio"])
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+
+def _random_rotations(graphs: int, device) -> torch.Tensor:
+    """(B, 2, 2) rotations by uniform angles, half of them mirrored (a mirrored scene is as physical)."""
+    angle = torch.rand(graphs, device=device) * 2 * math.pi
+    c, s = angle.cos(), angle.sin()
+    rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
+    mirror = torch.where(torch.rand(graphs, device=device) < 0.5, -1.0, 1.0)
+    rot[:, :, 1] *= mirror[:, None]
+    return rot
+
+
+def _loss_terms(out: dict, batch, rotation) -> tuple[dict, dict]:
+    """The loss terms (Huber on errors in their units) and the raw errors (for the logged metrics)."""
+    target = batch.y_state.view(-1, 2, 2)
+    if rotation is not None:
+        target = torch.einsum("nij,ncj->nci", rotation[batch.batch], target)
+    state_err = out["state"].view(-1, 2, 2) - target
+    group = torch.unique(batch.batch * (batch.num_nodes + 1) + batch.group, return_inverse=True)[1]
+    log_m = batch.base_log_m + out["log_m"]
+    centred = log_m - scatter(log_m, group, 0, reduce="mean")[group]
+    ident = batch.identified
+    mass_err = (centred - batch.y_log_m)[ident]
+    e_err = batch.base_e + out["e"] - batch.y_e
+    zero = torch.zeros((), device=log_m.device)
+    variance = _nll(mass_err.detach(), out["log_m_var"][ident]) + _nll(e_err.detach(), out["e_var"])
+    terms = {"state": huber_loss(state_err, torch.zeros_like(state_err)),
+             "mass": huber_loss(mass_err / MASS_UNIT, torch.zeros_like(mass_err)) if ident.any() else zero,
+             "restitution": huber_loss(e_err / E_UNIT, torch.zeros_like(e_err)),
+             "variance": variance}
+    pos_err = state_err[:, 0].norm(dim=-1) * POS_SCALE  # m
+    return terms, {"e": e_err.detach(), "mass": mass_err.detach(), "pos": pos_err.detach()}
+
+
+def _nll(err: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
+    if not len(err):
+        return torch.zeros((), device=log_var.device)
+    return 0.5 * (err**2 * torch.exp(-log_var) + log_var).mean()
+
+
+class IdentifyData(L.LightningDataModule):
+    """The cached training and validation windows (``dataset.cached_split``); the test split is val."""
+
+    def __init__(self, cfg: dict, root):
+        super().__init__()
+        self.cfg, self.root = cfg, root
+
+    def setup(self, stage=None):
+        self.train_set = cached_split(self.cfg, "train", self.cfg["n_train"], self.root)
+        self.val_set = cached_split(self.cfg, "val", self.cfg["n_val"], self.root)
+
+    def train_dataloader(self):
+        return DataLoader(self.train_set, batch_size=self.cfg["batch_size"], shuffle=True)
+
+    def val_dataloader(self):
+        return DataLoader(self.val_set, batch_size=self.cfg["batch_size"])
+
+    def test_dataloader(self):
+        return self.val_dataloader()
+
+
+def train_identify(cfg: dict, run_dir: Path) -> dict:
+    """Fit, test on the validation windows, write metrics.json and the checkpoints; returns the metrics."""
+    from pignn.training.run import built_from_specs, route_lightning_logs
+
+    route_lightning_logs()
+    run_dir = Path(run_dir)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg["threads"]))
+    L.seed_everything(cfg["seed"], workers=True)
+    icfg = cfg["identify"]
+    t0 = time.perf_counter()
+    data = IdentifyData(icfg, cfg["data"]["root"])
+    data.setup()
+    data_seconds = time.perf_counter() - t0
+    module = IdentifyModule(icfg)
+    trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir),
+                        logger=built_from_specs(cfg.get("logger"), save_dir=str(run_dir)) or False,
+                        callbacks=built_from_specs(cfg.get("callbacks"), dirpath=str(run_dir / "checkpoints")))
+    t1 = time.perf_counter()
+    trainer.fit(module, datamodule=data, ckpt_path=cfg.get("ckpt_path"))
+    fit_seconds = time.perf_counter() - t1
+    best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else None
+    trainer.test(module, datamodule=data, ckpt_path=best or None, verbose=False)
+    metrics = {**module.test_metrics, "fit_seconds": round(fit_seconds, 1), "data_seconds": round(data_seconds, 1),
+               "epochs": trainer.current_epoch, "parameters": sum(p.numel() for p in module.net.parameters())}
+    write_metrics_json(run_dir, metrics)
+    return metrics
