@@ -1,5 +1,5 @@
-"""usage: python -m pignn.identify observed=O.json|O.jsonl out=F.json|F.jsonl [steps=40] [method=fit]
-                               [screen=K] [starts=K] [iterations=K]
+"""usage: python -m pignn.identify observed=O.json|O.jsonl out=F.json|F.jsonl [steps=40] [method=learned|fit]
+                               [checkpoint=PATH] [refine=K] [screen=K] [starts=K] [iterations=K]
 
 Infer each observed scene's masses and restitution from noisy positions, then forecast (DESIGN §7).
 
@@ -9,8 +9,11 @@ Infer each observed scene's masses and restitution from noisy positions, then fo
                nothing collided), "group", "identified", "positions" [steps+1][N][2], "velocities",
                "mass_log_std", "restitution_std"}, frame 0 being the estimated state at frame H
   steps=       frames to forecast past frame H (default 40)
-  method=      fit: least squares through the exact engine (learned: not shipped yet)
-  screen=, starts=, iterations=   the fit's budget (default: conf/identify.yaml)
+  method=      learned (default): one network pass reads every window (amortised), the exact engine
+               forecasts; fit: least squares through the exact engine from its own screened starts
+  checkpoint=  method=learned: an identify checkpoint (default: pignn/pretrained/identify.ckpt)
+  refine=      method=learned: this many Levenberg–Marquardt iterations from the learned guess (default 0)
+  screen=, starts=, iterations=   method=fit: the fit's budget (default: conf/identify.yaml)
 
 Every observation is checked before anything runs: bad input exits with status 2 and one line
 naming the file, the line and the field, and writes no output file.
@@ -27,7 +30,14 @@ from .api import METHODS, identify
 from .estimate import write_estimates
 from .observation import read_observations
 
+
+def non_negative_int(raw: str) -> int:
+    """``refine=0`` is allowed (no refinement), so not ``positive_int``."""
+    return 0 if raw.strip() == "0" else positive_int(raw)
+
+
 SPEC = {"observed": Path, "out": Path, "steps": positive_int, "method": choice(*METHODS),
+        "checkpoint": Path, "refine": non_negative_int,
         "screen": positive_int, "starts": positive_int, "iterations": positive_int}
 REQUIRED = {"observed", "out"}
 PROGRESS_MIN_SCENES = 20  # below this a bar is noise
@@ -51,7 +61,8 @@ def main(argv: list[str]) -> int:
     if out.suffix == ".json" and len(observations) != 1:
         raise ValueError(f"out={out}: {src} holds {len(observations)} observations; name a .jsonl output")
     # keys not given keep the API's defaults
-    options = {k: args[k] for k in ("steps", "method", "screen", "starts", "iterations") if k in args}
+    options = {k: args[k] for k in ("steps", "method", "checkpoint", "refine", "screen", "starts", "iterations")
+               if k in args}
     start = time.perf_counter()
     progress = len(observations) >= PROGRESS_MIN_SCENES and sys.stderr.isatty()
     estimates = identify(observations, progress=progress, **options)

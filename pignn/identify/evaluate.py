@@ -1,17 +1,21 @@
-"""usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=naive,true_fd,true_line,fit,bound] [out=R.md]
-                                        [figures=DIR]
+"""usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=naive,...,bound] [out=R.md]
+                                        [figures=DIR] [checkpoint=PATH] [refine=K]
                                         [screen=K] [starts=K] [iterations=K]
 
 The table of issue 18 on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
 H = 10, every disk colliding in the window, 40 forecast frames, σ = 0 / 0.005 / 0.01 / 0.02 m):
 one row per method, and per σ the forecast accuracy, the mean |e error|, the share of colliding
-pairs with their mass ratio within 5 %, and the time per scene (in-process, one scene at a time).
+pairs with their mass ratio within 5 %, and the time per scene in-process (the learned rows read every
+scene of a σ in one batched call; the others run one scene at a time).
 
   scenes=   scenes per body count (default: the config's scenes_per_count)
   seed=     another draw of the suite (default: the held-out seed of conf/identify.yaml)
-  methods=  comma-separated rows (default: all)
+  methods=  comma-separated rows (default: all): naive, true_fd, true_line, learned, learned_refine, fit, bound
   out=      also write the table (markdown) to this file
-  figures=  also draw estimated against true mass ratio (fit, bound) and the error in e against σ here
+  figures=  also draw estimated against true mass ratio (learned, learned_refine, fit, bound), the error
+            in e against σ, and (with the learned row) forecast.gif: one 3-disk scene at σ = 0.01 m
+  checkpoint=  the identify checkpoint of the learned rows (default: pignn/pretrained/identify.ckpt)
+  refine=   LM iterations of the learned_refine row (default DEFAULT_REFINE = 5)
 """
 from __future__ import annotations
 
@@ -32,7 +36,7 @@ from .fit import fit
 from .score import score, summarise
 from .suite import observe, observed_suite
 
-METHODS = {  # (observation, case, index, steps, fit config) -> Estimate; the true_* rows and bound read the case
+PER_SCENE = {  # (observation, case, index, steps, fit config) -> Estimate; the true_* rows and bound read the case
     "naive": lambda obs, case, k, steps, cfg: baselines.naive(obs, steps),
     "true_fd": lambda obs, case, k, steps, cfg: baselines.true_fd(obs, steps, case.scene.masses,
                                                                   case.scene.restitution),
@@ -41,33 +45,55 @@ METHODS = {  # (observation, case, index, steps, fit config) -> Estimate; the tr
     "fit": lambda obs, case, k, steps, cfg: from_fit(obs, fit(obs, cfg), steps),
     "bound": lambda obs, case, k, steps, cfg: bound_estimate(obs, case, steps, cfg.seed, k),
 }
+BATCHED = ("learned", "learned_refine")  # every window of a σ in one call (the network reads them in one pass)
+METHODS = ("naive", "true_fd", "true_line", "learned", "learned_refine", "fit", "bound")
+DEFAULT_REFINE = 5  # LM iterations of the learned_refine row (dev draw seed=2000: see docs/identify.md)
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "true_fd": "true m and e, finite-difference velocity",
           "true_line": "true m and e, line through the last contact-free frames",
+          "learned": "learned (GNN, one batched pass)",
+          "learned_refine": "learned + refine (LM iterations from the learned guess)",
           "fit": "fit (LM, Jacobian through resolve_frame)",
           "bound": "linearised Cramér–Rao draw (reads the truth: a reference)"}
 
 
-def evaluate(methods=tuple(METHODS), scenes: int | None = None, progress: bool = False, seed: int | None = None,
-             rows: dict | None = None, **fit_settings) -> dict:
+def _run_method(method: str, observations, cases, steps: int, cfg, learned: dict, progress: bool) -> list:
+    """The estimates of one row for every window of one σ."""
+    if method in BATCHED:
+        from .learned import learned_estimates
+
+        k = learned["refine"] if method == "learned_refine" else 0
+        return learned_estimates(observations, steps, refine_iterations=k, net=learned["net"], tol=cfg.tol)
+    from tqdm import tqdm
+
+    pairs = list(zip(observations, cases))
+    return [PER_SCENE[method](obs, case, k, steps, cfg)
+            for k, (obs, case) in enumerate(tqdm(pairs, desc=method, disable=not progress, file=sys.stderr))]
+
+
+def evaluate(methods=METHODS, scenes: int | None = None, progress: bool = False, seed: int | None = None,
+             rows: dict | None = None, checkpoint=None, refine: int = DEFAULT_REFINE, **fit_settings) -> dict:
     """{method: {σ: {accuracy, e_error, pairs_within_5pct, seconds_per_scene}}} on the held-out suite
     (or, with ``seed``, another draw of it: tune there, report on the held-out one). A ``rows`` dict
     is filled with the per-case scores, {method: {σ: [row, ...]}}, for the figures."""
-    from tqdm import tqdm
-
     changes = {k: v for k, v in (("scenes_per_count", scenes), ("seed", seed)) if v is not None}
     suite_cfg = load("suite", **changes)
     fit_cfg = load("fit", **fit_settings)
+    learned = {"refine": refine, "net": None}
+    if any(m in BATCHED for m in methods):
+        from .learned import load_identifier
+
+        learned["net"] = load_identifier(checkpoint)  # loaded once, outside the timed rows
     cases = observed_suite(suite_cfg)
     table = {m: {} for m in methods}
     for sigma in suite_cfg.noise:
         observations = [observe(c, sigma, suite_cfg.seed, k) for k, c in enumerate(cases)]
         for method in methods:
-            start, kept = time.perf_counter(), []
-            for k, (obs, case) in enumerate(tqdm(list(zip(observations, cases)), desc=f"{method} σ={sigma:g}",
-                                                 disable=not progress, file=sys.stderr)):
-                kept.append(score(case, METHODS[method](obs, case, k, suite_cfg.steps, fit_cfg), suite_cfg.steps))
-            table[method][sigma] = {**summarise(kept), "seconds_per_scene": (time.perf_counter() - start) / len(cases)}
+            start = time.perf_counter()
+            estimates = _run_method(method, observations, cases, suite_cfg.steps, fit_cfg, learned, progress)
+            seconds = (time.perf_counter() - start) / len(cases)
+            kept = [score(case, est, suite_cfg.steps) for case, est in zip(cases, estimates)]
+            table[method][sigma] = {**summarise(kept), "seconds_per_scene": seconds}
             if rows is not None:
                 rows.setdefault(method, {})[sigma] = kept
     return table
@@ -80,10 +106,16 @@ def markdown(table: dict) -> str:
     lines = [head, "|---" * (len(sigmas) + 1) + "|"]
     for method, row in table.items():
         cells = [f"{c['accuracy']:.3f} / {c['e_error']:.3f} / {100 * c['pairs_within_5pct']:.0f} % / "
-                 f"{1e3 * c['seconds_per_scene']:.0f} ms" for c in row.values()]
+                 f"{_ms(c['seconds_per_scene'])} ms" for c in row.values()]
         lines.append(f"| {LABELS.get(method, method)} | " + " | ".join(cells) + " |")
     return "\n".join(lines + ["", "cell: forecast accuracy / mean |e error| / colliding pairs with mass ratio within "
-                              "5 % / time per scene (in-process, one scene at a time)"])
+                              "5 % / time per scene in-process (learned rows: every scene of a σ in one batched "
+                              "call; the others one scene at a time)"])
+
+
+def _ms(seconds: float) -> str:
+    ms = 1e3 * seconds
+    return f"{ms:.1f}" if ms < 10 else f"{ms:.0f}"
 
 
 def _methods(raw: str) -> tuple:
@@ -97,24 +129,40 @@ def _methods(raw: str) -> tuple:
 @cli_main(prog="pignn.identify.evaluate")
 def main(argv: list[str]) -> int:
     args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "figures": Path, "seed": int,
+                           "checkpoint": Path, "refine": positive_int,
                            "screen": positive_int, "starts": positive_int, "iterations": positive_int})
     torch.set_num_threads(1)  # small tensors: threads only add contention
     budget = {k: args[k] for k in ("screen", "starts", "iterations") if k in args}
     rows: dict = {}
-    table = evaluate(args.get("methods", tuple(METHODS)), args.get("scenes"), sys.stderr.isatty(), args.get("seed"),
-                     rows, **budget)
+    table = evaluate(args.get("methods", METHODS), args.get("scenes"), sys.stderr.isatty(), args.get("seed"),
+                     rows, args.get("checkpoint"), args.get("refine", DEFAULT_REFINE), **budget)
     text = markdown(table)
     print(text)
     if "out" in args:
         atomic_write_text(args["out"], text + "\n")
     if "figures" in args:
-        from .figures import e_error_plot, mass_ratio_plot
-
-        for method in [m for m in ("fit", "bound") if m in rows]:
-            mass_ratio_plot(rows[method], args["figures"] / f"mass_ratio_{method}.png", method)
-        e_error_plot({m: rows[m] for m in rows if m in ("naive", "fit", "bound")},
-                     args["figures"] / "e_error.png")
+        draw_figures(rows, args["figures"], args.get("checkpoint"), args.get("seed"))
     return 0
+
+
+GIF_CASE, GIF_SIGMA = 20, 0.01  # the first 3-disk case of the suite, at the middle noise
+
+
+def draw_figures(rows: dict, folder: Path, checkpoint=None, seed: int | None = None) -> None:
+    """Mass-ratio scatter per method, e error against σ, and (with the learned row) its forecast GIF of GIF_CASE."""
+    from .figures import e_error_plot, forecast_gif, mass_ratio_plot
+    from .learned import learned_estimates
+
+    for method in [m for m in ("learned", "learned_refine", "fit", "bound") if m in rows]:
+        mass_ratio_plot(rows[method], folder / f"mass_ratio_{method}.png", method)
+    e_error_plot({m: rows[m] for m in rows if m != "true_fd" and m != "true_line"}, folder / "e_error.png")
+    if "learned" not in rows:
+        return
+    suite_cfg = load("suite", **({} if seed is None else {"seed": seed}))
+    cases = observed_suite(suite_cfg)
+    k = min(GIF_CASE, len(cases) - 1)
+    obs = observe(cases[k], GIF_SIGMA, suite_cfg.seed, k)
+    forecast_gif(cases[k], obs, learned_estimates([obs], suite_cfg.steps, checkpoint)[0], folder / "forecast.gif")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ import numpy as np
 
 from .observation import Observation
 from .starts import (contact_guess, finite_difference, first_line_state, kinks, last_line_state,
-                     noise_level, pair_readings)
+                     noise_level, pair_readings, read_window)
 
 SLOTS = 16  # frames of track the network sees: the last SLOTS of the window (H ≤ 15 fits whole)
 CLOSE_GAP = 0.5  # m: a pair whose smallest gap in the window (less 4 σ) falls below this gets an edge
@@ -51,10 +51,12 @@ class WindowFeatures:
 
 def window_features(obs: Observation) -> WindowFeatures:
     """The features of one observed window (a few ms: line fits and the contacts seen)."""
-    pos, vel = last_line_state(obs)
-    log_m, e = contact_guess(obs)
-    node_vec, node_scalar = _node_features(obs, pos, vel, log_m, e)
-    edge_index, edge_vec, edge_scalar = _edge_features(obs, vel)
+    seen = read_window(obs)  # contacts and runs, read once for every reading below
+    readings = pair_readings(obs, seen)
+    pos, vel = last_line_state(obs, seen)
+    log_m, e = contact_guess(obs, readings)
+    node_vec, node_scalar = _node_features(obs, seen, pos, vel, log_m, e)
+    edge_index, edge_vec, edge_scalar = _edge_features(obs, readings, vel)
     return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e)
 
 
@@ -68,11 +70,11 @@ def _slots(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return out, mask
 
 
-def _node_features(obs: Observation, pos, vel, log_m, e) -> tuple[np.ndarray, np.ndarray]:
+def _node_features(obs: Observation, seen, pos, vel, log_m, e) -> tuple[np.ndarray, np.ndarray]:
     x, mask = _slots(obs)
     x_h = obs.observed[-1]
     track = (x - x_h) * mask[:, None, None]  # (SLOTS, N, 2) relative to frame H
-    _, vel_first = first_line_state(obs)
+    _, vel_first = first_line_state(obs, seen)
     _, vel_fd = finite_difference(obs)
     vec = np.concatenate([track.transpose(1, 0, 2),
                           np.stack([vel, vel_first, vel_fd, (pos - x_h) / NOISE_SCALE], axis=1)], axis=1)
@@ -94,7 +96,7 @@ def close_pairs(obs: Observation) -> np.ndarray:
     return np.stack([np.concatenate([i, j]), np.concatenate([j, i])]).astype(np.int64)
 
 
-def _edge_features(obs: Observation, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _edge_features(obs: Observation, readings, vel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     edge_index = close_pairs(obs)
     src, dst = edge_index
     x, mask = _slots(obs)
@@ -102,7 +104,7 @@ def _edge_features(obs: Observation, vel) -> tuple[np.ndarray, np.ndarray, np.nd
     rel = (x[:, dst] - x[:, src]) * mask[:, None, None]  # (SLOTS, E, 2)
     gap = (np.linalg.norm(rel, axis=-1) - r[src] - r[dst]) / (r[src] + r[dst]) * mask[:, None]
     full_gap = np.linalg.norm(obs.observed[:, dst] - obs.observed[:, src], axis=-1) - r[src] - r[dst]
-    reading = _pair_table(obs, edge_index)
+    reading = _pair_table(readings, edge_index)
     vec = np.concatenate([rel.transpose(1, 0, 2), (vel[dst] - vel[src])[:, None]], axis=1)
     scalar = np.column_stack([gap.T, full_gap.min(axis=0, initial=np.inf) / (r[src] + r[dst]),
                               full_gap.argmin(axis=0) / obs.window,
@@ -110,11 +112,11 @@ def _edge_features(obs: Observation, vel) -> tuple[np.ndarray, np.ndarray, np.nd
     return edge_index, vec.reshape(len(src), EDGE_VEC, 2), scalar.reshape(len(src), EDGE_SCALAR)
 
 
-def _pair_table(obs: Observation, edge_index: np.ndarray) -> np.ndarray:
+def _pair_table(readings: list, edge_index: np.ndarray) -> np.ndarray:
     """(E, 5) per ordered pair (i → j): log(m_j / m_i) read off their contact and a flag, its e and a flag,
     and the number of times the pair was seen touching; zeros where there is no reading."""
     table = {}
-    for c in pair_readings(obs):
+    for c in readings:
         for a, b, sign in ((c.body, c.partner, -1.0), (c.partner, c.body, 1.0)):
             row = table.setdefault((a, b), np.zeros(5))
             if c.log_ratio is not None:

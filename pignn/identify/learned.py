@@ -83,7 +83,7 @@ def learned_thetas(net: IdentifyNet, observations: list[Observation]) -> list[tu
 
 
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,
-                      net: IdentifyNet | None = None) -> list[Estimate]:
+                      net: IdentifyNet | None = None, tol: float = 0.0) -> list[Estimate]:
     """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it)."""
     net = net if net is not None else load_identifier(checkpoint)
     out = []
@@ -92,7 +92,7 @@ def learned_estimates(observations: list[Observation], steps: int, checkpoint=No
         if run is None:
             raise ValueError(f"{obs.source}: the engine cannot run the window from the learned guess")
         if refine_iterations:
-            out.append(from_fit(obs, refine(obs, run[0], refine_iterations), steps))
+            out.append(from_fit(obs, refine(obs, run[0], refine_iterations, tol), steps))
         else:
             out.append(from_theta(obs, run[0], run[2], steps, log_std, e_std))
     return out

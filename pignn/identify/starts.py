@@ -102,24 +102,31 @@ def finite_difference(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return x[-1].copy(), (x[-1] - x[-2]) / obs.dt
 
 
-def last_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+def read_window(obs: Observation) -> tuple[list[SeenContact], list[list[np.ndarray]]]:
+    """The contacts seen and each body's contact-free runs: what the readings below share (pass it
+    to them to read a window once)."""
+    contacts = seen_contacts(obs)
+    return contacts, segments(obs, contacts)
+
+
+def last_line_state(obs: Observation, seen: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """State at frame H from a line through each disk's last contact-free run (the baseline of issue
     18); a disk whose last run ends before H−1, or that has none, falls back to the finite difference."""
     pos, vel = finite_difference(obs)
-    runs = segments(obs, seen_contacts(obs))
+    runs = (seen or read_window(obs))[1]
     for i, body_runs in enumerate(runs):
         if body_runs and body_runs[-1][-1] >= obs.window - 1:
             pos[i], vel[i] = line_fit(obs, i, body_runs[-1], obs.window)
     return pos, vel
 
 
-def first_line_state(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+def first_line_state(obs: Observation, seen: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """State at frame 0 from a line through each disk's first contact-free run (the mirror of
     :func:`last_line_state`, for windows whose contacts come late); a disk whose first run starts
     after frame 1, or that has none, gets the two-frame difference at frame 0."""
     x = obs.observed
     pos, vel = x[0].copy(), (x[1] - x[0]) / obs.dt
-    for i, body_runs in enumerate(segments(obs, seen_contacts(obs))):
+    for i, body_runs in enumerate((seen or read_window(obs))[1]):
         if body_runs and body_runs[0][0] <= 1:
             pos[i], vel[i] = line_fit(obs, i, body_runs[0], 0)
     return pos, vel
@@ -138,11 +145,10 @@ class PairReading:
     e: float | None
 
 
-def pair_readings(obs: Observation) -> list[PairReading]:
+def pair_readings(obs: Observation, seen: tuple | None = None) -> list[PairReading]:
     """Each seen pair contact with a contact-free run on both sides, read with momentum
     (m_i Δv_i·n = −m_j Δv_j·n) and Newton's law of restitution (u_n' = −e u_n)."""
-    contacts = seen_contacts(obs)
-    runs = segments(obs, contacts)
+    contacts, runs = seen or read_window(obs)
     out = []
     for c in contacts:
         if c.partner < 0:
@@ -161,10 +167,10 @@ def pair_readings(obs: Observation) -> list[PairReading]:
     return out
 
 
-def contact_guess(obs: Observation) -> tuple[np.ndarray, float]:
+def contact_guess(obs: Observation, readings: list[PairReading] | None = None) -> tuple[np.ndarray, float]:
     """(log m (N,), e) read off the seen pair contacts (:func:`pair_readings`); E_GUESS where no
     contact has a run on both sides."""
-    readings = pair_readings(obs)
+    readings = pair_readings(obs) if readings is None else readings
     ratios = [(c.body, c.partner, c.log_ratio) for c in readings if c.log_ratio is not None]
     es = [c.e for c in readings if c.e is not None]
     log_m = _log_masses(obs.radii, ratios)

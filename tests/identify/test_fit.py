@@ -21,7 +21,7 @@ def cases():
 @pytest.mark.parametrize("k", [0, 1])
 def test_noise_free_fit_recovers_e_mass_ratios_and_forecast(cases, k):
     case = cases[k]
-    est = identify(observe(case, 0.0, 11, k), steps=STEPS)
+    est = identify(observe(case, 0.0, 11, k), steps=STEPS, method="fit")
     truth = case.scene
     assert est.identified.all() and len(set(est.group.tolist())) == 1
     assert abs(est.restitution - truth.restitution) < 1e-6
@@ -44,7 +44,7 @@ def window_of(pos, vel, masses, radii, e, frames=8):
 def test_a_body_that_touched_nothing_has_no_mass_and_its_own_group():
     # 0 and 1 collide head on; 2 flies apart from both
     obs = window_of([[0, 0], [1.5, 0], [0, 4]], [[1, 0], [-1, 0], [0, 1]], [1.0, 3.0, 2.0], [0.5, 0.4, 0.3], 0.7)
-    est = identify(obs, steps=5)
+    est = identify(obs, steps=5, method="fit")
     assert est.identified.tolist() == [True, True, False]
     assert est.group[0] == est.group[1] != est.group[2]
     assert np.isnan(est.masses[2]) and est.to_dict()["masses"][2] is None
@@ -55,7 +55,7 @@ def test_a_body_that_touched_nothing_has_no_mass_and_its_own_group():
 
 def test_no_contact_gives_no_e_and_no_masses_but_still_a_forecast():
     obs = window_of([[0, 0], [3, 0]], [[0.5, 0.2], [0.5, -0.2]], [1, 1], [0.5, 0.5], 0.9, frames=5)
-    est = identify(obs, steps=3)
+    est = identify(obs, steps=3, method="fit")
     assert est.restitution is None and not est.identified.any() and np.isnan(est.masses).all()
     assert est.to_dict()["restitution"] is None
     # free flight: the forecast is the straight line the window shows
@@ -64,7 +64,7 @@ def test_no_contact_gives_no_e_and_no_masses_but_still_a_forecast():
 
 def test_the_same_seed_gives_the_same_fit(cases):
     obs = observe(cases[1], 0.01, 11, 1)
-    a, b = identify(obs, steps=5), identify(obs, steps=5)
+    a, b = identify(obs, steps=5, method="fit"), identify(obs, steps=5, method="fit")
     assert a.to_dict() == b.to_dict()
 
 
@@ -93,6 +93,6 @@ def test_a_wall_contact_in_a_box_is_fitted_too():
     box = (-3.0, -3.0, 2.4, 3.0)
     p, _, contacts = run_logged(pos, vel, np.array([1.0, 0.6]), np.array([0.5, 0.4]), 0.85, box, 0.1, 10)
     assert [c.partner for c in contacts] == [1, -3, 0]  # a pair, the xmax wall, the pair again
-    est = identify(Observation([0.5, 0.4], p.tolist(), box=list(box)), steps=5)
+    est = identify(Observation([0.5, 0.4], p.tolist(), box=list(box)), steps=5, method="fit")
     assert math.isclose(est.restitution, 0.85, rel_tol=1e-6)
     assert math.isclose(est.masses[1] / est.masses[0], 0.6, rel_tol=1e-6)

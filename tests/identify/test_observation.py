@@ -106,11 +106,14 @@ def test_cli_refuses_in_one_line_and_writes_nothing(tmp_path, capsys, case):
 
 @pytest.mark.parametrize("argv, words", [
     (["out={out}"], ["missing required key 'observed'"]),
-    (["observed={src}", "out={out}", "method=magic"], ["method=magic", "fit, learned"]),
+    (["observed={src}", "out={out}", "method=magic"], ["method=magic", "learned, fit"]),
     (["observed={src}", "out={out}", "steps=0"], ["steps=0"]),
     (["observed={src}", "out={tmp}/f.txt"], ["must end in .json or .jsonl"]),
     (["observed={src}", "out={src}"], ["is the observed file itself"]),
-    (["observed={src}", "out={out}", "method=learned"], ["method=learned", "no identify checkpoint"]),
+    (["observed={src}", "out={out}", "checkpoint={tmp}/none.ckpt"], ["checkpoint=", "none.ckpt", "no such file"]),
+    (["observed={src}", "out={out}", "checkpoint={src}"], ["checkpoint=", "not an identify checkpoint"]),
+    (["observed={src}", "out={out}", "method=fit", "refine=3"], ["refine=", "method=learned"]),
+    (["observed={src}", "out={out}", "refine=-1"], ["refine=-1"]),
 ])
 def test_cli_bad_arguments(tmp_path, capsys, argv, words):
     src = tmp_path / "o.json"

@@ -1,0 +1,118 @@
+"""method=learned (the default): the shipped checkpoint end to end through the CLI and the API, the
+output format, determinism, a head-on collision's mass ratio, refine=K, and +experiment=identify."""
+import importlib
+import json
+import math
+
+import numpy as np
+import pytest
+
+from pignn.identify import Observation, identify
+from pignn.identify.events import run_logged
+from pignn.identify.fit import backward_contacts, refine
+from pignn.identify.learned import PRETRAINED, learned_thetas, load_identifier
+from pignn.identify.suite import draw_case, observe
+from tests.conftest import compose
+
+cli = importlib.import_module("pignn.identify.__main__")
+HEAD_ON_RATIO_TOL = 0.10  # the learned guess (no refine) on a noise-free head-on hit: |log ratio error| ≤ this
+
+
+def window(pos, vel, masses, radii, e, frames=10):
+    p, _, _ = run_logged(np.array(pos, float), np.array(vel, float), np.array(masses, float),
+                         np.array(radii, float), e, None, 0.1, frames)
+    return {"radii": list(radii), "observed": p.tolist()}
+
+
+# 0 and 1 collide head on near frame 5; 2 flies off on its own
+TINY = window([[0, 0], [2.5, 0], [0, 4]], [[1, 0], [-1, 0], [0.3, 1]], [1.0, 2.5, 2.0], [0.5, 0.4, 0.3], 0.8)
+
+
+def test_cli_and_api_give_the_same_estimate_in_the_format(tmp_path, capsys):
+    src, out = tmp_path / "o.jsonl", tmp_path / "f.jsonl"
+    src.write_text(json.dumps(TINY) + "\n" + json.dumps(TINY) + "\n")
+    assert cli.main([f"observed={src}", f"out={out}", "steps=7"]) == 0
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    api = identify(TINY, steps=7).to_dict()
+    assert len(rows) == 2 and rows[0] == rows[1]
+    for key in ("masses", "restitution", "group", "identified", "velocities"):
+        assert rows[0][key] == api[key], key
+    assert np.allclose(rows[0]["positions"], api["positions"], atol=1e-12)
+    assert np.array(api["positions"]).shape == (8, 3, 2) and np.array(api["velocities"]).shape == (8, 3, 2)
+    assert api["identified"] == [True, True, False] and api["masses"][2] is None
+    assert api["group"][0] == api["group"][1] != api["group"][2]
+    assert 0.05 <= api["restitution"] <= 1.0 and api["mass_log_std"][2] is None
+    # frame 0 of the forecast is the estimated state at the last observed frame
+    assert np.abs(np.array(api["positions"][0]) - np.array(TINY["observed"][-1])).max() < 0.01
+
+
+def test_a_window_with_no_contact_has_no_e_and_no_masses():
+    est = identify(window([[0, 0], [3, 0]], [[0.5, 0.2], [0.5, -0.2]], [1, 1], [0.5, 0.5], 0.9, frames=6), steps=3)
+    assert est.restitution is None and not est.identified.any() and np.isnan(est.masses).all()
+    assert est.to_dict()["restitution"] is None and est.to_dict()["masses"] == [None, None]
+
+
+def test_the_same_window_gives_the_same_estimate_and_a_batch_matches_one_by_one():
+    a, b = identify(TINY, steps=5), identify(TINY, steps=5)
+    assert a.to_dict() == b.to_dict()
+    case = draw_case(3, 10, 5, np.random.default_rng(5))
+    other = observe(case, 0.01, 5, 0)
+    batch = identify([Observation.from_dict(TINY), other], steps=5)
+    assert np.allclose(batch[0].positions, a.positions, atol=1e-5)
+    assert np.allclose(batch[1].positions, identify(other, steps=5).positions, atol=1e-5)
+
+
+def test_noise_free_head_on_collision_gives_the_mass_ratio():
+    obs = Observation.from_dict(window([[0, 0], [2.6, 0]], [[1.2, 0], [-0.8, 0]], [1.0, 3.0], [0.5, 0.5], 0.9))
+    est = identify(obs, steps=10)
+    ratio = est.masses[1] / est.masses[0]
+    assert abs(math.log(ratio / 3.0)) <= HEAD_ON_RATIO_TOL, ratio
+    assert abs(est.restitution - 0.9) <= 0.1, est.restitution
+
+
+def test_refine_lowers_the_cost_from_the_learned_guess():
+    case = draw_case(3, 10, 5, np.random.default_rng(7))
+    obs = observe(case, 0.01, 7, 0)
+    (theta, _, _), = learned_thetas(load_identifier(), [obs])
+    start, cost, _ = backward_contacts(obs, theta)
+    refined = refine(obs, start, 3)
+    assert refined.cost < cost
+    assert identify(obs, steps=5, refine=3).to_dict() != identify(obs, steps=5).to_dict()
+
+
+def test_bad_checkpoint_raises_in_the_api(tmp_path):
+    with pytest.raises(ValueError, match="no such file"):
+        identify(TINY, checkpoint=tmp_path / "none.ckpt")
+    with pytest.raises(ValueError, match="method=learned"):
+        identify(TINY, method="fit", refine=2)
+    with pytest.raises(ValueError, match="refine"):
+        identify(TINY, refine=-1)
+
+
+def test_the_shipped_checkpoint_is_small():
+    assert PRETRAINED.stat().st_size < 5 * 2**20
+
+
+def test_experiment_identify_trains_and_writes_a_loadable_checkpoint(tmp_path):
+    from pignn.identify.training import train_identify
+
+    cfg = compose(["+experiment=identify", "identify.n_train=24", "identify.n_val=8", "identify.workers=1",
+                   "identify.hidden=16", "identify.layers=1", "identify.batch_size=8", "trainer.max_epochs=1",
+                   "trainer.enable_progress_bar=false", "trainer.accelerator=cpu", f"data.root={tmp_path / 'data'}"])
+    assert cfg["task"] == "identify"
+    metrics = train_identify(cfg, tmp_path / "run")
+    assert (tmp_path / "run" / "checkpoints" / "last.ckpt").is_file()
+    assert json.loads((tmp_path / "run" / "metrics.json").read_text())["epochs"] == 1
+    assert math.isfinite(metrics["loss_total"]) and 0 <= metrics["mass_within_5pct"] <= 1
+    net = load_identifier(tmp_path / "run" / "checkpoints" / "last.ckpt")
+    est = identify(TINY, steps=3, checkpoint=tmp_path / "run" / "checkpoints" / "last.ckpt")
+    assert sum(p.numel() for p in net.parameters()) < 50_000 and est.positions.shape == (4, 3, 2)
+
+
+def test_training_windows_do_not_depend_on_the_worker_count():
+    from pignn.identify.dataset import make_split
+
+    cfg = {**compose(["+experiment=identify"])["identify"], "workers": 1}
+    one, two = make_split(cfg, "val", 4), make_split({**cfg, "workers": 2}, "val", 4)
+    for a, b in zip(one, two):
+        assert all(np.array_equal(a[k], b[k]) for k in ("node_vec", "edge_scalar", "y_state", "y_log_m"))
