@@ -11,6 +11,10 @@ test_split: true        # also score the checkpoint's own test split (regenerate
 residual: null          # null: as the checkpoint says; false: its prior alone (frame solver, no network); true: with its learned correction
 n_scenes: 200           # scenes per suite (a suite's own n_scenes overrides it)
 seed: 0
+observed: false         # also score the observed suite (DESIGN §6 "observed", pignn.identify.evaluate) into observed.md:
+                        # opt-in, since its fit row alone takes minutes (≈ 0.7 s a scene, 240 windows)
+observed_methods: [naive, true_line, learned, learned_refine, fit, bound]  # its rows (pignn.identify.evaluate methods=)
+observed_scenes: null   # its scenes per body count (null: conf/identify.yaml's held-out suite, 20)
 baselines: true         # also score corrected pymunk (100 and 1,000 substeps) and the chaos floor per suite
 baseline_scenes: 50     # pymunk is scored on each suite's first this-many scenes (1,000 substeps: ~1 ms per 20-disk frame)
 baseline_substeps: [100, 1000]  # pymunk substeps per frame, one column SUITE/pymunkK_accuracy each

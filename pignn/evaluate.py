@@ -24,11 +24,27 @@ def main(cfg: DictConfig) -> None:
     metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
                                   int(cfg["seed"]), bool(cfg["test_split"]), residual,
                                   bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
-                                  tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {})
+                                  tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {},
+                                  observed_options(cfg))
     scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg["suites"] or {})]
     if "accuracy" in metrics:
         scores.insert(0, f"test split {metrics['accuracy']:.4f}")
     print(f"pignn.evaluate: accuracy {', '.join(scores)}; report {run_dir() / 'report.md'}")
+
+
+def observed_options(cfg: dict) -> dict | None:
+    """The observed suite's rows and size when ``observed=true``, else None (the default run skips it)."""
+    if not isinstance(cfg["observed"], bool):
+        raise ValueError(f"observed must be true or false, got {cfg['observed']!r}")
+    if not cfg["observed"]:
+        return None
+    from .identify.evaluate import METHODS
+
+    unknown = [m for m in cfg["observed_methods"] or [] if m not in METHODS]
+    if unknown or not cfg["observed_methods"]:
+        raise ValueError(f"observed_methods: {unknown[0] if unknown else '[]'!r} is not a method "
+                         f"(methods: {', '.join(METHODS)})")
+    return {"methods": tuple(cfg["observed_methods"]), "scenes": cfg["observed_scenes"]}
 
 
 if __name__ == "__main__":

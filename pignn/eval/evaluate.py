@@ -123,7 +123,9 @@ def suites_section(rows: list, baselines: bool) -> str:
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
                         test_split: bool = True, residual: bool | None = None, baselines: bool = True,
                         baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
-                        test_data: dict | None = None) -> dict:
+                        test_data: dict | None = None, observed: dict | None = None) -> dict:
+    """The checkpoint's test split and suites (and, with ``observed`` = {methods, scenes}, the observed suite
+    of pignn.identify, which does not use the checkpoint); metrics.json and report.md in ``run_dir``."""
     from ..model.checkpoint import load_model
 
     if baselines and (isinstance(baseline_scenes, bool) or int(baseline_scenes) < 1):
@@ -137,11 +139,28 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
                                           baseline_substeps, figures, run_dir)
     metrics.update(suite_metrics)
     sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
+    if observed is not None:
+        observed_metrics, sections["Observed suite (pignn.identify.evaluate)"] = observed_suite(observed, run_dir)
+        metrics.update(observed_metrics)
     metrics["checkpoint"] = str(model.path)
     metrics["residual"] = bool(model.simulator.residual)
     write_metrics_json(run_dir, metrics)
     write_report(run_dir, metrics, figures, f"pignn evaluation: {Path(model.path).name}", sections)
     return metrics
+
+
+def observed_suite(options: dict, run_dir: Path) -> tuple[dict, str]:
+    """The observed suite's table (DESIGN §6 "observed") as metrics ``observed/METHOD/sigmaS/NAME`` and
+    markdown, also written to ``observed.md``; the learned rows use the shipped identify checkpoint."""
+    from ..identify.evaluate import evaluate as evaluate_observed, markdown as observed_markdown
+    from ..physics.scene import atomic_write_text
+
+    table = evaluate_observed(options["methods"], options.get("scenes"))
+    text = observed_markdown(table)
+    atomic_write_text(Path(run_dir) / "observed.md", text + "\n")
+    metrics = {f"observed/{method}/sigma{sigma:g}/{name}": value for method, row in table.items()
+               for sigma, cell in row.items() for name, value in cell.items()}
+    return metrics, text
 
 
 def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict | None = None) -> dict:

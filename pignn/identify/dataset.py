@@ -29,7 +29,9 @@ SPLITS = {"train": 0, "val": 1}  # the stream of each split under the run's seed
 FORMAT = 1  # bump when the features or targets change: the cache key holds it
 
 
-def _sample(cfg: dict, ss: np.random.SeedSequence):
+def _sample(cfg: dict, ss: np.random.SeedSequence) -> dict:
+    """One window's features and targets as NumPy arrays (plain arrays cross process boundaries cheaply;
+    tensors would each hold a shared-memory file open)."""
     rng = np.random.default_rng(ss)
     n = int(rng.choice(cfg["n_bodies"]))
     window = int(rng.integers(cfg["window"][0], cfg["window"][1] + 1))
@@ -40,20 +42,24 @@ def _sample(cfg: dict, ss: np.random.SeedSequence):
     known = rng.random() < cfg["noise_known_share"]
     obs = Observation.trusted(case.scene.radii, noisy, case.scene.dt, None, sigma if known else None)
     feat = window_features(obs)
-    data = as_graph(feat)
     group, identified = contact_groups(n, case.contacts)
     log_m = np.log(case.scene.masses)
     for g in np.unique(group):  # only ratios within a group are identifiable: centre each group
         log_m[group == g] -= log_m[group == g].mean()
     state = np.concatenate([(case.truth.positions[window] - feat.base_pos) / POS_SCALE,
                             (case.truth.velocities[window] - feat.base_vel) / VEL_SCALE], axis=1)
-    data.y_state = torch.as_tensor(state, dtype=torch.float32)
-    data.y_log_m = torch.as_tensor(log_m, dtype=torch.float32)
-    data.base_log_m = torch.as_tensor(feat.base_log_m, dtype=torch.float32)
-    data.group = torch.as_tensor(group)
-    data.identified = torch.as_tensor(identified)
-    data.y_e = torch.tensor([case.scene.restitution], dtype=torch.float32)
-    data.base_e = torch.tensor([feat.base_e], dtype=torch.float32)
+    return {"features": feat, "y_state": state, "y_log_m": log_m, "group": group, "identified": identified,
+            "y_e": case.scene.restitution}
+
+
+def _as_data(sample: dict):
+    """The PyG graph of a sample: the network's inputs (``learned.as_graph``) and the targets."""
+    feat = sample["features"]
+    data = as_graph(feat)
+    f32 = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float32))  # noqa: E731
+    data.y_state, data.y_log_m, data.base_log_m = f32(sample["y_state"]), f32(sample["y_log_m"]), f32(feat.base_log_m)
+    data.group, data.identified = torch.as_tensor(sample["group"]), torch.as_tensor(sample["identified"])
+    data.y_e, data.base_e = f32([sample["y_e"]]), f32([feat.base_e])
     return data
 
 
@@ -75,7 +81,7 @@ def make_split(cfg: dict, split: str, count: int) -> list:
     out = [None] * count
     for k, part in enumerate(parts):
         out[k::workers] = part
-    return out
+    return [_as_data(sample) for sample in out]
 
 
 def cached_split(cfg: dict, split: str, count: int, root) -> list:

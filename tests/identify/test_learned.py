@@ -116,3 +116,28 @@ def test_training_windows_do_not_depend_on_the_worker_count():
     one, two = make_split(cfg, "val", 4), make_split({**cfg, "workers": 2}, "val", 4)
     for a, b in zip(one, two):
         assert all(np.array_equal(a[k], b[k]) for k in ("node_vec", "edge_scalar", "y_state", "y_log_m"))
+
+
+def test_pignn_evaluate_scores_the_observed_suite_when_asked(tmp_path):
+    from pignn.eval.evaluate import observed_suite
+    from pignn.evaluate import observed_options
+
+    cfg = compose_evaluate()
+    assert observed_options(cfg) is None  # the default run is unchanged
+    options = observed_options({**cfg, "observed": True, "observed_methods": ["naive", "learned"], "observed_scenes": 1})
+    metrics, text = observed_suite(options, tmp_path)
+    assert (tmp_path / "observed.md").read_text().strip() == text.strip()
+    assert 0 <= metrics["observed/learned/sigma0.01/accuracy"] <= 1 and "learned (GNN" in text
+    with pytest.raises(ValueError, match="observed_methods"):
+        observed_options({**cfg, "observed": True, "observed_methods": ["magic"]})
+
+
+def compose_evaluate():
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from tests.conftest import CONF
+
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        return OmegaConf.to_container(hydra_compose("evaluate"), resolve=True)
