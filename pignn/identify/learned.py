@@ -62,6 +62,16 @@ def load_identifier(path=None) -> IdentifyNet:
     return net.eval()
 
 
+def ship_checkpoint(src, dst=PRETRAINED) -> Path:
+    """Copy a training checkpoint's weights and hyper-parameters, without the optimizer state (a third
+    of the size), to ``dst``: how ``pretrained/identify.ckpt`` was made from its run's best epoch."""
+    ckpt = torch.load(src, map_location="cpu", weights_only=True)
+    small = {k: ckpt[k] for k in ("state_dict", "hyper_parameters", "epoch", "global_step")}
+    torch.save(small, dst)
+    load_identifier(dst)  # refuse to ship what would not load
+    return Path(dst)
+
+
 @torch.no_grad()
 def learned_thetas(net: IdentifyNet, observations: list[Observation]) -> list[tuple]:
     """Per window (θ (5N+1,), log-m standard deviation (N,), e standard deviation): one batched pass."""
@@ -88,14 +98,21 @@ def learned_estimates(observations: list[Observation], steps: int, checkpoint=No
     net = net if net is not None else load_identifier(checkpoint)
     out = []
     for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations)):
-        run = backward_contacts(obs, theta) or backward_contacts(obs, _base_theta(obs))
-        if run is None:
-            raise ValueError(f"{obs.source}: the engine cannot run the window from the learned guess")
+        run = _checked(obs, theta)
         if refine_iterations:
             out.append(from_fit(obs, refine(obs, run[0], refine_iterations, tol), steps))
         else:
             out.append(from_theta(obs, run[0], run[2], steps, log_std, e_std))
     return out
+
+
+def _checked(obs: Observation, theta: np.ndarray) -> tuple:
+    """(θ clipped, cost, contacts) of the network's guess; the kinematic reading alone where the engine
+    cannot run the window from it (a wild guess: a huge speed, a collapse)."""
+    run = backward_contacts(obs, theta) or backward_contacts(obs, _base_theta(obs))
+    if run is None:
+        raise ValueError(f"{obs.source}: the engine cannot run the window from the learned guess")
+    return run
 
 
 def _base_theta(obs: Observation) -> np.ndarray:

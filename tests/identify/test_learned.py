@@ -34,16 +34,23 @@ def test_cli_and_api_give_the_same_estimate_in_the_format(tmp_path, capsys):
     assert cli.main([f"observed={src}", f"out={out}", "steps=7"]) == 0
     rows = [json.loads(line) for line in out.read_text().splitlines()]
     api = identify(TINY, steps=7).to_dict()
-    assert len(rows) == 2 and rows[0] == rows[1]
-    for key in ("masses", "restitution", "group", "identified", "velocities"):
-        assert rows[0][key] == api[key], key
-    assert np.allclose(rows[0]["positions"], api["positions"], atol=1e-12)
+    # the network runs in float32: a window's place in the batch moves its outputs by round-off only
+    assert len(rows) == 2 and same_estimate(rows[0], rows[1]) and same_estimate(rows[0], api)
     assert np.array(api["positions"]).shape == (8, 3, 2) and np.array(api["velocities"]).shape == (8, 3, 2)
     assert api["identified"] == [True, True, False] and api["masses"][2] is None
     assert api["group"][0] == api["group"][1] != api["group"][2]
     assert 0.05 <= api["restitution"] <= 1.0 and api["mass_log_std"][2] is None
     # frame 0 of the forecast is the estimated state at the last observed frame
     assert np.abs(np.array(api["positions"][0]) - np.array(TINY["observed"][-1])).max() < 0.01
+
+
+def same_estimate(a: dict, b: dict, tol: float = 1e-5) -> bool:
+    return (a["group"] == b["group"] and a["identified"] == b["identified"]
+            and [m is None for m in a["masses"]] == [m is None for m in b["masses"]]
+            and np.allclose([m or 0 for m in a["masses"]], [m or 0 for m in b["masses"]], rtol=tol)
+            and math.isclose(a["restitution"], b["restitution"], rel_tol=tol)
+            and np.allclose(a["positions"], b["positions"], atol=tol)
+            and np.allclose(a["velocities"], b["velocities"], atol=tol))
 
 
 def test_a_window_with_no_contact_has_no_e_and_no_masses():
