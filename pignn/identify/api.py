@@ -33,6 +33,9 @@ def identify(observation, steps: int = 40, method: str = "learned", progress: bo
         raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
     if method == "fit" and (refine or checkpoint is not None):
         raise ValueError("refine= and checkpoint= belong to method=learned (method=fit starts from its own screen)")
+    budget = sorted(set(fit_settings) & {"screen", "starts", "iterations"})
+    if method == "learned" and budget:
+        raise ValueError(f"{budget[0]}= is the budget of method=fit (method=learned: refine=K iterations)")
     cfg = load("fit", **fit_settings)
     single = not isinstance(observation, (list, tuple)) and not _is_jsonl(observation)
     observations = _observations(observation)  # every input checked before any fit runs

@@ -21,8 +21,10 @@ from pignn.eval.report import write_metrics_json
 
 from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
+from .fit import E_BOUNDS
 from .learned import CHECKPOINT_KIND, network_inputs
 from .network import POS_SCALE, IdentifyNet
+from .observation import H_RANGE
 from .score import MASS_RATIO_TOL
 
 MASS_UNIT = 0.05  # log m error the loss counts as 1 (a 5 % ratio error)
@@ -139,10 +141,32 @@ class IdentifyData(L.LightningDataModule):
         return self.val_dataloader()
 
 
+def validate_identify(icfg: dict) -> None:
+    """Start-up checks of the ``identify`` section: a bad value fails at once, naming its key."""
+    def fail(key, message):
+        raise ValueError(f"config: identify.{key} {message}, got {icfg[key]!r}")
+
+    for key in ("n_train", "n_val", "batch_size", "hidden", "layers", "workers"):
+        if isinstance(icfg[key], bool) or not isinstance(icfg[key], int) or icfg[key] < 1:
+            fail(key, "must be a positive integer")
+    lo, hi = H_RANGE
+    for key, low, high in (("window", lo, hi), ("noise", 0.0, None), ("restitution", E_BOUNDS[0], E_BOUNDS[1])):
+        pair = icfg[key]
+        if (not isinstance(pair, (list, tuple)) or len(pair) != 2 or pair[0] > pair[1] or pair[0] < low
+                or (high is not None and pair[1] > high)):
+            fail(key, f"must be [low, high] within [{low}, {high if high is not None else 'inf'}]")
+    if not icfg["n_bodies"] or any(not isinstance(n, int) or n < 2 for n in icfg["n_bodies"]):
+        fail("n_bodies", "must be a non-empty list of body counts >= 2 (every disk must collide)")
+    for key in ("zero_noise_share", "noise_known_share"):
+        if not 0 <= icfg[key] <= 1:
+            fail(key, "must lie in [0, 1]")
+
+
 def train_identify(cfg: dict, run_dir: Path) -> dict:
     """Fit, test on the validation windows, write metrics.json and the checkpoints; returns the metrics."""
     from pignn.training.run import built_from_specs, route_lightning_logs
 
+    validate_identify(cfg["identify"])
     route_lightning_logs()
     run_dir = Path(run_dir)
     if cfg.get("threads"):

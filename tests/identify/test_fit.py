@@ -77,7 +77,7 @@ def test_cli_writes_one_estimate_a_line(tmp_path, capsys):
     apart = window_of([[0, 0], [3, 0]], [[0.5, 0.2], [0.5, -0.2]], [1, 1], [0.5, 0.5], 0.9, frames=5)
     src, out = tmp_path / "o.jsonl", tmp_path / "f.jsonl"
     src.write_text("".join(json.dumps(o.to_dict()) + "\n" for o in (touching, apart)))
-    assert cli.main([f"observed={src}", f"out={out}", "steps=7", "starts=2"]) == 0
+    assert cli.main([f"observed={src}", f"out={out}", "steps=7", "method=fit", "starts=2"]) == 0
     assert capsys.readouterr().out.startswith("pignn.identify: 2 scenes, ")
     first, second = (json.loads(line) for line in out.read_text().splitlines())
     assert set(first) == {"masses", "restitution", "group", "identified", "positions", "velocities",

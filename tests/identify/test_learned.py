@@ -148,3 +148,14 @@ def compose_evaluate():
 
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         return OmegaConf.to_container(hydra_compose("evaluate"), resolve=True)
+
+
+@pytest.mark.parametrize("override, key", [("identify.n_train=0", "identify.n_train"),
+                                           ("identify.window=[5,40]", "identify.window"),
+                                           ("identify.restitution=[0.0,1.0]", "identify.restitution"),
+                                           ("identify.n_bodies=[1]", "identify.n_bodies")])
+def test_a_bad_identify_setting_is_refused_at_start_up(tmp_path, override, key):
+    from pignn.identify.training import train_identify
+
+    with pytest.raises(ValueError, match=f"config: {key} "):
+        train_identify(compose(["+experiment=identify", override]), tmp_path)

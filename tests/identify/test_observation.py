@@ -114,6 +114,7 @@ def test_cli_refuses_in_one_line_and_writes_nothing(tmp_path, capsys, case):
     (["observed={src}", "out={out}", "checkpoint={src}"], ["checkpoint=", "not an identify checkpoint"]),
     (["observed={src}", "out={out}", "method=fit", "refine=3"], ["refine=", "method=learned"]),
     (["observed={src}", "out={out}", "refine=-1"], ["refine=-1"]),
+    (["observed={src}", "out={out}", "starts=2"], ["starts=", "method=fit"]),
 ])
 def test_cli_bad_arguments(tmp_path, capsys, argv, words):
     src = tmp_path / "o.json"

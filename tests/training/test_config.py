@@ -38,6 +38,9 @@ EXPERIMENTS = {
     "hybrid": lambda c: c["model"]["prior"] is True and c["model"]["kinematics"] == "frame"
                         and c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,
     "generalize": lambda c: c["data"]["n_bodies"] == [2, 3] and max(c["data"]["test_n_bodies"]) >= 20,
+    # the learned identifier: its own task, trained from seeds the observed suites (1000, 2000) never use
+    "identify": lambda c: c.get("task") == "identify" and c["identify"]["seed"] not in (1000, 2000)
+                          and c["callbacks"]["model_checkpoint"]["monitor"] == "val/loss_total",
 }
 
 
