@@ -27,7 +27,7 @@ identify:
     restitution: 1.0
     variance: 0.1
 trainer:
-  max_epochs: 80           # ≈ 14 s an epoch on one thread of the shared 2-core machine
+  max_epochs: 45           # ≈ 14–26 s an epoch on one thread of the shared 2-core machine (load-dependent)
 callbacks:
   model_checkpoint:
     monitor: val/loss_total
