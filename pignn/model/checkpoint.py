@@ -38,8 +38,8 @@ CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "correction"): True,
 
 def checkpoint_kind(cfg: dict) -> str:
     """What a run config trains: ``identify`` (its ``task``), ``hybrid`` (a prior under the network) or ``model``."""
-    if cfg.get("task") == "identify":
-        return "identify"
+    if cfg.get("task") == "identify" or cfg.get("kind") == "pignn.identify":  # a run config, or an identify
+        return "identify"                                                      # checkpoint's own section
     return "hybrid" if (cfg.get("model") or {}).get("prior") else "model"
 
 

@@ -94,3 +94,8 @@ def test_the_old_keyword_still_works_and_warns():
     with pytest.warns(DeprecationWarning, match="correction"):
         model = load_model(HYBRID, residual=False)
     assert model.simulator.correction is False
+
+
+def test_the_shipped_identify_checkpoint_is_refused_as_a_simulator():
+    with pytest.raises(ValueError, match="an identify checkpoint"):
+        load_model(SHIPPED.parent / "identify.ckpt")
