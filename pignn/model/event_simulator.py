@@ -56,13 +56,35 @@ class EventSimulator(LearnedSimulator):
         return StepOutput(pos, vel, ev.vel - state.vel.double(), g.edge_index, int(g.edge_index.shape[1]), ev.pos,
                           ev.pairs, ev.pair_impulse, ev.wall_body, ev.wall_side, ev.wall_impulse)
 
+    @torch.no_grad()
+    def attention_weights(self, state: State) -> tuple[Tensor, list]:
+        """As :meth:`LearnedSimulator.attention_weights`, over the whole contact graph of the frame
+        (the event loop runs the network on the components that fire only)."""
+        g = self._graph(state)
+        if not g.pairs.shape[1]:
+            return g.active.new_zeros(2, 0), []
+        layers = list(self.network.layers)
+        for layer in layers:
+            layer.record_attention = True
+        try:
+            LazyContext(self, g, len(state.pos)).of_nodes(torch.ones(len(g.active), dtype=torch.bool))
+        finally:
+            for layer in layers:
+                layer.record_attention = False
+        return g.active[as_directed(g.local_pairs)], [layer.attention for layer in layers if layer.attention is not None]
+
+
+BALLISTIC_HIT = 1e-9  # m: a pair frame's gap at t* this small is a contact in straight flight within dt
+
 
 class LazyContext:
     """Per-body embeddings (N, H) of one frame, run through the network one set of connected
     components of the contact graph ``g`` at a time, when a contact first needs them.
 
     Bodies with no edge keep zeros (the response's "no context"); ``h`` is None until some
-    component has run, so a frame where nothing fires runs no network at all. Each update is
+    component has run, so a frame where nothing fires runs no network at all. The first call also
+    runs every component holding a pair or wall that touches in straight flight within the frame
+    (most of what will fire), so that a frame makes one large network call and few small ones. Each update is
     out of place, so contacts resolved earlier in the frame keep their autograd history.
     """
 
@@ -80,6 +102,8 @@ class LazyContext:
         slot = torch.searchsorted(self.g.active, bodies).clamp_max(len(self.g.active) - 1)
         slot = slot[self.g.active[slot] == bodies]  # bodies outside the graph have no context
         needed = slot[~self.done[slot]]
+        if self.h is None:  # the first contacts: also every pair and wall that touches in straight flight
+            needed = torch.cat([needed, self.g.local_pairs[0, self.g.frame.gap_star <= BALLISTIC_HIT]])
         if len(needed):
             self.of_nodes(torch.isin(self.component, self.component[needed]))
         return self.h

@@ -169,3 +169,11 @@ def test_the_event_models_safety_net_clamps_positions_and_reads_no_e():
     assert torch.equal(clamped[0], torch.tensor([0.5, 3.5], dtype=torch.float64))
     assert torch.equal(clamped[1], pos[1])  # free space: untouched
     assert torch.equal(clamp_to_box(pos, state(1.0)), clamped)  # e plays no part
+
+
+def test_attention_weights_cover_every_edge_of_the_frame(small_kwargs):
+    sim = _sim(small_kwargs)
+    state = state_from_scenes([cluster_scene(3, n=7), cluster_scene(4, n=7)])
+    edges, alpha = sim.attention_weights(state)
+    assert edges.shape[1] == 2 * sim._graph(state).pairs.shape[1] > 0
+    assert len(alpha) == small_kwargs["layers"] and all(a.shape[0] == edges.shape[1] for a in alpha)
