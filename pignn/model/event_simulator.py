@@ -30,6 +30,7 @@ from torch import Tensor
 from ..physics.frame_solver import Contacts, resolve_frame
 from ..physics.neighbours import as_directed, clusters
 from .response import ContactResponse
+from .network import recording_attention
 from .simulator import LearnedSimulator, State, StepOutput, clamp_to_box
 
 
@@ -63,14 +64,8 @@ class EventSimulator(LearnedSimulator):
         g = self._graph(state)
         if not g.pairs.shape[1]:
             return g.active.new_zeros(2, 0), []
-        layers = list(self.network.layers)
-        for layer in layers:
-            layer.record_attention = True
-        try:
+        with recording_attention(self.network) as layers:
             LazyContext(self, g, len(state.pos)).of_nodes(torch.ones(len(g.active), dtype=torch.bool))
-        finally:
-            for layer in layers:
-                layer.record_attention = False
         return g.active[as_directed(g.local_pairs)], [layer.attention for layer in layers if layer.attention is not None]
 
 

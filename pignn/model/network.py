@@ -1,6 +1,8 @@
 """Encode → process → (embeddings). Knows no physics: features in, embeddings out."""
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 from torch import Tensor, nn
 
 from .layers import ProcessorLayer, mlp
@@ -25,3 +27,15 @@ class EncodeProcess(nn.Module):
         for layer in self.layers:
             h, e = layer(h, edge_index, e)
         return h, e
+
+
+@contextmanager
+def recording_attention(network: EncodeProcess):
+    """Inside the block every processor layer keeps its last attention weights (``layer.attention``)."""
+    for layer in network.layers:
+        layer.record_attention = True
+    try:
+        yield [layer for layer in network.layers]
+    finally:
+        for layer in network.layers:
+            layer.record_attention = False

@@ -39,7 +39,7 @@ from ..graphs.features import (EDGE_DIM, FEATURE_KINDS, NODE_DIM, edge_features,
 from ..graphs.normalise import Normaliser, RunningMoments
 from ..physics.frame_solver import FrameEvents, resolve_frame
 from .decoders import DECODERS, ImpulseDecoder, PairPrior
-from .network import EncodeProcess
+from .network import EncodeProcess, recording_attention
 
 DIVERGE_FACTOR = 100.0  # a scene whose speed exceeds this × its initial max speed has diverged
 CONTACT_CHAIN = False  # the contact graph's chain pass (builders.contact_graph), for models without the prior
@@ -264,14 +264,8 @@ class LearnedSimulator(nn.Module):
         """Edges (2, E) over bodies and wall ghosts (index ≥ N: a ghost of body ``wall_body``) and,
         per processor layer, the attention (E, heads) each edge got in this frame; [] without attention."""
         g, _ = self._graph_and_prior(state)
-        layers = list(self.network.layers)
-        for layer in layers:
-            layer.record_attention = True
-        try:
+        with recording_attention(self.network) as layers:
             self(state)
-        finally:
-            for layer in layers:
-                layer.record_attention = False
         edges = g.active[torch.cat([g.local_pairs, g.local_pairs.flip(0)], dim=1)]
         return edges, [layer.attention for layer in layers if layer.attention is not None]
 
