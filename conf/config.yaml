@@ -12,6 +12,7 @@ defaults:
 
 seed: 0
 ckpt_path: null          # resume: ckpt_path=outputs/.../checkpoints/last.ckpt
+init_from: null          # fine-tune: a checkpoint's weights, this run's optimiser and schedule
 name: main               # shown in reports and TensorBoard
 threads: 1               # torch threads per run: the graphs are small, and on a shared 2-core machine a second
                          # thread mostly waits (seen here, not benchmarked: 0.3 training steps/s with torch's

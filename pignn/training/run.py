@@ -16,6 +16,7 @@ from torch_geometric.loader import DataLoader
 from ..data.datamodule import RolloutDataModule
 from ..data.dataset import dataset_summary
 from ..eval.report import write_metrics_json
+from ..model.checkpoint import read_checkpoint
 from .config import validate_config
 from .module import PIGNNModule, state_of
 
@@ -37,6 +38,23 @@ def fit_normaliser(module: PIGNNModule, dm: RolloutDataModule) -> None:
     loader = DataLoader(dm.windows("train"), batch_size=int(dm.cfg["batch_size"]), shuffle=False)
     states = (state_of(b, 0) for _, b in zip(range(NORMALISER_BATCHES), loader))
     module.sim.fit_normaliser(states)
+
+
+def start_from_weights(module: PIGNNModule, path) -> None:
+    """Fine-tuning: the simulator's weights and feature statistics from a checkpoint, with this run's
+    optimiser, schedule and epoch count (``ckpt_path`` resumes all of those instead). The checkpoint's
+    architecture must be this run's: a key or shape that differs is refused, naming it."""
+    _, state = read_checkpoint(path)
+    own = module.sim.state_dict()
+    missing = sorted(set(own) - set(state)) + sorted(set(state) - set(own))
+    if missing:
+        raise ValueError(f"config: init_from={path} has another architecture (key {missing[0]!r} differs)")
+    for key, value in state.items():
+        if tuple(value.shape) != tuple(own[key].shape):
+            raise ValueError(f"config: init_from={path} has another architecture "
+                             f"({key}: {tuple(value.shape)} here {tuple(own[key].shape)})")
+    module.sim.load_state_dict(state)
+    log.info("weights from %s (fresh optimiser and schedule)", path)
 
 
 def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
@@ -61,6 +79,10 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
                          "or choose another hydra.run.dir")
     if resume is not None and not Path(resume).is_file():
         raise ValueError(f"config: ckpt_path names no file: {resume}")
+    if cfg.get("init_from") and resume is not None:
+        raise ValueError("config: init_from and ckpt_path exclude each other (ckpt_path resumes the whole run)")
+    if cfg.get("init_from") and not Path(cfg["init_from"]).is_file():
+        raise ValueError(f"config: init_from names no file: {cfg['init_from']}")
     L.seed_everything(cfg["seed"], workers=True)
     t0 = time.perf_counter()
     dm = RolloutDataModule(cfg["data"], margin=cfg["graph"]["contact_margin"], seed=cfg["seed"])
@@ -68,7 +90,9 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     dm.setup()
     data_seconds = time.perf_counter() - t0
     module = PIGNNModule(cfg)
-    if resume is None:
+    if cfg.get("init_from") and resume is None:
+        start_from_weights(module, cfg["init_from"])
+    elif resume is None:
         fit_normaliser(module, dm)
     trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir),
                         logger=built_from_specs(cfg.get("logger"), save_dir=str(run_dir)) or False,

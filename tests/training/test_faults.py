@@ -262,3 +262,32 @@ RANGE_CHECKED = [
 def test_range_checked_keys_fail_at_start_up(override, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
         validate_config(compose([override]))
+
+
+# --- fine-tuning from a checkpoint's weights ---------------------------------------------------
+def test_init_from_loads_the_weights_and_refuses_another_architecture(uninterrupted):
+    """init_from= starts a new run from a checkpoint's weights and feature statistics (not its
+    optimiser or epoch); a checkpoint of another width is refused, naming the first key that differs."""
+    from pignn.training.module import PIGNNModule
+
+    root, _ = uninterrupted
+    last = root / "uninterrupted" / "checkpoints" / "last.ckpt"
+    module = PIGNNModule(_cfg(root))
+    run.start_from_weights(module, last)
+    saved = {k.removeprefix("sim."): v for k, v in torch.load(last, weights_only=True)["state_dict"].items()}
+    for key, value in module.sim.state_dict().items():
+        assert torch.equal(value, saved[key]), key
+    wider = PIGNNModule(_cfg(root, "model.hidden=32"))
+    with pytest.raises(ValueError, match=r"init_from=.*another architecture"):
+        run.start_from_weights(wider, last)
+    with pytest.raises(ValueError, match="init_from and ckpt_path exclude each other"):
+        run.train(_cfg(root, f"init_from={last}", f"ckpt_path={last}"), root / "both")
+    with pytest.raises(ValueError, match="init_from names no file"):
+        run.train(_cfg(root, f"init_from={root / 'nope.ckpt'}"), root / "none")
+
+
+def test_init_from_then_one_epoch_trains(uninterrupted):
+    root, _ = uninterrupted
+    last = root / "uninterrupted" / "checkpoints" / "last.ckpt"
+    metrics = run.train(_cfg(root, f"init_from={last}"), root / "finetuned")
+    assert metrics["epochs"] == 1 and math.isfinite(metrics["accuracy"])
