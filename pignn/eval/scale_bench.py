@@ -181,8 +181,8 @@ def peak_memory(run, warm) -> float:
 
 def measure_gnn(sim, scenes: list, repeats: int) -> dict:
     """One forward of ``sim`` on the batch of ``scenes``: edges, ms per frame (this process), peak memory."""
-    from ..graphs.builders import build_graph
     from ..model.api import state_from_scenes
+    from ..model.frame_graph import graph_edges
 
     def forward(state):
         with torch.no_grad():
@@ -192,10 +192,7 @@ def measure_gnn(sim, scenes: list, repeats: int) -> dict:
     peak = peak_memory(lambda: forward(state), lambda: [forward(state_from_scenes(w)) for w in _warm_scenes()])
     out = forward(state)  # warm-up at this size
     ms = _best(lambda: forward(state), repeats) * 1e3
-    edges = getattr(sim, "_edges", None)  # the simulator's own edge step (its builder options, walls)
-    graph = (lambda: edges(state)) if edges is not None else (
-        lambda: build_graph(sim.graph_kind, state.pos, state.vel, state.radius, state.batch, sim.dt,
-                            sim.radius_cutoff, sim.contact_margin))
+    graph = lambda: graph_edges(sim.spec, state)  # the simulator's own edge step (its builder options, walls)
     graph_ms = _best(graph, repeats) * 1e3
     n = len(state.pos)
     return {"bodies": n, "edges": out.num_edges, "edges_per_body": out.num_edges / n, "ms_per_frame": ms,

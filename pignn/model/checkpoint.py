@@ -15,6 +15,7 @@ import torch
 from .api import PretrainedModel
 from .event_simulator import EventSimulator
 from .simulator import LearnedSimulator
+from .spec import SimulatorSpec
 
 KINEMATICS = ("events", "frame")
 
@@ -49,18 +50,10 @@ def schema_entry(cfg: dict) -> dict:
 
 
 def simulator_from_config(cfg: dict) -> LearnedSimulator:
-    """The LearnedSimulator a run config describes (keys of conf/model, conf/graph, data.dt). Every
-    constructor argument comes from the config: LearnedSimulator's own defaults play no part."""
-    m, g = cfg["model"], cfg["graph"]
-    args = dict(hidden=m["hidden"], layers=m["layers"], heads=m["heads"], attention=m["attention"],
-                decoder=m["decoder"], graph_kind=g["kind"], features=g["features"],
-                radius_cutoff=g["radius_cutoff"], contact_margin=g["contact_margin"],
-                dt=cfg["data"]["dt"], contact_chain=g["contact_chain"],
-                prior=m["prior"], correction=m["correction"],
-                impulse_scale=m["impulse_scale"], impulse_form=m["impulse_form"])
-    if uses_events(m):
-        return EventSimulator(**args)
-    return LearnedSimulator(**args)
+    """The LearnedSimulator a run config describes (``SimulatorSpec.from_run_config``: the keys of
+    conf/model, conf/graph and data.dt); an event model when ``model.kinematics=events``."""
+    spec = SimulatorSpec.from_run_config(cfg)
+    return (EventSimulator if uses_events(cfg["model"]) else LearnedSimulator)(spec)
 
 
 def kinematics_problem(model_cfg: dict) -> str | None:

@@ -31,22 +31,28 @@ from ..physics.frame_solver import Contacts, resolve_frame
 from ..physics.neighbours import as_directed, clusters
 from .response import ContactResponse
 from .network import recording_attention
-from .simulator import LearnedSimulator, State, StepOutput, clamp_to_box
+from .safety import clamp_to_box
+from .simulator import LearnedSimulator
+from .spec import SimulatorSpec
+from .state import State, StepOutput
 
 
 class EventSimulator(LearnedSimulator):
     """:class:`LearnedSimulator`'s graph and network, with the decoder replaced by a contact
     response called inside the frame solver's event loop (see the module docstring)."""
 
-    def __init__(self, **kwargs):
-        kwargs.setdefault("decoder", "impulse")
-        super().__init__(**kwargs)
-        self.config["kinematics"] = "events"
-        self.decoder = ContactResponse(self.config["hidden"], self.config["hidden"])
+    KINEMATICS = "events"
+
+    def __init__(self, spec: SimulatorSpec | None = None, **changes):
+        super().__init__(spec, **changes)
+        self.decoder = ContactResponse(self.spec.hidden, self.spec.hidden)
 
     def forward(self, state: State) -> StepOutput:
-        """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights."""
-        g = self._graph(state)
+        """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights.
+
+        preprocess (the frame graph), then the frame solver, whose every contact asks the response,
+        which runs the network on the contact's component the first time one needs it."""
+        g = self.preprocess(state)
         context = LazyContext(self, g, len(state.pos))
         response = lambda contacts: self.decoder(contacts, context.covering(contacts))
         ev = resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch,
@@ -61,8 +67,8 @@ class EventSimulator(LearnedSimulator):
     def attention_weights(self, state: State) -> tuple[Tensor, list]:
         """As :meth:`LearnedSimulator.attention_weights`, over the whole contact graph of the frame
         (the event loop runs the network on the components that fire only)."""
-        g = self._graph(state)
-        if not g.pairs.shape[1]:
+        g = self.preprocess(state)
+        if g.empty:
             return g.active.new_zeros(2, 0), []
         with recording_attention(self.network) as layers:
             LazyContext(self, g, len(state.pos)).of_nodes(torch.ones(len(g.active), dtype=torch.bool))

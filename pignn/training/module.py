@@ -6,6 +6,7 @@ import math
 
 import lightning as L
 import torch
+from hydra.utils import instantiate
 from torch_geometric.data import Batch
 
 from ..data.datamodule import epoch_seed
@@ -197,7 +198,10 @@ class PIGNNModule(L.LightningModule):
     # --- optimisation -----------------------------------------------------------------
     def configure_optimizers(self):
         o = self.cfg["optim"]
-        opt = torch.optim.AdamW(self.parameters(), lr=o["lr"], weight_decay=o["weight_decay"])
+        # a checkpoint's config from before the optimiser spec has none: AdamW, as it was then
+        spec = o.get("optimizer") or {"_target_": "torch.optim.AdamW", "_partial_": True,
+                                       "lr": o["lr"], "weight_decay": o["weight_decay"]}
+        opt = instantiate(spec)(self.parameters())
         if o["scheduler"] == "none":
             return opt
         epochs = max(1, int(self.cfg["trainer"].get("max_epochs") or 1))

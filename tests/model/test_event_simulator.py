@@ -145,7 +145,7 @@ def test_a_component_where_nothing_fires_runs_no_message_passing(small_kwargs, m
                   [[1.0, 0.0], [-1.0, 0.0], [0.05, 0.0], [-0.05, 0.0]], [1.0, 2.0, 1.0, 2.0], [0.5] * 4)
     sim = _sim(small_kwargs)
     state = state_from_scenes([scene])
-    graph = sim._graph(state)
+    graph = sim.preprocess(state)
     assert graph.pairs.shape[1] == 2  # both pairs are edges
     seen = []
     forward = sim.network.forward
@@ -157,7 +157,8 @@ def test_a_component_where_nothing_fires_runs_no_message_passing(small_kwargs, m
 
 
 def test_the_event_models_safety_net_clamps_positions_and_reads_no_e():
-    from pignn.model.simulator import State, clamp_to_box
+    from pignn.model.safety import clamp_to_box
+    from pignn.model.state import State
 
     def state(e):
         return State(pos=torch.zeros(2, 2, dtype=torch.float64), vel=torch.zeros(2, 2, dtype=torch.float64),
@@ -175,5 +176,5 @@ def test_attention_weights_cover_every_edge_of_the_frame(small_kwargs):
     sim = _sim(small_kwargs)
     state = state_from_scenes([cluster_scene(3, n=7), cluster_scene(4, n=7)])
     edges, alpha = sim.attention_weights(state)
-    assert edges.shape[1] == 2 * sim._graph(state).pairs.shape[1] > 0
+    assert edges.shape[1] == 2 * sim.preprocess(state).pairs.shape[1] > 0
     assert len(alpha) == small_kwargs["layers"] and all(a.shape[0] == edges.shape[1] for a in alpha)

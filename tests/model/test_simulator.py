@@ -8,7 +8,8 @@ import torch
 
 from pignn.model.api import state_from_scenes
 from pignn.model.network import EncodeProcess
-from pignn.model.simulator import LearnedSimulator, State, keep_in_box
+from pignn.model.safety import keep_in_box
+from pignn.model.simulator import LearnedSimulator, State
 from pignn.physics.scene import Scene
 
 from .conftest import cluster_scene

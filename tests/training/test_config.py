@@ -146,3 +146,22 @@ def test_the_config_is_the_one_source_of_model_defaults():
 
 
 TINY_MODEL = ["model.hidden=16", "model.heads=2", "model.layers=1"]
+
+
+def test_the_optimiser_is_built_from_its_spec():
+    """optim.optimizer is a _target_ spec whose lr and weight decay read optim.lr / optim.weight_decay:
+    one override changes the optimiser, and a checkpoint config without the spec still gets AdamW."""
+    import torch
+
+    from pignn.training.module import PIGNNModule
+    from tests.conftest import TINY
+
+    adamw = PIGNNModule(compose(TINY + ["optim.lr=0.005", "optim.weight_decay=0.01"])).configure_optimizers()
+    assert isinstance(adamw["optimizer"], torch.optim.AdamW)
+    assert (adamw["optimizer"].defaults["lr"], adamw["optimizer"].defaults["weight_decay"]) == (0.005, 0.01)
+    sgd = PIGNNModule(compose(TINY + ["optim.optimizer._target_=torch.optim.SGD", "optim.scheduler=none",
+                                      "~optim.optimizer.weight_decay"])).configure_optimizers()
+    assert isinstance(sgd, torch.optim.SGD) and sgd.defaults["lr"] == 1e-3
+    old = compose(TINY)
+    del old["optim"]["optimizer"]
+    assert isinstance(PIGNNModule(old).configure_optimizers()["optimizer"], torch.optim.AdamW)
