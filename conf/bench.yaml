@@ -54,7 +54,7 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
   exact_steps: 5         # frames of the exact engine per size (ms per frame = wall / frames)
   repeats: 5             # best of this many (and of at least 1 s of runs) after a warm-up
   parts: [graphs, solver]  # graphs: the GNN graph kinds above; solver: the frame solver at scale (issue 19)
-  solver:                # pignn/eval/solver_scale.py: one big scene, solver beside exact and pymunk-100
+  solver:                # pignn/benches/solver_scale.py: one big scene, solver beside exact and pymunk-100
     frames: 10
     radius: [0.2, 0.4]   # m
     mass: [0.5, 5.0]     # kg

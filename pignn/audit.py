@@ -2,7 +2,7 @@
 
 Naive pymunk vs corrected pymunk (1, 10, 100 substeps) vs the exact engine on the
 same seeded scenes; writes audit.md, audit.json and audit.png into the run folder
-(``outputs/audit/<date>``) and prints the table. The logic lives in ``pignn.eval.audit``.
+(``outputs/audit/<date>``) and prints the table. The logic lives in ``pignn.benches.audit``.
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from .cli.hydra_app import one_line_errors, plain, run_dir
 @hydra.main(version_base=None, config_path="conf", config_name="audit")
 @one_line_errors("pignn.audit")
 def main(cfg: DictConfig) -> None:
-    from .eval.audit import run_audit
+    from .benches.audit import run_audit
 
     out = run_dir()
     result = run_audit(plain(cfg), out)

@@ -9,8 +9,8 @@ bench.json and pareto.png into the run folder (``outputs/bench/speed_<date>``) a
 radius and full graphs (scale.md, scale.json, scale.png), and the frame solver on one big scene
 beside the exact engine and pymunk-100 (solver_scale.*; ``scale.parts=[solver]`` for it alone).
 ``suite=train``: training windows per second of each processor variant, side by side
-(train_bench.md). Logic: ``pignn.eval.bench``,
-``pignn.eval.scale_bench``, ``pignn.reports.train_bench``; settings: ``conf/bench.yaml``.
+(train_bench.md). Logic: ``pignn.benches.bench``,
+``pignn.benches.scale_bench``, ``pignn.benches.train_bench``; settings: ``conf/bench.yaml``.
 """
 from __future__ import annotations
 
@@ -29,19 +29,19 @@ def main(cfg: DictConfig) -> None:
     if cfg["suite"] not in SUITES:
         raise ValueError(f"suite must be one of {', '.join(SUITES)}, got {cfg['suite']!r}")
     if cfg["suite"] == "train":
-        from .reports.train_bench import run_train_bench
+        from .benches.train_bench import run_train_bench
 
         print(run_train_bench(cfg, out)["markdown"])
         return
     if cfg["suite"] == "scale":
-        from .eval.scale_bench import run_scale_bench
+        from .benches.scale_bench import run_scale_bench
 
         result = run_scale_bench(cfg, out)
         print(result["markdown"])
         print(result["verdict"])
         print(f"\nwritten: {', '.join(map(str, result['written']))}")
         return
-    from .eval.bench import run_bench
+    from .benches.bench import run_bench
 
     result = run_bench(cfg, out)
     print(result["markdown_table"])

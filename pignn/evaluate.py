@@ -8,7 +8,7 @@ from .cli.hydra_app import one_line_errors, plain, run_dir
 @hydra.main(version_base=None, config_path="conf", config_name="evaluate")
 @one_line_errors("pignn.evaluate")
 def main(cfg: DictConfig) -> None:
-    from .eval.evaluate import collect_sweep, evaluate_checkpoint
+    from .benches.evaluate import collect_sweep, evaluate_checkpoint
 
     cfg = plain(cfg)
     if cfg["sweep"]:

@@ -51,7 +51,7 @@ def main(argv: list[str]) -> int:
         trajectories = model.rollout(scenes, args.get("steps"))
     seconds = time.perf_counter() - start
     if gif is not None:  # the prediction alone: drawn as both layers of the truth-vs-prediction GIF
-        from pignn.eval.figures import rollout_gif
+        from pignn.metrics.figures import rollout_gif
 
         rollout_gif(scenes[0], trajectories[0], trajectories[0], gif)
     write_trajectories(out, trajectories)

@@ -3,7 +3,7 @@
 
 How long a learned rollout stays physical: elastic 5-body scenes in a 10 m box, rolled out far
 past the training horizon, each scored by the first frame at which its kinetic energy drifts
-more than 1 % (``pignn.eval.stability``). Prints one summary line.
+more than 1 % (``pignn.benches.stability``). Prints one summary line.
 
   checkpoint=  a .ckpt from a training run (default: the checkpoint shipped with pignn)
   frames=      frames per rollout (default 2000, 40x the training horizon)
@@ -29,7 +29,7 @@ SPEC = {"checkpoint": Path, "frames": positive_int, "scenes": positive_int, "bod
 
 @cli_main(prog="pignn.stability")
 def main(argv: list[str]) -> int:
-    from pignn.eval.stability import stable_frames
+    from pignn.benches.stability import stable_frames
     from pignn.model.checkpoint import load_model
 
     args = parse_kv(argv, SPEC)

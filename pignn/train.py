@@ -15,7 +15,7 @@ def main(cfg: DictConfig) -> float:
         print(f"identify: val e error {metrics.get('e_error', float('nan')):.4f}, mass within 5 % "
               f"{metrics.get('mass_within_5pct', float('nan')):.3f}; run folder {run_dir()}")
         return metrics.get("loss_total", 0.0)
-    from .reports.run_report import training_report
+    from .benches.run_report import training_report
     from .training.run import train
 
     metrics = train(plain(cfg), run_dir(), report=training_report)

@@ -26,8 +26,8 @@ import numpy as np
 import torch
 from torch_geometric.data import Data, InMemoryDataset
 
-from ..physics.sampler import SamplerConfig
 from .generation import SplitSpec, generate_split
+from .sampler import SamplerConfig
 
 log = logging.getLogger(__name__)
 
@@ -42,11 +42,12 @@ LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": [8, 1
                  "mixture": None}
 
 
-PHYSICS_DIR = Path(__file__).resolve().parents[1] / "physics"
-# The physics/ files whose text decides a dataset's content, per engine: the engine itself and the
-# scene sampler. Any edit to them (a comment too) gives a new cache folder: regenerating a dataset
-# costs seconds to minutes, training on a stale one costs a wrong result (DESIGN §3).
-ENGINE_SOURCES = {"exact": ("exact.py", "sampler.py"), "pymunk": ("pymunk_engine.py", "sampler.py")}
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
+# The files whose text decides a dataset's content, per engine: the engine itself and the scene
+# sampler, as paths under pignn/. Any edit to them (a comment too) gives a new cache folder:
+# regenerating a dataset costs seconds to minutes, training on a stale one costs a wrong result (DESIGN §3).
+ENGINE_SOURCES = {"exact": ("physics/exact.py", "data/sampler.py"),
+                  "pymunk": ("physics/pymunk_engine.py", "data/sampler.py")}
 
 
 def engine_version(engine: str) -> str:
@@ -56,7 +57,7 @@ def engine_version(engine: str) -> str:
         raise ValueError(f"data.engine must be one of {', '.join(ENGINE_SOURCES)}, got {engine!r}")
     h = hashlib.sha256()
     for name in ENGINE_SOURCES[engine]:
-        h.update(name.encode() + b"\0" + (PHYSICS_DIR / name).read_bytes() + b"\0")
+        h.update(name.encode() + b"\0" + (PACKAGE_DIR / name).read_bytes() + b"\0")
     if engine == "pymunk":
         import pymunk
 

@@ -16,7 +16,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..physics.engines import simulate
-from ..physics.sampler import STREAMS, SamplerConfig, sample_scenes
+from .sampler import STREAMS, SamplerConfig, sample_scenes
 
 CHUNK = 50  # scenes per worker task: large enough to amortise process hand-off
 

@@ -1,7 +1,7 @@
 """Figures of the observed suite: estimated against true mass ratio, the error in e against σ, and a
 forecast GIF with the observed window marked.
 
-Built on ``matplotlib.figure.Figure`` with the Agg canvas (as ``eval/figures.py``), never pyplot.
+Built on ``matplotlib.figure.Figure`` with the Agg canvas (``pignn.metrics.figures``), never pyplot.
 Both read the per-case rows that ``evaluate.evaluate(..., keep_rows=True)`` keeps.
 """
 from __future__ import annotations
@@ -13,21 +13,15 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from pignn.metrics.figures import new_figure, save_figure
+
 from .score import MASS_RATIO_TOL
-
-DPI = 120
-
-
-def _figure(w: float = 6.4, h: float = 4.8) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
 
 
 def mass_ratio_plot(rows_by_sigma: dict, path, method: str) -> Path:
     """Estimated against true log mass ratio of every colliding pair, one colour per σ; the band is
     the ±5 % the table counts. Pairs without an estimate (not identified) are left out."""
-    fig = _figure(5.2, 5.0)
+    fig = new_figure(5.2, 5.0)
     ax = fig.add_subplot()
     lim = 0.0
     for sigma, rows in rows_by_sigma.items():
@@ -40,12 +34,12 @@ def mass_ratio_plot(rows_by_sigma: dict, path, method: str) -> Path:
     ax.plot(line, line, color="0.3", lw=0.8)
     ax.set(xlabel="true log(m_i / m_j)", ylabel="estimated log(m_i / m_j)", title=f"{method}: mass ratios")
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def e_error_plot(rows_by_method: dict, path) -> Path:
     """Mean |e error| against σ, one line per method that gives an e."""
-    fig = _figure()
+    fig = new_figure()
     ax = fig.add_subplot()
     for method, by_sigma in rows_by_method.items():
         sigmas = list(by_sigma)
@@ -54,7 +48,7 @@ def e_error_plot(rows_by_method: dict, path) -> Path:
         ax.plot(sigmas, means, marker="o", label=method)
     ax.set(xlabel="σ (m)", ylabel="mean |e error|", title="error in e against noise")
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def forecast_gif(case, obs, est, path, px_per_m: float = 24.0, fps: int = 8) -> Path:
@@ -97,9 +91,3 @@ def forecast_gif(case, obs, est, path, px_per_m: float = 24.0, fps: int = 8) -> 
     FuncAnimation(fig, draw, frames=range(len(truth)), blit=False).save(path, writer=PillowWriter(fps=fps), dpi=50)
     return path
 
-
-def _save(fig: Figure, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
-    return path

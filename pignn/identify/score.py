@@ -1,7 +1,7 @@
 """Scores of the observed suite (DESIGN §6 "observed"), per case; :func:`summarise` pools them.
 
 - forecast accuracy: the share of body-frames of the forecast frames 1..steps with
-  err ≤ HEADLINE_TAU · r (the §6 accuracy, pooled over body-frames as ``eval.metrics`` does);
+  err ≤ HEADLINE_TAU · r (the §6 accuracy, pooled over body-frames as ``pignn.metrics.scores`` does);
 - e error: |ê − e|, over the cases where the method gave an e;
 - pairs within 5 %: over the pairs that truly collided in the window, the share with
   |log(m̂_i / m̂_j) − log(m_i / m_j)| ≤ log MASS_RATIO_TOL; a pair with a null mass fails.
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from pignn.eval.metrics import HEADLINE_TAU
+from pignn.metrics.scores import HEADLINE_TAU
 
 from .estimate import Estimate
 from .events import colliding_pairs

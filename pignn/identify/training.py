@@ -17,7 +17,7 @@ from torch.nn.functional import huber_loss
 from torch_geometric.loader import DataLoader
 from torch_geometric.utils import scatter
 
-from pignn.eval.report import write_metrics_json
+from pignn.reports.report import write_metrics_json
 
 from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC

@@ -1,6 +1,6 @@
-"""Reports and benchmarks that drive training or read its runs: the room above ``training/``.
+"""Reports room: a run's ``report.md`` (metric tables by scene group, figures, extra sections, the
+definitions) and ``metrics.json``, both written atomically (``report``).
 
-``run_report`` writes a training run's report.md (``pignn.train`` hands it to the run);
-``train_bench`` times a training step of each model variant (``pignn.bench suite=train``).
-The metrics, figures and markdown helpers they use stay below training, in ``pignn.eval``.
+It reads the thresholds from ``pignn.metrics`` and stands below training, which writes metrics.json;
+what fills a report (the training run's report, the evaluation) is a bench, in ``pignn.benches``.
 """

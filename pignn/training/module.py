@@ -136,7 +136,7 @@ class PIGNNModule(L.LightningModule):
 
     # --- rollout metrics (DESIGN §6) ---------------------------------------------------
     def rollout_metrics(self, scenes: list, chunk: int = 256) -> dict:
-        from ..eval.metrics import RolloutMetrics
+        from ..metrics.scores import RolloutMetrics
 
         # Every DDP rank rolls out the same scenes: keep torchmetrics from gathering the copies
         # (which would double n_scenes); the result is then identical on every rank.
@@ -175,7 +175,7 @@ class PIGNNModule(L.LightningModule):
         if experiment is None or not hasattr(experiment, "add_figure"):
             return
         from ..data.dataset import data_to_scene
-        from ..eval.figures import trajectory_figure
+        from ..metrics.figures import trajectory_figure
 
         scene = data_to_scene(data, self.sim.dt)
         batch = Batch.from_data_list([data]).to(self.device)

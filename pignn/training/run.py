@@ -15,8 +15,8 @@ from torch_geometric.loader import DataLoader
 
 from ..data.datamodule import RolloutDataModule
 from ..data.dataset import dataset_summary
-from ..eval.report import write_metrics_json
 from ..model.checkpoint import read_checkpoint
+from ..reports.report import write_metrics_json
 from .config import validate_config
 from .module import PIGNNModule, state_of
 

@@ -27,12 +27,18 @@ def test_audit_bad_option_is_one_line(tmp_path):
     _one_line_error(proc, "pignn.audit", "n_scenes")
 
 
-def test_stability_bad_key_is_one_line_under_both_names():
+def test_stability_bad_key_is_one_line():
     _one_line_error(_run("pignn.stability", "frames=abc"), "pignn.stability", "frames=abc")
-    _one_line_error(_run("pignn.eval.stability", "bodies=0"), "pignn.stability", "bodies=0")  # the old path
+    _one_line_error(_run("pignn.stability", "bodies=0"), "pignn.stability", "bodies=0")
 
 
-def test_stability_old_path_runs_the_cli():
-    proc = _run("pignn.eval.stability", "frames=5", "scenes=2", "bodies=3")
+def test_stability_runs():
+    proc = _run("pignn.stability", "frames=5", "scenes=2", "bodies=3")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.startswith("pignn.stability: ") and "'never_drifted'" in proc.stdout
+
+
+def test_eval_is_gone():
+    """The rooms are metrics/, reports/ and benches/: no alias keeps the old pignn.eval path alive."""
+    proc = _run("pignn.eval.stability", "frames=5")
+    assert proc.returncode != 0 and "No module named 'pignn.eval'" in proc.stderr

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import pignn
+from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.model.checkpoint import SHIPPED, load_model
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 from pignn.physics.scene import Scene
 
 HEAD_ON = Scene([[-2.0, 0.0], [2.0, 0.0]], [[1.5, 0.0], [-1.5, 0.0]], [1.0, 1.0], [0.5, 0.5])

@@ -91,11 +91,11 @@ def test_changed_engine_gets_a_new_cache(tiny_cfg, tmp_path, monkeypatch):
     cfg = small(tiny_cfg)
     before = ensure_dataset(cfg, progress=False)
     pymunk_before = dataset_dir(small(tiny_cfg, engine="pymunk"))
-    edited = tmp_path / "physics"
-    shutil.copytree(ds.PHYSICS_DIR, edited)
-    with open(edited / "exact.py", "a") as fh:
+    edited = tmp_path / "pignn"
+    shutil.copytree(ds.PACKAGE_DIR, edited, ignore=shutil.ignore_patterns("pretrained", "conf"))
+    with open(edited / "physics" / "exact.py", "a") as fh:
         fh.write("\n# an edit to the exact engine\n")
-    monkeypatch.setattr(ds, "PHYSICS_DIR", edited)
+    monkeypatch.setattr(ds, "PACKAGE_DIR", edited)
     after = ensure_dataset(cfg, progress=False)
     assert after != before and after.is_dir() and before.is_dir()
     assert verify_dataset(after) is None

@@ -126,7 +126,7 @@ def test_training_windows_do_not_depend_on_the_worker_count():
 
 
 def test_pignn_evaluate_scores_the_observed_suite_when_asked(tmp_path):
-    from pignn.eval.evaluate import observed_suite
+    from pignn.benches.evaluate import observed_suite
     from pignn.evaluate import observed_options
 
     cfg = compose_evaluate()

@@ -1,4 +1,4 @@
-"""The learned simulator on every hard case of ``pignn.physics.hard_cases``.
+"""The learned simulator on every hard case of ``tests.hard_cases``.
 
 The model is ``pignn.load_model()`` (the shipped checkpoint) when that works; otherwise
 a LearnedSimulator with random weights and a normaliser fitted on sampler scenes (no
@@ -22,8 +22,8 @@ from pignn.model.api import PretrainedModel, state_from_scenes
 from pignn.model.decoders import ImpulseDecoder
 from pignn.model.simulator import LearnedSimulator
 from pignn.physics import quantities as q
-from pignn.physics.hard_cases import HARD_CASES, LONG_STEPS
-from pignn.physics.sampler import SamplerConfig, sample_scenes
+from tests.hard_cases import HARD_CASES, LONG_STEPS
+from pignn.data.sampler import SamplerConfig, sample_scenes
 
 MOMENTUM_TOL = 1e-6  # relative to Σ m|v(0)|, free space, impulse decoder
 BALLISTIC_TOL = 1e-9  # m; a body with no possible contact moves as p0 + v0 t

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import torch
 
-from pignn.eval.metrics import aggregate
+from pignn.data.sampler import SamplerConfig, sample_scenes
+from pignn.metrics.scores import aggregate
 from pignn.model.checkpoint import SHIPPED, load_model, without_correction
 from pignn.physics import quantities as q
 from pignn.physics.engines import simulate
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 
 ELASTIC = (1.0, 1.0)
 SUITES = {  # name -> (sampler, scenes)

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
+from pignn.data.sampler import AIMED_POINT_SPREAD, SamplerConfig, pileup_half_side, sample_scenes
 from pignn.physics.engines import simulate
 from pignn.physics.exact import rollout
-from pignn.physics.sampler import AIMED_POINT_SPREAD, SamplerConfig, pileup_half_side, sample_scenes
 
 
 def test_aimed_scenes_collide_sit_in_their_square_and_repeat_for_a_seed():

@@ -9,7 +9,7 @@ import pytest
 from pignn.physics.exact import DENSE_MAX, EventLimitError, ExactSolver, contact_times, rollout
 from pignn.physics.quantities import (kinetic_energy, momentum, momentum_scale, penetration,
                                       wall_penetration)
-from pignn.physics.sampler import SamplerConfig, sample_scenes
+from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.physics.scene import Scene
 
 CONSERVATION_TOL = 1e-12  # relative

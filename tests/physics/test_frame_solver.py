@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
+from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.physics import frame_solver as fs
 from pignn.physics.exact import rollout
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 from pignn.physics.scene import Scene
 
 ROUND_OFF = 1e-9  # m and m/s: what the two engines may differ by after one frame

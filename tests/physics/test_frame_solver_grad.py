@@ -84,8 +84,8 @@ def test_a_wall_contact_reaches_the_hook_as_an_infinite_mass_first_body():
 def test_a_big_scene_hands_the_response_the_batchs_body_indices():
     """Past 64 bodies the solver gathers clusters of bodies; a response still sees each contact's
     bodies by their index in the batch (a learned response reads their embeddings by it)."""
+    from pignn.data.sampler import SamplerConfig, sample_scenes
     from pignn.model.api import state_from_scenes
-    from pignn.physics.sampler import SamplerConfig, sample_scenes
 
     scenes = sample_scenes(SamplerConfig(n_bodies=(100,), speed=(2.0, 3.0)), 2, 7)
     s = state_from_scenes(scenes)

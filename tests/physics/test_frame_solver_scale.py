@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from pignn.eval.scale_bench import lattice_scene
+from pignn.data.lattice import lattice_scene
 from pignn.physics import frame_solver as fs
 from pignn.physics import simulate
 from pignn.physics.exact import EventLimitError, rollout

@@ -1,4 +1,4 @@
-"""The hard cases of ``pignn.physics.hard_cases`` on both ground-truth engines.
+"""The hard cases of ``tests.hard_cases`` on both ground-truth engines.
 
 Every case × engine must give: finite values, no body leaving the box, momentum to
 round-off in free space, no energy gain (elastic: energy kept), no overlap and no
@@ -17,7 +17,7 @@ import pytest
 from pignn.physics import quantities as q
 from pignn.physics.engines import simulate
 from pignn.physics.exact import APPROACH_TOL
-from pignn.physics.hard_cases import EXPECTED, GRAZE, HARD_CASES, LONG_STEPS
+from tests.hard_cases import EXPECTED, GRAZE, HARD_CASES, LONG_STEPS
 from pignn.physics.pymunk_engine import PymunkSettings
 
 PYMUNK_SUBSTEPS = 100  # the dataset's setting (conf/data/default.yaml)

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
+from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.physics import exact
 from pignn.physics import quantities as q
 from pignn.physics import simulate
 from pignn.physics.pymunk_engine import PRESETS, PymunkSettings, build_space, rollout, settings_for
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 from pignn.physics.scene import Scene
 
 POS_TOL_100 = 2e-3  # m; mean position error at frame 10 with 100 substeps

@@ -24,10 +24,10 @@ def test_fast_dev_run_trains_and_tests(tiny_cfg, tmp_path):
 
 def _constant_velocity_accuracy(cfg) -> float:
     """The baseline's accuracy on the run's own test scenes (truth: the dataset's engine)."""
+    from pignn.benches.baselines import constant_velocity_batch
     from pignn.data.datamodule import RolloutDataModule
     from pignn.data.dataset import data_to_scene, data_to_truth
-    from pignn.eval.baselines import constant_velocity_batch
-    from pignn.eval.metrics import aggregate
+    from pignn.metrics.scores import aggregate
 
     dt = float(cfg["data"]["dt"])
     data = RolloutDataModule(cfg["data"]).scenes("test")
@@ -84,9 +84,9 @@ def test_lightning_logs_appear_once_and_reach_the_run_log(cli_run):
 def test_mixed_free_and_box_batches_have_finite_gradients():
     import torch
 
+    from pignn.data.sampler import SamplerConfig, sample_scenes
     from pignn.model.api import state_from_scenes
     from pignn.model.simulator import LearnedSimulator
-    from pignn.physics.sampler import SamplerConfig, sample_scenes
     from pignn.training import losses
 
     scenes = sample_scenes(SamplerConfig(box=(-5, -5, 5, 5), box_share=0.5), 16, 0)

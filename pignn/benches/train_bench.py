@@ -13,9 +13,9 @@ from pathlib import Path
 import torch
 
 from ..data.datamodule import RolloutDataModule
-from ..eval.report import markdown_table
 from ..model.checkpoint import simulator_from_config
 from ..physics.contact_kernel import kinetic_energy, momentum_scale
+from ..reports.report import markdown_table
 from ..training import losses
 from ..training.module import state_of
 

@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.sampler import SamplerConfig, sample_scenes
 from ..physics import quantities as q
 from ..physics.engines import engine_runner
 from ..physics.pymunk_engine import PRESETS
 from ..physics.pymunk_engine import rollout as pymunk_rollout
-from ..physics.sampler import SamplerConfig, sample_scenes
 from ..physics.scene import Scene, atomic_write_text, is_elastic
 
 ERR_FLOOR = 1e-9  # m; position errors below this are drawn at the floor of the log plot
@@ -195,7 +195,7 @@ def _write(result: dict, out_dir: Path, frames: list) -> None:
           f"`{cfg['reference']}`. Per scene, then the mean over scenes: energy drift max_k |E(k) − E(0)| / E(0) "
           f"(elastic) or max_k |E(k) − E_ref(k)| / E(0) (inelastic); momentum drift max_k |P(k) − P(0)| / "
           f"Σ m|v(0)| (free space only); position error = mean over bodies of |p(k) − p_ref(k)|. Penetration "
-          f"is the maximum over scenes and frames (pairs and walls, in radii). See `pignn/eval/audit.py`.", "",
+          f"is the maximum over scenes and frames (pairs and walls, in radii). See `pignn/benches/audit.py`.", "",
           result["markdown_table"], "", "## What each fix buys", "", result["summary"], ""]
     if result["bugs"]:
         md += ["Per bug (naive → corrected, physics in brackets): " + "; ".join(

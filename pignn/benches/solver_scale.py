@@ -2,10 +2,10 @@
 
 ``run_solver_scale(cfg, out_dir)`` takes the plain dict of ``conf/bench.yaml`` (its ``scale.solver``
 block, ``seed``, ``threads``) and writes ``solver_scale.md``, ``solver_scale.json`` and
-``solver_scale.png``. Scenes: a jittered lattice (``scale_bench.lattice_scene``), r U[0.2, 0.4] m,
+``solver_scale.png``. Scenes: a jittered lattice (``pignn.data.lattice``), r U[0.2, 0.4] m,
 m U[0.5, 5] kg, v N(0, 1) m/s per axis, at packing 0.3 in the box that just encloses it
 (*crowded*) or at packing 0.05 in free space (*sparse*). What is measured, per engine and scene,
-each in a forked child (``scale_bench.in_child``) after a one-frame warm-up there:
+each in a forked child (``measuring.in_child``) after a one-frame warm-up there:
 
 - ``seconds``: wall time of ``frames`` frames, best of ``repeats`` (one run past ``long_s``);
 - ``peak_mb``: the child's peak resident memory (VmHWM), the interpreter and torch included;
@@ -27,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.lattice import lattice_scene
+from ..metrics.scores import HEADLINE_TAU
 from ..physics.scene import Scene, atomic_write_text
-from .metrics import HEADLINE_TAU
-from .scale_bench import _mem_mb, in_child, lattice_scene, torch_threads
+from .measuring import in_child, memory_mb, torch_threads
 
 log = logging.getLogger(__name__)
 
@@ -77,7 +78,7 @@ def measure(engine: str, scenes: list[Scene], truths: list, sc: dict) -> dict:
             best = min(best, time.perf_counter() - t0)
             if best > long_s:
                 break
-        return {"seconds": best, "peak_mb": _mem_mb("VmHWM"), **score(trajs, truths, scenes)}
+        return {"seconds": best, "peak_mb": memory_mb("VmHWM"), **score(trajs, truths, scenes)}
 
     n = sum(s.n for s in scenes)
     log.info("solver scale: %s, %d scene(s), %d bodies", engine, len(scenes), n)
@@ -213,11 +214,11 @@ def markdown(result: dict, sc: dict) -> str:
 
 
 def _write(result: dict, out_dir: Path) -> None:
-    from .figures import _figure, _save
-    from .report import _jsonable
+    from ..metrics.figures import new_figure, save_figure
+    from ..reports.report import jsonable
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    fig = _figure(7.0, 5.0)
+    fig = new_figure(7.0, 5.0)
     ax = fig.subplots()
     for key, k in result["fits"].items():
         engine, kind = key.split(" ")
@@ -229,8 +230,8 @@ def _write(result: dict, out_dir: Path) -> None:
     ax.set(xscale="log", yscale="log", xlabel="bodies N", ylabel=f"seconds for {result['config']['frames']} frames")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    _save(fig, out_dir / "solver_scale.png")
+    save_figure(fig, out_dir / "solver_scale.png")
     text = (f"# The frame solver at scale (issue 19)\n\nOne thread, each measurement in a forked child; see "
-            f"`pignn/eval/solver_scale.py`.\n\n{result['markdown']}\n![time against N](solver_scale.png)\n")
+            f"`pignn/benches/solver_scale.py`.\n\n{result['markdown']}\n![time against N](solver_scale.png)\n")
     atomic_write_text(out_dir / "solver_scale.md", text)
-    atomic_write_text(out_dir / "solver_scale.json", json.dumps(_jsonable(result), indent=2) + "\n")
+    atomic_write_text(out_dir / "solver_scale.json", json.dumps(jsonable(result), indent=2) + "\n")

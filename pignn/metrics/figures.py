@@ -14,19 +14,21 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from .metrics import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, scene_errors
+from .scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, scene_errors
 
 LOG_FLOOR = 1e-12  # errors below this are drawn at it on log axes (0 has no logarithm)
 DPI = 120
 
 
-def _figure(w: float = 6.4, h: float = 4.8) -> Figure:
+def new_figure(w: float = 6.4, h: float = 4.8) -> Figure:
+    """A figure of ``w`` × ``h`` inches on the Agg canvas (no pyplot, no display), laid out constrained."""
     fig = Figure(figsize=(w, h), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
-def _save(fig: Figure, path) -> Path:
+def save_figure(fig: Figure, path) -> Path:
+    """Write ``fig`` to ``path`` (its folder made if missing) at the figures' DPI; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
@@ -77,7 +79,7 @@ def trajectory_figure(scene, truth, pred, title: str | None = None) -> Figure:
 
     truth.positions, pred.positions (T+1, N, 2). Returns the Figure (for TensorBoard's add_figure).
     """
-    fig = _figure(6.4, 6.0)
+    fig = new_figure(6.4, 6.0)
     ax = fig.add_subplot()
     P, Ph, r = np.asarray(truth.positions), np.asarray(pred.positions), scene.radii
     for i, c in enumerate(_colors(scene.n)):
@@ -104,7 +106,7 @@ def trajectory_figure(scene, truth, pred, title: str | None = None) -> Figure:
 
 def trajectory_plot(scene, truth, pred, path, title: str | None = None) -> Path:
     """:func:`trajectory_figure` written to ``path`` (PNG)."""
-    return _save(trajectory_figure(scene, truth, pred, title), path)
+    return save_figure(trajectory_figure(scene, truth, pred, title), path)
 
 
 def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: int = 60,
@@ -211,7 +213,7 @@ def _per_frame(errors: list[dict], key: str, floor: float | None = None):
 def conservation_plot(scenes, truths, preds, path) -> Path:
     """ε_E(k) and ε_P(k) over the rollout: median and 90 % band over scenes, tolerance line."""
     errors = [scene_errors(*a) for a in zip(*_as_lists(scenes, truths, preds))]
-    fig = _figure(8.0, 3.6)
+    fig = new_figure(8.0, 3.6)
     axes = fig.subplots(1, 2, sharey=True)
     for ax, key, name, c in zip(axes, ("energy_error", "momentum_error"), ("energy ε_E", "momentum ε_P"),
                                 ("tab:red", "tab:blue")):
@@ -222,14 +224,14 @@ def conservation_plot(scenes, truths, preds, path) -> Path:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=7)
     axes[0].set_ylabel("relative error")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def error_growth_plot(scenes, truths, preds, path) -> Path:
     """Position error err/r per frame, pooled over bodies and scenes: median and 90 % band."""
     errors = [scene_errors(*a) for a in zip(*_as_lists(scenes, truths, preds))]
     k, samples = _per_frame(errors, "err_over_r", floor=1e-6)
-    fig = _figure(6.4, 4.0)
+    fig = new_figure(6.4, 4.0)
     ax = fig.add_subplot()
     _band(ax, k, samples, "tab:purple", "err / r")
     for tau in ACCURACY_TAUS:
@@ -241,7 +243,7 @@ def error_growth_plot(scenes, truths, preds, path) -> Path:
            title=f"Error growth over the rollout ({len(errors)} scenes)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="lower right")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def error_histogram(scenes, truths, preds, path) -> Path:
@@ -250,7 +252,7 @@ def error_histogram(scenes, truths, preds, path) -> Path:
     final = np.concatenate([e["err_over_r"][-1] for e in errors])
     n_bad = int((~np.isfinite(final)).sum())
     final = np.clip(final[np.isfinite(final)], 1e-4, None)
-    fig = _figure(6.4, 4.0)
+    fig = new_figure(6.4, 4.0)
     ax = fig.add_subplot()
     if final.size:
         bins = np.logspace(np.log10(final.min()) - 0.05, np.log10(final.max()) + 0.05, 40)
@@ -263,7 +265,7 @@ def error_histogram(scenes, truths, preds, path) -> Path:
     extra = f", {n_bad} non-finite" if n_bad else ""
     ax.set(xscale="log", xlabel="final-frame err / r", ylabel="bodies",
            title=f"Final error distribution ({len(final) + n_bad} bodies{extra})")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 # --- summaries ------------------------------------------------------------------
@@ -276,7 +278,7 @@ def accuracy_by_bodies_plot(metrics: Mapping[str, float], path,
     counts = sorted(int(k[len("accuracy_"):-len("body")]) for k in metrics
                     if k.startswith("accuracy_") and k.endswith("body"))
     x = np.arange(len(counts))
-    fig = _figure(6.4, 4.2)
+    fig = new_figure(6.4, 4.2)
     ax = fig.add_subplot()
     acc = [metrics[f"accuracy_{n}body"] for n in counts]
     bars = ax.bar(x, acc, color="tab:green", width=0.6, label=f"accuracy (err ≤ {HEADLINE_TAU:g} r)")
@@ -295,12 +297,12 @@ def accuracy_by_bodies_plot(metrics: Mapping[str, float], path,
            ylabel="share of body-frames", title="Accuracy against body count")
     ax.set_yticks(np.linspace(0, 1, 6))
     ax.legend(fontsize=7, loc="upper center", ncol=2)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path, xlabel: str = "step") -> Path:
     """Each loss component against the training step; history: name -> [(step, value), ...]."""
-    fig = _figure(6.4, 4.0)
+    fig = new_figure(6.4, 4.0)
     ax = fig.add_subplot()
     positive = True
     for name, points in history.items():
@@ -313,14 +315,14 @@ def loss_curves_plot(history: Mapping[str, Sequence[tuple[float, float]]], path,
     ax.set(xlabel=xlabel, ylabel="loss", title="Loss components during training")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def attention_plot(scene, positions, edges, alpha, path, title: str | None = None) -> Path:
     """The bodies at one frame and the attention each directed edge got (mean over heads):
     an arrow from source to target, darker and wider for more weight. positions (N, 2);
     edges (2, E) over bodies (wall-ghost edges, index ≥ N, are left out); alpha (E, heads)."""
-    fig = _figure(6.4, 6.4)
+    fig = new_figure(6.4, 6.4)
     ax = fig.add_subplot()
     pos = np.asarray(positions)
     for i, (p, r) in enumerate(zip(pos, scene.radii)):
@@ -341,7 +343,7 @@ def attention_plot(scene, positions, edges, alpha, path, title: str | None = Non
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title or f"attention, last layer ({int(body.sum())} body edges)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def parameter_counts_plot(module, path) -> Path:
@@ -351,7 +353,7 @@ def parameter_counts_plot(module, path) -> Path:
     if own:
         rows.append(("(own)", own))
     total = sum(n for _, n in rows)
-    fig = _figure(6.4, max(2.0, 0.45 * len(rows) + 1.2))
+    fig = new_figure(6.4, max(2.0, 0.45 * len(rows) + 1.2))
     ax = fig.add_subplot()
     y = np.arange(len(rows))
     bars = ax.barh(y, [n for _, n in rows], color="tab:blue")
@@ -360,12 +362,12 @@ def parameter_counts_plot(module, path) -> Path:
            title=f"{type(module).__name__}: {total:,} parameters")
     ax.invert_yaxis()
     ax.margins(x=0.25)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def pareto_plot(rows: Sequence[Mapping], path) -> Path:
     """Speed against accuracy; rows of {name, frames_per_s, accuracy}; log x; Pareto front joined."""
-    fig = _figure(6.4, 4.4)
+    fig = new_figure(6.4, 4.4)
     ax = fig.add_subplot()
     pts = [(float(r["frames_per_s"]), float(r["accuracy"]), str(r["name"])) for r in rows]
     for fps, acc, name in pts:
@@ -381,4 +383,4 @@ def pareto_plot(rows: Sequence[Mapping], path) -> Path:
     ax.set(xscale="log", xlabel="scene-frames per second", ylabel=f"accuracy (err ≤ {HEADLINE_TAU:g} r)",
            title="Speed against accuracy")
     ax.grid(alpha=0.3, which="both")
-    return _save(fig, path)
+    return save_figure(fig, path)

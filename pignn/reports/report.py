@@ -8,8 +8,8 @@ import re
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from ..metrics.scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, VALID_TAU
 from ..physics.scene import atomic_write_text
-from .metrics import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, VALID_TAU
 
 ACCURACY_COLUMNS = (("n_scenes", "accuracy") + tuple(f"accuracy@{t}" for t in ACCURACY_TAUS if t != HEADLINE_TAU)
                     + ("ade_over_r", "fde_over_r", "valid_time", "n_diverged"))
@@ -62,11 +62,11 @@ def _group_rows(metrics: Mapping[str, float], columns) -> list[dict]:
 
 
 def definitions_markdown() -> str:
-    """DESIGN §6 in a few lines, with the thresholds read from :mod:`pignn.eval.metrics`."""
+    """DESIGN §6 in a few lines, with the thresholds read from :mod:`pignn.metrics.scores`."""
     taus = ", ".join(f"{t:g}" for t in ACCURACY_TAUS)
     return f"""\
 For a test scene with truth P(k), V(k) and prediction P̂(k), V̂(k), k = 1..T, err_i(k) = |P̂_i(k) − P_i(k)|
-(`pignn/eval/metrics.py`, DESIGN §6).
+(`pignn/metrics/scores.py`, DESIGN §6).
 
 - `accuracy@τ`: share of body-frames with err_i(k) ≤ τ r_i, pooled over all body-frames of the
   group's scenes, τ ∈ {{{taus}}}; `accuracy` is τ = {HEADLINE_TAU:g}.
@@ -116,7 +116,9 @@ def write_report(run_dir, metrics: Mapping[str, float], figures: Mapping[str, st
     return path
 
 
-def _jsonable(value):
+def jsonable(value):
+    """``value`` as strict JSON types: numpy/torch scalars as numbers, inf and NaN as null, mappings and
+    sequences element by element, anything else as its string."""
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
     if hasattr(value, "item"):  # numpy or torch scalar
@@ -126,14 +128,14 @@ def _jsonable(value):
     if isinstance(value, float):
         return value if math.isfinite(value) else None  # strict JSON has no inf or NaN
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     return str(value)
 
 
 def write_metrics_json(run_dir, metrics: Mapping[str, float]) -> Path:
     """Write ``run_dir/metrics.json`` atomically, keys sorted; inf and NaN become null (strict JSON)."""
     path = Path(run_dir) / "metrics.json"
-    atomic_write_text(path, json.dumps(_jsonable(dict(metrics)), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    atomic_write_text(path, json.dumps(jsonable(dict(metrics)), indent=2, sort_keys=True, allow_nan=False) + "\n")
     return path

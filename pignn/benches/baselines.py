@@ -6,10 +6,10 @@ from typing import Sequence
 
 import numpy as np
 
+from ..metrics.scores import aggregate
 from ..model.api import PretrainedModel
 from ..physics.engines import simulate
 from ..physics.scene import Scene, Trajectory, stack_scenes
-from .metrics import aggregate
 
 BASELINE_COLUMNS = ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene")
 

@@ -4,7 +4,7 @@
 ``bench.md`` (table + a verdict computed from the numbers), ``bench.json`` and ``pareto.png``.
 
 - truth: the exact engine on the bench scenes; ``accuracy`` is DESIGN §6 accuracy@0.5 via
-  :func:`pignn.eval.metrics.aggregate`, over all ``n_scenes`` scenes;
+  :func:`pignn.metrics.scores.aggregate`, over all ``n_scenes`` scenes;
 - scene-frames/s: scenes × steps / wall time. Batched methods (the GNN, constant velocity):
   one call on B scenes (bench scenes replicated past ``n_scenes``), best of ``repeats`` after
   a warm-up. Sequential ones (the engines, and every batch-1 row): each scene rolled alone,
@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..data.sampler import SamplerConfig, sample_scenes
+from ..metrics.scores import HEADLINE_TAU, aggregate
 from ..physics.engines import engine_runner
-from ..physics.sampler import SamplerConfig, sample_scenes
 from ..physics.scene import atomic_write_text
-from .metrics import HEADLINE_TAU, aggregate
 
 
 
@@ -409,8 +409,8 @@ def _plot_points(rows: list[dict]) -> list[dict]:
 
 
 def _write(result: dict, out_dir: Path) -> None:
-    from .figures import pareto_plot
-    from .report import _jsonable
+    from ..metrics.figures import pareto_plot
+    from ..reports.report import jsonable
 
     cfg = result["config"]
     pareto_plot(_plot_points(result["rows"]), out_dir / "pareto.png")
@@ -444,5 +444,5 @@ fastest corrected pymunk configuration at least as accurate as the row (— wher
 ![speed against accuracy](pareto.png)
 """
     atomic_write_text(out_dir / "bench.md", text)
-    atomic_write_text(out_dir / "bench.json", json.dumps(_jsonable({k: v for k, v in result.items()}), indent=2)
+    atomic_write_text(out_dir / "bench.json", json.dumps(jsonable({k: v for k, v in result.items()}), indent=2)
                       + "\n")

@@ -17,129 +17,28 @@ block, ``model``, ``graph``, ``data``, ``seed``, ``threads``) and writes ``scale
   memory growth the same way.
 
 Scenes are built at a fixed packing fraction φ = Σ π r² / area on a jittered square lattice
-(fast and overlap-free for 10,000 disks): each disk moves inside its cell by up to
-a/2 − r − gap/2, so neighbours come close but never overlap.
+(``pignn.data.lattice``).
 """
 from __future__ import annotations
 
 import json
 import logging
 import math
-import os
-import pickle
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from ..data.lattice import lattice_scene
 from ..physics.scene import Scene, atomic_write_text
+from .measuring import peak_memory, torch_threads
 
 log = logging.getLogger(__name__)
 
-LATTICE_GAP = 0.01  # m; the least gap the jittered lattice leaves between neighbours
 KIND_COLORS = {"contact": "C0", "radius": "C1", "full": "C2", "exact": "C3"}  # the same in every panel
 EDGES_LINTHRESH = 0.01  # edges per body; the plot is linear below this (0 has no logarithm)
 MIN_TIMING_S = 1.0  # s; each measurement is repeated for this long at least (the machine may be shared)
-
-
-def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3, 0.5), mass=(0.5, 5.0),
-                  speed=(0.5, 3.0), velocity_sigma: float | None = None, boxed: bool = False) -> Scene:
-    """``n`` disks at area fraction ``packing`` on a jittered lattice; a Scene.
-
-    Velocities: random headings at speeds U(``speed``), or N(0, ``velocity_sigma``²) per axis when
-    given (issue 19's scenes). ``boxed``: in the box that just encloses the lattice, else free space.
-    """
-    r = rng.uniform(*radius, size=n)
-    kx = math.ceil(math.sqrt(n))
-    ky = math.ceil(n / kx)
-    a = math.sqrt(np.pi * float((r * r).sum()) / (packing * kx * ky))  # cell side, m
-    if a < 2 * r.max() + LATTICE_GAP:
-        raise ValueError(f"scale bench: packing {packing:g} is too dense for a lattice of disks up to "
-                         f"r = {r.max():.2f} m (cell {a:.2f} m); lower it or narrow scale.radius")
-    cells = np.stack(np.meshgrid(np.arange(kx), np.arange(ky)), -1).reshape(-1, 2)[:n]
-    jitter = (a / 2 - r - LATTICE_GAP / 2)[:, None]
-    pos = (cells + 0.5) * a + rng.uniform(-1.0, 1.0, size=(n, 2)) * jitter
-    if velocity_sigma is None:
-        angle = rng.uniform(0, 2 * np.pi, size=n)
-        vel = rng.uniform(*speed, size=n)[:, None] * np.stack([np.cos(angle), np.sin(angle)], 1)
-    else:
-        vel = rng.normal(0.0, velocity_sigma, size=(n, 2))
-    return Scene(pos, vel, rng.uniform(*mass, size=n), r, box=(0.0, 0.0, kx * a, ky * a) if boxed else None,
-                 source=f"lattice N={n} packing={packing:g}{' boxed' if boxed else ''}")
-
-
-@contextmanager
-def torch_threads(n: int):
-    """torch.set_num_threads(n) for the block, restored after it whatever happens."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(int(n))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-def _mem_mb(key: str) -> float:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(key + ":"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
-
-
-def _reset_peak() -> float:
-    """Reset this process's VmHWM to its current RSS; returns that RSS (MB)."""
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-    except OSError:
-        pass  # then VmHWM keeps the fork-time high-water mark and the growth reads low (never high)
-    return _mem_mb("VmRSS")
-
-
-def in_child(fn):
-    """Run ``fn()`` in a forked child and return its (picklable) result; exceptions come back raised.
-
-    A fresh process per measurement keeps one measurement's allocations out of the next.
-    """
-    if not hasattr(os, "fork"):
-        return fn()
-    rd, wr = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # child
-        os.close(rd)
-        try:
-            payload = pickle.dumps(("ok", fn()))
-        except BaseException as err:  # noqa: BLE001 - everything goes back to the parent
-            payload = pickle.dumps(("error", f"{type(err).__name__}: {err}"))
-        with os.fdopen(wr, "wb") as fh:
-            fh.write(payload)
-        os._exit(0)
-    os.close(wr)
-    with os.fdopen(rd, "rb") as fh:
-        data = fh.read()
-    os.waitpid(pid, 0)
-    if not data:
-        raise RuntimeError("scale bench: measurement process died (out of memory?)")
-    status, value = pickle.loads(data)
-    if status != "ok":
-        raise RuntimeError(f"scale bench: measurement failed: {value}")
-    return value
-
-
-def _release_freed_memory() -> None:
-    """Make glibc return every large block to the OS when it is freed (mmap above 128 KiB, a fixed
-    threshold): a later measurement cannot then hide in memory an earlier one left in the heap."""
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD
-        libc.mallopt(-1, 128 * 1024)  # M_TRIM_THRESHOLD
-    except (OSError, AttributeError):
-        pass
 
 
 def _best(fn, repeats: int, min_seconds: float = MIN_TIMING_S, max_repeats: int = 50) -> float:
@@ -157,26 +56,6 @@ def _warm_scenes() -> list[list[Scene]]:
     """Small batches that run every code path once (dense and k-d tree searches) before memory is read."""
     rng = np.random.default_rng(0)
     return [[lattice_scene(5, 0.1, rng) for _ in range(2)], [lattice_scene(300, 0.1, rng)]]
-
-
-def peak_memory(run, warm) -> float:
-    """Resident-memory growth (MB) of ``run()`` in a forked child, after ``warm()`` there.
-
-    The child tells glibc to hand freed large blocks straight back (which slows allocation,
-    so nothing is timed there); ``warm`` faults in code pages and lazy state first.
-    """
-    def work():
-        _release_freed_memory()
-        warm()
-        base = _reset_peak()
-        run()
-        return max(_mem_mb("VmHWM") - base, 0.0)
-
-    try:
-        return in_child(work)
-    except RuntimeError as err:  # e.g. the child ran out of memory: say so, and go on timing
-        log.warning("%s; peak memory not measured", err)
-        return None
 
 
 def measure_gnn(sim, scenes: list, repeats: int) -> dict:
@@ -391,7 +270,7 @@ def verdict(result: dict, sc: dict) -> str:
 
 
 def _write(result: dict, out_dir: Path) -> None:
-    from .report import _jsonable
+    from ..reports.report import jsonable
 
     sc = result["config"]["scale"]
     result["verdict"] = verdict(result, sc)
@@ -423,14 +302,14 @@ on this machine's CPU; `scale.max_full_edges` sets where it stops.)
 ![cost at scale](scale.png)
 """
     atomic_write_text(out_dir / "scale.md", text)
-    atomic_write_text(out_dir / "scale.json", json.dumps(_jsonable(result), indent=2) + "\n")
+    atomic_write_text(out_dir / "scale.json", json.dumps(jsonable(result), indent=2) + "\n")
 
 
 def scale_plot(rows, path, sc: dict):
     """ms per frame and edges per body against N (left) and against packing (right)."""
-    from .figures import _figure, _save
+    from ..metrics.figures import new_figure, save_figure
 
-    fig = _figure(10.0, 7.0)
+    fig = new_figure(10.0, 7.0)
     axes = fig.subplots(2, 2)
     for col, (sweep, x, xlabel) in enumerate((("n", "n", "bodies N"), ("density", "packing", "packing fraction φ"))):
         mine = [r for r in rows if r["sweep"] == sweep]
@@ -451,4 +330,4 @@ def scale_plot(rows, path, sc: dict):
             ax.legend(fontsize=8)
     axes[0, 0].set_title(f"against N at φ = {sc['packing']:g}")
     axes[0, 1].set_title(f"against density at N = {sc['density_n']}")
-    return _save(fig, path)
+    return save_figure(fig, path)

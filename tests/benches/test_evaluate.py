@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from pignn.eval.evaluate import collect_sweep, evaluate_checkpoint
+from pignn.benches.evaluate import collect_sweep, evaluate_checkpoint
 from pignn.model.checkpoint import SHIPPED
 
 SUITES = {"bodies_8": {"n_bodies": [8], "steps": 10}, "box": {"box": [-4.0, -4.0, 4.0, 4.0], "n_bodies": [4],
@@ -52,7 +52,7 @@ def test_collect_sweep_scores_each_jobs_checkpoint_on_suites_and_caches(tmp_path
     import shutil
 
     import pignn.model.checkpoint as checkpoint
-    from pignn.eval.evaluate import evaluate_suites
+    from pignn.benches.evaluate import evaluate_suites
 
     learned = SHIPPED.parent / "learned.ckpt"
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .scene import Scene
+from ..physics.scene import Scene
 
 PLACEMENT_GAP = 0.05  # m; free space kept between disks at t = 0
 MAX_PLACEMENT_TRIES = 2000
@@ -150,7 +150,7 @@ def _sample_aimed(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
     """DESIGN §6 *aimed*: disks placed uniformly (gap ≥ 0.05 m) in the pile-up square, every one aimed
     at one common point drawn near the centre, with Gaussian angular noise; in a box when ``box`` is
     set (then placed in it). Redrawn until the exact engine sees a contact within the horizon."""
-    from .exact import rollout  # the physics room's own engine: a scene is kept only if it collides
+    from ..physics.exact import rollout  # the reference engine: an aimed scene is kept only if it collides
 
     for _ in range(AIMED_REDRAWS):
         n = int(rng.choice(cfg.n_bodies))
@@ -174,7 +174,7 @@ def _sample_aimed(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
 
 # Every consumer of scenes draws from its own stream, ``sample_scenes(cfg, n, [seed, STREAMS[name]])``,
 # so that no probe or suite ever scores a model on the scenes of its own training split (and the
-# same seed still gives the same scenes everywhere). pignn.eval.evaluate's suites use 7 as well.
+# same seed still gives the same scenes everywhere). The suites of pignn.benches.evaluate use 7 as well.
 STREAMS = {"train": 0, "val": 1, "test": 2, "evaluate": 7, "stability": 11}
 
 

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.sampler import SamplerConfig, sample_scenes
+from ..metrics.figures import side_by_side_gif
+from ..metrics.scores import aggregate
 from ..physics.engines import simulate
-from ..physics.sampler import SamplerConfig, sample_scenes
-from .figures import side_by_side_gif
-from .metrics import aggregate
-from .report import markdown_table, write_metrics_json, write_report
+from ..reports.report import markdown_table, write_metrics_json, write_report
 
 log = logging.getLogger(__name__)
 CHAOS_OFFSET = 1e-6  # m: the perturbation that defines the chaos floor
@@ -168,9 +168,9 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict 
                         horizon: bool = False) -> dict:
     """The checkpoint's own test split, or another (``test_data``: overrides of its data config);
     generated if the cache is not there. ``horizon``: also the rates by rollout frame and one step
-    from the truth (eval/horizon.py)."""
+    from the truth (metrics/horizon.py)."""
     from ..data.dataset import RENAMED_KEYS, RolloutDataset, data_to_scene, data_to_truth, ensure_dataset
-    from .figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
+    from ..metrics.figures import accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram
     from .baselines import baseline_rows
 
     # a checkpoint's worker counts change nothing here, and older ones name them the old way (no warning)
@@ -194,7 +194,7 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict 
         baseline_rows(scenes, truths, preds, seconds, model.simulator),
         ("method", "accuracy", "compliance", "energy_rate", "momentum_error", "ms_per_scene"))
     if horizon:
-        from .horizon import horizon_metrics, horizon_section
+        from ..metrics.horizon import horizon_metrics, horizon_section
 
         by_horizon = horizon_metrics(model, scenes, truths, preds)
         sections["Physics rates by horizon (test split)"] = horizon_section(by_horizon)

@@ -1,11 +1,11 @@
 """The model beside the baselines: a run's simulator is rolled out where it is, and never changed."""
 import torch
 
-from pignn.eval.baselines import BASELINE_COLUMNS, baseline_rows, rollout_model
+from pignn.benches.baselines import BASELINE_COLUMNS, baseline_rows, rollout_model
+from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.model.api import PretrainedModel
 from pignn.model.simulator import LearnedSimulator
 from pignn.physics.engines import simulate
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 
 
 def _sim():

@@ -1,9 +1,10 @@
 """The hard scenes of the stability issue, as functions returning :class:`Scene` objects.
 
-The tests (``tests/physics/test_hard_cases.py``, ``tests/model/test_hard_cases_model.py``)
-and the README's known limits cite them::
+Only tests use them (``tests/physics/test_hard_cases.py`` on the engines,
+``tests/model/test_hard_cases_model.py`` on the learned simulator), and the README's known limits
+cite those tests::
 
-    from pignn.physics.hard_cases import HARD_CASES
+    from tests.hard_cases import HARD_CASES
     scene = HARD_CASES["mass_ratio_1e4"]()
     traj = simulate(scene, engine="exact")        # scene.steps frames
 
@@ -19,8 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-from .sampler import SamplerConfig, sample_scenes
-from .scene import Scene
+from pignn.data.sampler import SamplerConfig, sample_scenes
+from pignn.physics.scene import Scene
 
 GRAZE = 1e-4  # m; a grazing hit / near miss passes this far inside / outside the radii sum (≤ 1e-3)
 LONG_STEPS = 500  # frames; 10× the training horizon of DESIGN §1

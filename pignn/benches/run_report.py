@@ -8,10 +8,10 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from ..eval.baselines import BASELINE_COLUMNS, baseline_rows, rollout_model
-from ..eval.figures import (accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram,
+from .baselines import BASELINE_COLUMNS, baseline_rows, rollout_model
+from ..metrics.figures import (accuracy_by_bodies_plot, conservation_plot, error_growth_plot, error_histogram,
                             loss_curves_plot, parameter_counts_plot, rollout_gif, trajectory_plot)
-from ..eval.report import markdown_table, write_report
+from ..reports.report import markdown_table, write_report
 
 log = logging.getLogger(__name__)
 FIGURE_SCENES = 3  # test scenes drawn as trajectory plots
@@ -62,8 +62,8 @@ def training_report(run_dir, cfg, metrics, dm, module, best_ckpt, data_summary) 
 
 def _attention_figure(sim, scenes, truths, path, candidates: int = 50):
     """The frame with the most contact edges among the first ``candidates`` test scenes."""
+    from ..metrics.figures import attention_plot
     from ..model.api import state_from_scenes
-    from ..eval.figures import attention_plot
 
     if not any(getattr(layer.conv, "heads", None) for layer in sim.network.layers):
         return None  # no attention layers (model.attention=false): nothing to draw

@@ -1,9 +1,9 @@
-"""Physics rates by horizon (eval/horizon.py): rollout bins against one step from the truth."""
+"""Physics rates by horizon (metrics/horizon.py): rollout bins against one step from the truth."""
 import numpy as np
 
-from pignn.eval.horizon import horizon_metrics, horizon_section
+from pignn.data.sampler import SamplerConfig, sample_scenes
+from pignn.metrics.horizon import horizon_metrics, horizon_section
 from pignn.physics.engines import simulate
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 from pignn.physics.scene import Trajectory
 
 SCENES = sample_scenes(SamplerConfig(n_bodies=(3,), steps=20), 4, seed=3)

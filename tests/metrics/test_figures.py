@@ -8,11 +8,11 @@ import pytest
 import torch
 from matplotlib.figure import Figure
 
-from pignn.eval import figures as F
-from pignn.eval.baselines import constant_velocity
-from pignn.eval.metrics import aggregate
-from pignn.eval.report import markdown_table, write_metrics_json, write_report
+from pignn.benches.baselines import constant_velocity
+from pignn.metrics import figures as F
+from pignn.metrics.scores import aggregate
 from pignn.physics.scene import Scene, Trajectory
+from pignn.reports.report import markdown_table, write_metrics_json, write_report
 
 
 @pytest.fixture(scope="module")
@@ -95,10 +95,10 @@ def test_markdown_table():
 
 
 def test_attention_figure_draws_the_busiest_frame(tmp_path):
-    from pignn.reports.run_report import _attention_figure
+    from pignn.benches.run_report import _attention_figure
+    from pignn.data.sampler import SamplerConfig, sample_scenes
     from pignn.model.simulator import LearnedSimulator
     from pignn.physics.engines import simulate
-    from pignn.physics.sampler import SamplerConfig, sample_scenes
 
     scenes = sample_scenes(SamplerConfig(n_bodies=(4,), steps=20), 3, seed=1)
     truths = simulate(scenes, 20, "exact")
@@ -121,7 +121,7 @@ def _overlapping_truth():
 
 def test_every_report_figure_draws_a_truth_frame_that_overlaps(tmp_path):
     """Issue 9: a truth frame is not user input; the report draws it without validating it."""
-    from pignn.reports.run_report import _attention_figure
+    from pignn.benches.run_report import _attention_figure
     from pignn.model.simulator import LearnedSimulator
 
     scene, truth = _overlapping_truth()

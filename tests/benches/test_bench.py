@@ -30,7 +30,7 @@ def _bench_cfg(**changes) -> dict:
 
 @pytest.fixture
 def tiny_variant():
-    from pignn.eval.bench import Variant
+    from pignn.benches.bench import Variant
     from pignn.model.simulator import LearnedSimulator
 
     torch.manual_seed(0)
@@ -38,7 +38,7 @@ def tiny_variant():
 
 
 def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
-    from pignn.eval.bench import run_bench
+    from pignn.benches.bench import run_bench
 
     # 20 frames: enough for contacts, so that ignoring them costs accuracy (at 5 frames every method scores 1)
     cfg = _bench_cfg(n_scenes=4, steps=20, batch_sizes=[1, 4], latency_scenes=2, timing_scenes=4, repeats=1)
@@ -67,7 +67,7 @@ def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
 
 
 def test_speed_bench_without_checkpoint_uses_untrained_model(tmp_path):
-    from pignn.eval.bench import load_variants
+    from pignn.benches.bench import load_variants
 
     cfg = _bench_cfg(checkpoints=[str(tmp_path / "missing.ckpt")])
     variants, notes = load_variants(cfg)
@@ -76,7 +76,7 @@ def test_speed_bench_without_checkpoint_uses_untrained_model(tmp_path):
 
 
 def test_speed_bench_loads_a_checkpoint(tmp_path):
-    from pignn.eval.bench import load_variants
+    from pignn.benches.bench import load_variants
     from pignn.model.checkpoint import simulator_from_config
 
     cfg = _bench_cfg()
@@ -96,7 +96,7 @@ def test_speed_bench_loads_a_checkpoint(tmp_path):
 
 
 def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
-    from pignn.eval.scale_bench import run_scale_bench
+    from pignn.benches.scale_bench import run_scale_bench
 
     cfg = _bench_cfg()
     cfg["scale"].update(n_bodies=[10, 50], density_n=50, packings=[0.05, 0.3], small_scenes=4, small_n=10,
@@ -116,7 +116,7 @@ def test_scale_bench_edges_bounded_for_contact_and_growing_for_full(tmp_path):
 
 def test_solver_scale_rows_fits_targets_and_files(tmp_path):
     """The issue-19 part on tiny scenes: every engine row, agreement with exact, the fits and targets."""
-    from pignn.eval.scale_bench import run_scale_bench
+    from pignn.benches.scale_bench import run_scale_bench
 
     cfg = _bench_cfg()
     cfg["scale"]["parts"] = ["solver"]
@@ -134,18 +134,6 @@ def test_solver_scale_rows_fits_targets_and_files(tmp_path):
     assert all(t["target"] and isinstance(t["met"], bool) for t in result["solver"]["targets"])
     with pytest.raises(ValueError, match="scale.parts: unknown part 'gpu'; choose from graphs, solver"):
         run_scale_bench({**cfg, "scale": {**cfg["scale"], "parts": ["gpu"]}}, tmp_path)
-
-
-def test_lattice_scene_packing_and_no_overlap():
-    import numpy as np
-
-    from pignn.eval.scale_bench import lattice_scene
-
-    s = lattice_scene(400, 0.3, np.random.default_rng(1))  # Scene() refuses overlaps
-    lo, hi = s.positions.min(0), s.positions.max(0)
-    assert s.n == 400 and (hi - lo).min() > 0
-    with pytest.raises(ValueError, match="too dense"):
-        lattice_scene(100, 0.7, np.random.default_rng(1))
 
 
 def test_bench_config_composes():

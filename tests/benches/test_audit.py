@@ -24,7 +24,7 @@ def _tiny_config() -> dict:
 
 
 def test_audit_writes_tables_and_corrected_beats_naive(tmp_path):
-    from pignn.eval.audit import run_audit
+    from pignn.benches.audit import run_audit
 
     cfg = _tiny_config()
     result = run_audit(cfg, tmp_path)

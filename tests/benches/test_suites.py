@@ -4,10 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from pignn.eval.evaluate import evaluate_checkpoint, suite_scenes
+from pignn.benches.evaluate import evaluate_checkpoint, suite_scenes
+from pignn.data.sampler import SamplerConfig, pileup_half_side, sample_scenes
 from pignn.model.checkpoint import SHIPPED
 from pignn.physics.exact import ExactSolver
-from pignn.physics.sampler import SamplerConfig, pileup_half_side, sample_scenes
 
 PILEUP_NOISE = 0.05  # rad; the default aim noise of a pile-up
 ANGLE_TOL = 1e-12  # rad; round-off of arctan2 on top of the drawn noise
@@ -118,7 +118,7 @@ def test_baselines_false_skips_them(tmp_path):
 def test_pileup_share_mixes_pile_ups_into_free_space_training_data():
     """data.pileup_share: that share of free-space scenes is a pile-up of pileup_n_bodies disks;
     0 leaves the stream exactly as it was."""
-    from pignn.physics.sampler import SamplerConfig, sample_scenes
+    from pignn.data.sampler import SamplerConfig, sample_scenes
 
     plain = sample_scenes(SamplerConfig(), 40, 0)
     same = sample_scenes(SamplerConfig(pileup_share=0.0), 40, 0)

@@ -2,8 +2,6 @@
 
     python -m pignn.stability [checkpoint=PATH] [frames=2000] [scenes=32] [bodies=5] [correction=false]
 
-(``python -m pignn.eval.stability`` still works: an alias of that CLI.)
-
 Elastic box scenes are the hard case: in free space bodies fly apart and stop
 colliding, so any model looks stable. Each scene is rolled out for ``frames``
 frames (40× the training horizon by default) and scored by the first frame at
@@ -15,8 +13,8 @@ import time
 
 import numpy as np
 
+from ..data.sampler import STREAMS, SamplerConfig, sample_scenes
 from ..physics.quantities import kinetic_energy
-from ..physics.sampler import STREAMS, SamplerConfig, sample_scenes
 
 ENERGY_DRIFT_TOL = 0.01  # the "drifts more than 1 %"
 BOX = (-5.0, -5.0, 5.0, 5.0)  # m
@@ -44,8 +42,3 @@ def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5
             "median": float(np.median(firsts)), "never_drifted": int((firsts == frames).sum()),
             "diverged": int(sum(p.diverged for p in preds)), "seconds": round(seconds, 1)}
 
-
-if __name__ == "__main__":  # the old entry point: run the CLI (by name: eval/ does not import the CLIs above it)
-    import runpy
-
-    runpy.run_module("pignn.stability", run_name="__main__", alter_sys=True)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from pignn.eval.baselines import constant_velocity, constant_velocity_batch
-from pignn.eval.metrics import (ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, RolloutMetrics,
+from pignn.benches.baselines import constant_velocity, constant_velocity_batch
+from pignn.metrics.scores import (ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, RolloutMetrics,
                                 aggregate, errors_from_arrays, scene_errors, valid_time)
 from pignn.physics.scene import Scene, Trajectory, is_elastic
 

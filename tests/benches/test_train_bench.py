@@ -4,8 +4,8 @@ import types
 
 import pytest
 
-from pignn.reports import train_bench
-from pignn.reports.train_bench import VARIANTS, run_train_bench
+from pignn.benches import train_bench
+from pignn.benches.train_bench import VARIANTS, run_train_bench
 
 ROUNDS, BATCHES = 2, 2
 

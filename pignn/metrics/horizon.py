@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import errors_from_arrays, scene_errors
+from .scores import errors_from_arrays, scene_errors
 
 BIN = 10  # rollout frames per bin
 RATES = {"compliance": "compliant", "energy_rate": "energy_ok", "momentum_rate": "momentum_ok"}

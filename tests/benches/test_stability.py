@@ -1,10 +1,10 @@
 """The stability probe counts frames before a 1 % energy drift, and never crashes on divergence."""
 import numpy as np
 
-from pignn.eval.stability import stable_frames
+from pignn.benches.stability import stable_frames
+from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.model.api import PretrainedModel
 from pignn.model.simulator import LearnedSimulator
-from pignn.physics.sampler import SamplerConfig, sample_scenes
 
 
 def test_the_pure_prior_is_stable_and_a_broken_model_is_flagged():
