@@ -5,7 +5,8 @@ defaults:
   - data: default        # the sampler ranges (mass, radius, speed) and dt of the bench scenes
   - graph: contact       # graph and model of the untrained stand-in (no checkpoint found)
   - model: default       # and of the scale suite's network
-  - bench_scenes: free   # free | pileup | crowded_box: the scene set of the speed suite (conf/bench_scenes/)
+  - scene_suites@suites: design  # DESIGN §6 suites (conf/scene_suites/): each bench scene set is one of them
+  - bench_scenes: free   # aimed | free | pileup | box | crowded_box | inelastic: the speed suite's scene set (conf/bench_scenes/)
   - _self_
 
 suite: speed             # speed | scale | train

@@ -12,7 +12,7 @@ def main(cfg: DictConfig) -> None:
 
     cfg = plain(cfg)
     if cfg["sweep"]:
-        suites = cfg["suites"] or {}
+        suites = cfg.get("suites") or {}
         unknown = [n for n in cfg["sweep_suites"] or [] if n not in suites]
         if unknown:
             raise ValueError(f"sweep_suites: '{unknown[0]}' is not a suite (known: {', '.join(suites)})")
@@ -21,12 +21,12 @@ def main(cfg: DictConfig) -> None:
         print(f"pignn.evaluate: {len(rows)} variants -> {run_dir() / 'sweep.md'}")
         return
     correction = None if cfg["correction"] is None else bool(cfg["correction"])
-    metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg["suites"] or {}, int(cfg["n_scenes"]),
+    metrics = evaluate_checkpoint(cfg["checkpoint"], run_dir(), cfg.get("suites") or {}, int(cfg["n_scenes"]),
                                   int(cfg["seed"]), bool(cfg["test_split"]), correction,
                                   bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
                                   tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {},
                                   bool(cfg["horizon"]), observed=observed_options(cfg))
-    scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg["suites"] or {})]
+    scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg.get("suites") or {})]
     if "accuracy" in metrics:
         scores.insert(0, f"test split {metrics['accuracy']:.4f}")
     print(f"pignn.evaluate: accuracy {', '.join(scores)}; report {run_dir() / 'report.md'}")

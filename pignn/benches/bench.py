@@ -96,13 +96,15 @@ def _check(cfg: dict) -> None:
             raise ValueError(f"bench config: engines.{name}.engine must be exact or pymunk")
 
 
+SUITE_ONLY = ("n_bodies", "n_scenes", "baseline_scenes")  # a suite's keys that the bench sets itself
+
+
 def bench_scenes(cfg: dict) -> list:
     """The seeded bench scenes: the sampler of DESIGN §1 with ``n_bodies`` bodies and the scene
     set's overrides (``sampler``: layout, box, radius, restitution, aim; conf/bench_scenes/)."""
     d = cfg.get("data", {})
-    ranges = {"mass": d.get("mass", (0.5, 5.0)), "radius": d.get("radius", (0.2, 1.0)),
-              "speed": d.get("speed", (0.5, 3.0))}
-    over = dict(cfg.get("sampler") or {})
+    ranges = {key: d.get(key, getattr(SamplerConfig, key)) for key in ("mass", "radius", "speed")}
+    over = {k: v for k, v in (cfg.get("sampler") or {}).items() if k not in SUITE_ONLY}
     for key in ("mass", "radius", "speed", "restitution", "box"):
         if over.get(key) is not None:
             over[key] = tuple(over[key])
@@ -114,7 +116,7 @@ def bench_scenes(cfg: dict) -> list:
 def scene_set_label(cfg: dict) -> str:
     over = cfg.get("sampler") or {}
     kind = {"pileup": "pile-up", "aimed": "aimed"}.get(over.get("layout"), "boxed" if over.get("box") else "free-space")
-    extra = ", ".join(f"{k} {v}" for k, v in over.items() if k != "layout")
+    extra = ", ".join(f"{k} {v}" for k, v in over.items() if k != "layout" and k not in SUITE_ONLY)
     return f"{kind} scenes of {'/'.join(map(str, cfg['n_bodies']))} bodies" + (f" ({extra})" if extra else "")
 
 

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from ..data.lattice import lattice_scene
+from ..data.sampler import SamplerConfig
 from ..physics.scene import Scene, atomic_write_text
 from .measuring import peak_memory, torch_threads
 
@@ -55,7 +56,8 @@ def _best(fn, repeats: int, min_seconds: float = MIN_TIMING_S, max_repeats: int 
 def _warm_scenes() -> list[list[Scene]]:
     """Small batches that run every code path once (dense and k-d tree searches) before memory is read."""
     rng = np.random.default_rng(0)
-    return [[lattice_scene(5, 0.1, rng) for _ in range(2)], [lattice_scene(300, 0.1, rng)]]
+    small = (0.3, 0.5)  # m: any radii do for a warm-up
+    return [[lattice_scene(5, 0.1, rng, small) for _ in range(2)], [lattice_scene(300, 0.1, rng, small)]]
 
 
 def measure_gnn(sim, scenes: list, repeats: int) -> dict:
@@ -132,8 +134,8 @@ def run_scale_bench(cfg: dict, out_dir) -> dict:
 
 def _measure_all(cfg: dict, sc: dict) -> dict:
     d = cfg.get("data", {})
-    ranges = dict(radius=tuple(sc.get("radius", (0.3, 0.5))), mass=tuple(d.get("mass", (0.5, 5.0))),
-                  speed=tuple(d.get("speed", (0.5, 3.0))))
+    ranges = dict(radius=tuple(sc["radius"]), mass=tuple(d.get("mass", SamplerConfig.mass)),
+                  speed=tuple(d.get("speed", SamplerConfig.speed)))
     kinds = list(sc["kinds"])
     sims = {k: _sim(cfg, k) for k in dict.fromkeys(kinds + list(sc.get("density_kinds", [])))}
     m = _Measurer(sims, int(cfg["seed"]), int(sc.get("repeats", 3)), float(sc["max_full_edges"]),

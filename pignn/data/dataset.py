@@ -38,7 +38,8 @@ GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n
                   "pileup_share", "pileup_n_bodies", "layout", "mixture")
 # options added after the first datasets: left out of the hash at their default, so adding
 # an option does not invalidate every cache made before it
-LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": [8, 10], "layout": "default",
+LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": list(SamplerConfig.pileup_n_bodies),
+                 "layout": "default",
                  "mixture": None}
 
 
@@ -108,7 +109,7 @@ def sampler_config(gen: dict, split: str) -> SamplerConfig:
                          box=None if gen["box"] is None else tuple(gen["box"]),
                          box_share=float(gen.get("box_share", 1.0)),
                          pileup_share=float(gen.get("pileup_share", 0.0)),
-                         pileup_n_bodies=tuple(gen.get("pileup_n_bodies", (8, 10))),
+                         pileup_n_bodies=tuple(gen.get("pileup_n_bodies", SamplerConfig.pileup_n_bodies)),
                          layout=gen.get("layout", "default"),
                          mixture=tuple((c["share"], {k: v for k, v in c.items() if k != "share"})
                                        for c in gen.get("mixture") or ()),

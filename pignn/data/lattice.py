@@ -11,13 +11,14 @@ import math
 import numpy as np
 
 from ..physics.scene import Scene
+from .sampler import SamplerConfig
 
 LATTICE_GAP = 0.01  # m; the least gap the jittered lattice leaves between neighbours
 
 
-def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius=(0.3, 0.5), mass=(0.5, 5.0),
-                  speed=(0.5, 3.0), velocity_sigma: float | None = None, boxed: bool = False) -> Scene:
-    """``n`` disks at area fraction ``packing`` on a jittered lattice; a Scene.
+def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius: tuple, mass=SamplerConfig.mass,
+                  speed=SamplerConfig.speed, velocity_sigma: float | None = None, boxed: bool = False) -> Scene:
+    """``n`` disks at area fraction ``packing`` on a jittered lattice, radii U(``radius``); a Scene.
 
     Velocities: random headings at speeds U(``speed``), or N(0, ``velocity_sigma``²) per axis when
     given (issue 19's scenes). ``boxed``: in the box that just encloses the lattice, else free space.

@@ -13,6 +13,7 @@ were drawn before it — which lets generation run in parallel workers.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -30,15 +31,25 @@ PILEUP_SIDE = 3.0  # m
 PILEUP_SIDE_PER_ROOT_N = 2.2  # m per sqrt(body)
 
 
+def _data_defaults() -> dict:
+    """conf/data/default.yaml: the one place the generator's ranges are written (DESIGN §1)."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "data" / "default.yaml"))
+
+
+_DATA = _data_defaults()
+
+
 @dataclass(frozen=True)
 class SamplerConfig:
-    """Ranges of the scene distribution (defaults: DESIGN §1)."""
+    """Ranges of the scene distribution; the ranges default to the default dataset's (conf/data/default.yaml)."""
 
-    n_bodies: tuple = (2, 3, 4, 5)
-    mass: tuple = (0.5, 5.0)  # kg
-    radius: tuple = (0.2, 1.0)  # m
-    speed: tuple = (0.5, 3.0)  # m/s
-    restitution: tuple = (1.0, 1.0)  # drawn uniformly per scene; (1, 1) is elastic
+    n_bodies: tuple = tuple(_DATA["n_bodies"])
+    mass: tuple = tuple(_DATA["mass"])  # kg
+    radius: tuple = tuple(_DATA["radius"])  # m
+    speed: tuple = tuple(_DATA["speed"])  # m/s
+    restitution: tuple = tuple(_DATA["restitution"])  # drawn uniformly per scene; (1, 1) is elastic
     box: tuple | None = None  # (xmin, ymin, xmax, ymax) or None for free space
     box_share: float = 1.0  # with a box: the share of scenes placed in it (the rest in free space)
     spread: float = 2.5  # m per sqrt(body): free-space placement radius = spread * sqrt(N)
@@ -50,7 +61,7 @@ class SamplerConfig:
     # training data for chains: this share of the default layout's free-space scenes is drawn as a
     # pile-up of pileup_n_bodies disks instead (0: none, and the stream is unchanged)
     pileup_share: float = 0.0
-    pileup_n_bodies: tuple = (8, 10)
+    pileup_n_bodies: tuple = tuple(_DATA["pileup_n_bodies"])
     # a mixture of distributions: ((share, {field: value, ...}), ...), each scene drawn from one
     # component (the fields override this config's); shares are normalised; () = this config alone
     mixture: tuple = ()

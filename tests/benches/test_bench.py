@@ -140,3 +140,32 @@ def test_bench_config_composes():
     cfg = _bench_cfg()
     assert cfg["suite"] == "speed" and cfg["threads"] == 1 and cfg["batch_sizes"] == [1, 64, 1024]
     assert {"model", "graph", "data"} <= set(cfg) and "exact" in cfg["engines"]
+
+
+@pytest.mark.parametrize("scene_set, suite", [("aimed", "aimed"), ("free", "free"), ("pileup", "pileup_20"),
+                                              ("box", "box_elastic"), ("crowded_box", "crowded_box"),
+                                              ("inelastic", "inelastic")])
+def test_each_bench_scene_set_is_a_design_suite(scene_set, suite):
+    """The scene sets are written once (conf/scene_suites/design.yaml): a bench scene set is an
+    evaluate suite, drawn at the bench's body count."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from tests.conftest import CONF
+
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        bench = OmegaConf.to_container(compose("bench", overrides=[f"bench_scenes={scene_set}"]), resolve=True)
+        evaluate = OmegaConf.to_container(compose("evaluate"), resolve=True)
+    assert bench["sampler"] == evaluate["suites"][suite]
+    assert bench["n_bodies"][0] in evaluate["suites"][suite]["n_bodies"]
+
+
+def test_test_data_default_is_the_default_dataset():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from tests.conftest import CONF, compose as compose_run
+
+    with initialize_config_dir(config_dir=str(CONF), version_base=None):
+        evaluate = OmegaConf.to_container(compose("evaluate", overrides=["test_data=default"]), resolve=True)
+    assert evaluate["test_data"] == compose_run()["data"]

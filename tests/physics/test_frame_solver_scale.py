@@ -42,7 +42,7 @@ def test_a_crowded_500_disk_box_matches_the_exact_engine_frame_by_frame():
 
 
 def test_the_solver_engine_rolls_a_batch_out_like_the_exact_engine():
-    scenes = [lattice_scene(n, 0.2, np.random.default_rng(n), velocity_sigma=1.0, boxed=n == 30) for n in (5, 30, 80)]
+    scenes = [lattice_scene(n, 0.2, np.random.default_rng(n), (0.3, 0.5), velocity_sigma=1.0, boxed=n == 30) for n in (5, 30, 80)]
     for traj, scene in zip(simulate(scenes, steps=20, engine="solver"), scenes):
         truth = rollout(scene, 20)
         assert traj.positions.shape == truth.positions.shape
