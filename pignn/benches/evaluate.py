@@ -139,7 +139,8 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
                                           baseline_substeps, figures, run_dir)
     metrics.update(suite_metrics)
-    sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
+    if suites:
+        sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
     if observed is not None:
         observed_metrics, sections["Observed suite (pignn.identify.evaluate)"] = observed_suite(observed, run_dir)
         metrics.update(observed_metrics)

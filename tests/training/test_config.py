@@ -30,6 +30,10 @@ EXPERIMENTS = {
                               c["model"]["layers"], c["model"]["hidden"], c["model"]["heads"]) ==
                              ("paper", "full", "node", False, 3, 128, 8) and c["loss"]["noise"] > 0
                              and min(c["loss"]["energy"], c["loss"]["momentum"], c["loss"]["collision"]) > 0,
+    # the paper's model again, with aimed scenes in its data and a lower lr: a fine-tune (init_from= on the command line)
+    "paper_model_finetune": lambda c: c["model"]["decoder"] == "node" and c["graph"]["kind"] == "full"
+                                      and {m.get("layout") for m in c["data"]["mixture"]} == {"default", "aimed"}
+                                      and c["optim"]["lr"] < 1e-3,
     "ablation_frame": lambda c: c["model"]["kinematics"] == "frame" and c["model"]["prior"] is False
                                 and c["model"]["impulse_form"] == "polar",
     "shipped": lambda c: c["data"]["engine"] == "exact" and len(c["data"]["mixture"]) >= 4
