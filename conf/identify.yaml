@@ -1,5 +1,6 @@
-# python -m pignn.identify observed=O.jsonl out=F.jsonl [steps=40] [method=fit] [screen=K] [starts=K] [iterations=K]
-# The fit's budget (issue 18): the same numbers serve the CLI, pignn.identify(...) and the evaluation.
+# The identify room's settings (pignn/identify/config.py): the fit's budget (issue 18) and the held-out
+# observed suite. The same numbers serve pignn.identify(...), its command (python -m pignn.identify
+# ... [screen=K] [starts=K] [iterations=K], conf/cli/identify.yaml) and the evaluation.
 fit:
   screen: 256  # seeded random (masses, e) guesses, each costed by one or two engine runs (≈ 1 ms each)
   starts: 8  # the lowest-cost guesses that LM starts from, in lockstep (dev draw seed=2000, 15 scenes: accuracy

@@ -14,29 +14,27 @@ Roll scenes out with the learned simulator (DESIGN §7) and write their trajecto
 
 Every input is checked before the model runs: bad input exits with status 2 and one
 line naming the file, the body and the field, and writes no output file.
+Arguments follow Hydra's override grammar (conf/cli/predict.yaml); no run folder or log file is written.
 """
 from __future__ import annotations
 
 import sys
 import time
 import warnings
-from pathlib import Path
 
-from pignn.cli.args import cli_main, device, parse_kv, positive_int
+from pignn.cli import values
+from pignn.cli.hydra_app import command
 from pignn.physics.scene import read_scenes, write_trajectories
 
-SPEC = {"scene": Path, "out": Path, "checkpoint": Path, "steps": positive_int, "gif": Path, "device": device}
-REQUIRED = {"scene", "out"}
+SUFFIXES = (".json", ".jsonl")
 
 
-@cli_main(prog="pignn.predict")
-def main(argv: list[str]) -> int:
-    args = parse_kv(argv, SPEC, REQUIRED)
-    src, out, gif = args["scene"], args["out"], args.get("gif")
-    for key, path, suffixes in (("scene", src, (".json", ".jsonl")), ("out", out, (".json", ".jsonl")),
-                                ("gif", gif, (".gif",))):
-        if path is not None and path.suffix not in suffixes:
-            raise ValueError(f"{key}={path}: must end in {' or '.join(suffixes)}")
+@command("pignn.predict", "predict", usage=__doc__)
+def main(args: dict) -> None:
+    src, out = values.path("scene", args["scene"], SUFFIXES), values.path("out", args["out"], SUFFIXES)
+    gif = values.path("gif", args["gif"], (".gif",))
+    checkpoint = values.path("checkpoint", args["checkpoint"])
+    steps, device = values.positive_int("steps", args["steps"]), values.device("device", args["device"])
     if out.is_dir():
         raise ValueError(f"out={out}: is a directory")
     scenes = read_scenes(src)
@@ -44,11 +42,11 @@ def main(argv: list[str]) -> int:
         raise ValueError(f"out={out}: {src} holds {len(scenes)} scenes; name a .jsonl output")
     from pignn.model.checkpoint import load_model
 
-    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"))
+    model = load_model(checkpoint, device=device)
     start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        trajectories = model.rollout(scenes, args.get("steps"))
+        trajectories = model.rollout(scenes, steps)
     seconds = time.perf_counter() - start
     if gif is not None:  # the prediction alone: drawn as both layers of the truth-vs-prediction GIF
         from pignn.metrics.figures import rollout_gif
@@ -64,7 +62,6 @@ def main(argv: list[str]) -> int:
     frames = sum(len(t.positions) for t in trajectories)
     print(f"pignn.predict: {len(scenes)} scene{'s' * (len(scenes) != 1)}, {frames} frames, "
           f"{seconds:.2f} s ({1e3 * seconds / max(frames, 1):.3f} ms per scene-frame) -> {out}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -15,6 +15,8 @@ Roll scenes out with a ground-truth engine and write their trajectories (DESIGN 
 
 Every scene is checked before anything runs: bad input exits with status 2 and
 one line naming the file, the body and the field, and writes no output file.
+Arguments follow Hydra's override grammar (conf/cli/simulate.yaml): quote a value with spaces
+or commas, 'out="my runs/t.json"'. No run folder or log file is written.
 """
 from __future__ import annotations
 
@@ -22,39 +24,34 @@ import sys
 import time
 from pathlib import Path
 
+from pignn.cli import values
 from pignn.cli.callable_module import make_callable
-from pignn.cli.args import choice, cli_main, parse_kv, positive_int, show_progress
+from pignn.cli.hydra_app import command, show_progress
 from pignn.physics.engines import ENGINES, simulate
 from pignn.physics.scene import Scene, Trajectory, read_scenes, write_trajectories
 
 SUFFIXES = (".json", ".jsonl")
-SPEC = {"scene": Path, "engine": choice(*ENGINES), "out": Path,
-        "steps": positive_int, "substeps": positive_int}
-REQUIRED = {"scene", "engine", "out"}
 
 
-@cli_main(prog="pignn.simulate")
-def main(argv: list[str]) -> int:
-    args = parse_kv(argv, SPEC, REQUIRED)
+@command("pignn.simulate", "simulate", usage=__doc__)
+def main(args: dict) -> None:
     scenes, out = _checked_inputs(args)
-    options = {"substeps": args["substeps"]} if "substeps" in args else {}
+    options = {"substeps": args["substeps"]} if args["substeps"] is not None else {}
     start = time.perf_counter()
-    trajectories = _rollout(scenes, args["engine"], args.get("steps"), options)
+    trajectories = _rollout(scenes, args["engine"], args["steps"], options)
     write_trajectories(out, trajectories)
     seconds = time.perf_counter() - start
     frames = sum(len(t.positions) for t in trajectories)
     print(f"pignn.simulate: {len(scenes)} scene{'s' * (len(scenes) != 1)}, {frames} frames, "
           f"engine={args['engine']}, {seconds:.2f} s -> {out}")
-    return 0
 
 
 def _checked_inputs(args: dict) -> tuple[list[Scene], Path]:
     """Everything that can be refused, refused before any engine runs or any file is written."""
-    src, out = args["scene"], args["out"]
-    for key, path in (("scene", src), ("out", out)):
-        if path.suffix not in SUFFIXES:
-            raise ValueError(f"{key}={path}: must end in .json or .jsonl")
-    if "substeps" in args and not args["engine"].startswith("pymunk"):
+    src, out = values.path("scene", args["scene"], SUFFIXES), values.path("out", args["out"], SUFFIXES)
+    engine = values.choice("engine", args["engine"], ENGINES)
+    values.positive_int("steps", args["steps"])
+    if values.positive_int("substeps", args["substeps"]) is not None and not engine.startswith("pymunk"):
         raise ValueError(f"substeps={args['substeps']}: only the pymunk engines take substeps")
     if out.is_dir():
         raise ValueError(f"out={out}: is a directory")

@@ -10,34 +10,32 @@ more than 1 % (``pignn.benches.stability``). Prints one summary line.
   scenes=      scenes rolled out, one batch (default 32)
   bodies=      disks per scene (default 5)
   seed=        the scene draw (default 0)
-  correction=    false: the prior alone, without the learned correction (needs model.prior=true);
+  correction=  false: the prior alone, without the learned correction (needs model.prior=true);
                true: with it; default: as the checkpoint says
   device=      where the model runs (default cpu)
 
-Bad input exits with status 2 and one line, without a traceback.
+Bad input exits with status 2 and one line, without a traceback. Arguments follow Hydra's override
+grammar (conf/cli/stability.yaml, which holds the defaults); no run folder or log file is written.
 """
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
-from pignn.cli.args import boolean, cli_main, device, parse_kv, positive_int
-
-SPEC = {"checkpoint": Path, "frames": positive_int, "scenes": positive_int, "bodies": positive_int,
-        "seed": int, "correction": boolean, "device": device}
+from pignn.cli import values
+from pignn.cli.hydra_app import command
 
 
-@cli_main(prog="pignn.stability")
-def main(argv: list[str]) -> int:
+@command("pignn.stability", "stability", usage=__doc__)
+def main(args: dict) -> None:
     from pignn.benches.stability import stable_frames
     from pignn.model.checkpoint import load_model
 
-    args = parse_kv(argv, SPEC)
-    model = load_model(args.get("checkpoint"), device=args.get("device", "cpu"), correction=args.get("correction"))
-    out = stable_frames(model, args.get("frames", 2000), args.get("scenes", 32), args.get("bodies", 5),
-                        args.get("seed", 0))
+    counts = {k: values.positive_int(k, args[k]) for k in ("frames", "scenes", "bodies")}
+    seed = values.integer("seed", args["seed"])
+    model = load_model(values.path("checkpoint", args["checkpoint"]), device=values.device("device", args["device"]),
+                       correction=values.boolean("correction", args["correction"]))
+    out = stable_frames(model, counts["frames"], counts["scenes"], counts["bodies"], seed)
     print(f"pignn.stability: {out}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -20,8 +20,9 @@ ENERGY_DRIFT_TOL = 0.01  # the issue's "drifts more than 1 %"
 BOX = (-5.0, -5.0, 5.0, 5.0)  # m
 
 
-def stable_frames(model, frames: int = 2000, n_scenes: int = 32, bodies: int = 5, seed: int = 0) -> dict:
-    """Per-scene frames before a 1 % energy drift (``frames`` if never), and a summary."""
+def stable_frames(model, frames: int, n_scenes: int, bodies: int, seed: int) -> dict:
+    """Per-scene frames before a 1 % energy drift (``frames`` if never), and a summary, for ``n_scenes``
+    scenes of ``bodies`` disks drawn from ``seed`` (the defaults: ``conf/cli/stability.yaml``)."""
     cfg = SamplerConfig(n_bodies=(bodies,), box=BOX, steps=frames)
     scenes = sample_scenes(cfg, n_scenes, [seed, STREAMS["stability"]])
     t0 = time.perf_counter()

@@ -1,9 +1,8 @@
 """One way to make a module both ``python -m`` runnable and callable (issue 20).
 
-``pignn.identify`` (and, once switched over, ``pignn.simulate``) is a module that
-``python -m`` runs *and* the API function of DESIGN §7. Python gives a module no
-``__call__``, so the module's class is swapped for a subclass that forwards calls to
-the function. This helper is the only place such a swap is written:
+``pignn.simulate`` and ``pignn.identify`` are each a module that ``python -m`` runs *and* an API
+function of DESIGN §7. Python gives a module no ``__call__``, so the module's class is swapped for a
+subclass that forwards calls to the function. This helper is the only place such a swap is written:
 
     # at the bottom of pignn/identify/__init__.py
     make_callable(__name__, identify)

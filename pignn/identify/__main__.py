@@ -16,39 +16,32 @@ Infer each observed scene's masses and restitution from noisy positions, then fo
   screen=, starts=, iterations=   method=fit: the fit's budget (default: conf/identify.yaml)
 
 Every observation is checked before anything runs: bad input exits with status 2 and one line
-naming the file, the line and the field, and writes no output file.
+naming the file, the line and the field, and writes no output file. Arguments follow Hydra's override
+grammar (conf/cli/identify.yaml); no run folder or log file is written.
 """
 from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
-from pignn.cli.args import choice, cli_main, parse_kv, positive_int, show_progress
+from pignn.cli import values
+from pignn.cli.hydra_app import command, show_progress
 
 from .api import METHODS, identify
 from .estimate import write_estimates
 from .observation import read_observations
 
-
-def non_negative_int(raw: str) -> int:
-    """``refine=0`` is allowed (no refinement), so not ``positive_int``."""
-    return 0 if raw.strip() == "0" else positive_int(raw)
+SUFFIXES = (".json", ".jsonl")
+COUNTS = ("steps", "screen", "starts", "iterations")
 
 
-SPEC = {"observed": Path, "out": Path, "steps": positive_int, "method": choice(*METHODS),
-        "checkpoint": Path, "refine": non_negative_int,
-        "screen": positive_int, "starts": positive_int, "iterations": positive_int}
-REQUIRED = {"observed", "out"}
-
-
-@cli_main(prog="pignn.identify")
-def main(argv: list[str]) -> int:
-    args = parse_kv(argv, SPEC, REQUIRED)
-    src, out = args["observed"], args["out"]
-    for key, path in (("observed", src), ("out", out)):
-        if path.suffix not in (".json", ".jsonl"):
-            raise ValueError(f"{key}={path}: must end in .json or .jsonl")
+@command("pignn.identify", "identify", usage=__doc__)
+def main(args: dict) -> None:
+    src, out = values.path("observed", args["observed"], SUFFIXES), values.path("out", args["out"], SUFFIXES)
+    options = {"method": values.choice("method", args["method"], METHODS),
+               "checkpoint": values.path("checkpoint", args["checkpoint"]),
+               "refine": values.non_negative_int("refine", args["refine"]),
+               **{k: values.positive_int(k, args[k]) for k in COUNTS}}
     if out.is_dir():
         raise ValueError(f"out={out}: is a directory")
     if out.exists() and src.exists() and out.resolve() == src.resolve():
@@ -59,17 +52,14 @@ def main(argv: list[str]) -> int:
     torch.set_num_threads(1)  # tensors of a few hundred entries: more threads only add contention
     if out.suffix == ".json" and len(observations) != 1:
         raise ValueError(f"out={out}: {src} holds {len(observations)} observations; name a .jsonl output")
-    # keys not given keep the API's defaults
-    options = {k: args[k] for k in ("steps", "method", "checkpoint", "refine", "screen", "starts", "iterations")
-               if k in args}
     start = time.perf_counter()
     progress = show_progress(len(observations))
-    estimates = identify(observations, progress=progress, **options)
+    # keys not given keep the API's defaults
+    estimates = identify(observations, progress=progress, **{k: v for k, v in options.items() if v is not None})
     write_estimates(out, estimates)
     seconds = time.perf_counter() - start
     print(f"pignn.identify: {len(estimates)} scene{'s' * (len(estimates) != 1)}, "
           f"{seconds:.2f} s ({seconds / len(estimates):.3f} s per scene) -> {out}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=naive,...,bound] [out=R.md]
+"""usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=[naive,...,bound]] [out=R.md]
                                         [figures=DIR] [checkpoint=PATH] [refine=K]
                                         [screen=K] [starts=K] [iterations=K]
 
@@ -10,12 +10,16 @@ scene of a σ in one batched call; the others run one scene at a time).
 
   scenes=   scenes per body count (default: the config's scenes_per_count)
   seed=     another draw of the suite (default: the held-out seed of conf/identify.yaml)
-  methods=  comma-separated rows (default: all): naive, true_fd, true_line, learned, learned_refine, fit, bound
+  methods=  a list of rows, methods=[naive,fit] (default: all): naive, true_fd, true_line, learned,
+            learned_refine, fit, bound
   out=      also write the table (markdown) to this file
   figures=  also draw estimated against true mass ratio (learned, learned_refine, fit, bound), the error
             in e against σ, and (with the learned row) forecast.gif: one 3-disk scene at σ = 0.01 m
   checkpoint=  the identify checkpoint of the learned rows (default: pignn/pretrained/identify.ckpt)
   refine=   LM iterations of the learned_refine row (default DEFAULT_REFINE = 5)
+  screen=, starts=, iterations=   the fit row's budget (default: conf/identify.yaml)
+
+Arguments follow Hydra's override grammar (conf/cli/identify_evaluate.yaml); no run folder is written.
 """
 from __future__ import annotations
 
@@ -25,7 +29,8 @@ from pathlib import Path
 
 import torch
 
-from pignn.cli.args import cli_main, parse_kv, positive_int
+from pignn.cli import values
+from pignn.cli.hydra_app import command
 from pignn.physics.scene import atomic_write_text
 
 from . import baselines
@@ -118,31 +123,33 @@ def _ms(seconds: float) -> str:
     return f"{ms:.1f}" if ms < 10 else f"{ms:.0f}"
 
 
-def _methods(raw: str) -> tuple:
-    names = tuple(raw.split(","))
+def _methods(value) -> tuple:
+    """``methods=[naive,fit]`` (or one name); None: every method."""
+    if value is None:
+        return METHODS
+    names = tuple(value) if isinstance(value, list) else (value,)
     unknown = [m for m in names if m not in METHODS]
-    if unknown:
-        raise ValueError(f"unknown method {unknown[0]!r} (methods: {', '.join(METHODS)})")
+    if unknown or not names:
+        raise ValueError(f"methods: unknown method {unknown[0] if unknown else '[]'!r} (methods: {', '.join(METHODS)})")
     return names
 
 
-@cli_main(prog="pignn.identify.evaluate")
-def main(argv: list[str]) -> int:
-    args = parse_kv(argv, {"scenes": positive_int, "methods": _methods, "out": Path, "figures": Path, "seed": int,
-                           "checkpoint": Path, "refine": positive_int,
-                           "screen": positive_int, "starts": positive_int, "iterations": positive_int})
+@command("pignn.identify.evaluate", "identify_evaluate", usage=__doc__)
+def main(args: dict) -> None:
+    counts = {k: values.positive_int(k, args[k]) for k in ("scenes", "refine", "screen", "starts", "iterations")}
+    methods, seed = _methods(args["methods"]), values.integer("seed", args["seed"])
+    out, figures, checkpoint = (values.path(k, args[k]) for k in ("out", "figures", "checkpoint"))
     torch.set_num_threads(1)  # small tensors: threads only add contention
-    budget = {k: args[k] for k in ("screen", "starts", "iterations") if k in args}
+    budget = {k: counts[k] for k in ("screen", "starts", "iterations") if counts[k] is not None}
+    refine = DEFAULT_REFINE if counts["refine"] is None else counts["refine"]
     rows: dict = {}
-    table = evaluate(args.get("methods", METHODS), args.get("scenes"), sys.stderr.isatty(), args.get("seed"),
-                     rows, args.get("checkpoint"), args.get("refine", DEFAULT_REFINE), **budget)
+    table = evaluate(methods, counts["scenes"], sys.stderr.isatty(), seed, rows, checkpoint, refine, **budget)
     text = markdown(table)
     print(text)
-    if "out" in args:
-        atomic_write_text(args["out"], text + "\n")
-    if "figures" in args:
-        draw_figures(rows, args["figures"], args.get("checkpoint"), args.get("seed"))
-    return 0
+    if out is not None:
+        atomic_write_text(out, text + "\n")
+    if figures is not None:
+        draw_figures(rows, figures, checkpoint, seed)
 
 
 GIF_CASE, GIF_SIGMA = 20, 0.01  # the first 3-disk case of the suite, at the middle noise

@@ -9,12 +9,12 @@ from pignn.model.simulator import LearnedSimulator
 
 def test_the_pure_prior_is_stable_and_a_broken_model_is_flagged():
     prior = LearnedSimulator(hidden=16, heads=2, layers=1, prior=True)  # correction starts at zero
-    out = stable_frames(PretrainedModel.from_simulator(prior), frames=40, n_scenes=3, bodies=3)
+    out = stable_frames(PretrainedModel.from_simulator(prior), frames=40, n_scenes=3, bodies=3, seed=0)
     assert out["min"] == 40 and out["never_drifted"] == 3 and out["diverged"] == 0
     broken = LearnedSimulator(hidden=16, heads=2, layers=1, prior=False)
     for p in broken.decoder.parameters():
         p.data.fill_(5.0)  # enormous impulses on every contact
-    out = stable_frames(PretrainedModel.from_simulator(broken), frames=40, n_scenes=3, bodies=3)
+    out = stable_frames(PretrainedModel.from_simulator(broken), frames=40, n_scenes=3, bodies=3, seed=0)
     assert out["min"] < 40
 
 

@@ -30,6 +30,7 @@ def test_audit_bad_option_is_one_line(tmp_path):
 def test_stability_bad_key_is_one_line():
     _one_line_error(_run("pignn.stability", "frames=abc"), "pignn.stability", "frames=abc")
     _one_line_error(_run("pignn.stability", "bodies=0"), "pignn.stability", "bodies=0")
+    _one_line_error(_run("pignn.stability", "colour=red"), "pignn.stability", "unknown key 'colour'")  # Hydra's
 
 
 def test_stability_runs():

@@ -1,5 +1,6 @@
 """predict and load_model: the shipped checkpoint, batched .jsonl scoring, bad input."""
 import json
+import os
 import subprocess
 import sys
 
@@ -10,14 +11,16 @@ import pignn
 from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.model.checkpoint import SHIPPED, load_model
 from pignn.physics.scene import Scene
+from tests.conftest import REPO
 
 HEAD_ON = Scene([[-2.0, 0.0], [2.0, 0.0]], [[1.5, 0.0], [-1.5, 0.0]], [1.0, 1.0], [0.5, 0.5])
 pytestmark = pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "pignn.predict", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+def run(*args, cwd=None, umask=None):
+    return subprocess.run([sys.executable, "-m", "pignn.predict", *map(str, args)], cwd=cwd,
+                          preexec_fn=None if umask is None else (lambda: os.umask(umask)),
+                          env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True, text=True, timeout=120)
 
 
 def test_shipped_model_swaps_velocities_in_a_head_on_hit():
@@ -114,3 +117,21 @@ def test_predict_refuses_a_device_it_does_not_have(tmp_path, value, needle):
     r = run(f"scene={src}", f"out={out}", f"device={value}")
     assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+
+
+def test_predict_writes_only_its_files_with_the_users_umask(tmp_path):
+    HEAD_ON.to_json(tmp_path / "s.json")
+    r = run("scene=s.json", "out=t.json", "gif=a.gif", "steps=5", cwd=tmp_path, umask=0o027)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "s.json", "t.json"]  # no outputs/, .hydra/, log
+    assert (tmp_path / "t.json").stat().st_mode & 0o777 == 0o640  # not the temporary file's 0600
+
+
+@pytest.mark.parametrize("arg, needle", [("colour=red", "unknown key 'colour'"), ("steps", "cannot read 'steps'"),
+                                         ("frames=3", "unknown key 'frames'")])
+def test_predict_hydra_errors_are_one_line(tmp_path, arg, needle):
+    HEAD_ON.to_json(tmp_path / "s.json")
+    r = run("scene=s.json", "out=t.json", arg, cwd=tmp_path)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("pignn.predict: error: ") and needle in lines[0]
+    assert [p.name for p in tmp_path.iterdir()] == ["s.json"]

@@ -16,8 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pignn.cli.args import parse_kv, positive_int
-
 ROOT = Path(__file__).resolve().parents[2]
 SCENES = ROOT.parent / "shared" / "scenes"
 cli = importlib.import_module("pignn.simulate")  # not `import pignn.simulate`: that name is also the API function
@@ -113,8 +111,14 @@ def test_bad_scene_file(tmp_path, capsys, case):
     (["scene={src}", "engine=pymunk", "out={out}", "steps=2.5"], ["steps=2.5"]),
     (["scene={src}", "engine=pymunk", "out={out}", "substeps=0"], ["substeps=0"]),
     (["scene={src}", "engine=exact", "out={out}", "substeps=4"], ["substeps=4", "pymunk"]),
-    (["scene={src}", "engine=pymunk", "out={out}", "steps=3", "steps=4"], ["'steps' given twice"]),
-    (["scene={src}", "engine=pymunk", "out={out}", "steps="], ["'steps' has an empty value"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "steps="], ["steps=:", "positive integer"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "steps=true"], ["steps=true"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "+colour=red"], ["unknown key 'colour'"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "hydra.colour=red"], ["unknown key 'hydra.colour'"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "~scene"], ["missing required key 'scene'"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "steps=[1,"], ["cannot read 'steps=[1,'", "key=value"]),
+    (["scene={src}", "engine=pymunk", "out={out}", "--multirun"], ["unknown option '--multirun'"]),
+    (["scene={src}", "engine=pymunk", "out=${{nowhere}}"], ["out: ", "'nowhere' not found"]),
     (["scene={src}", "pymunk", "out={out}"], ["key=value", "'pymunk'"]),
     (["scene={src}", "engine=pymunk", "out={tmp}/t.txt"], ["out=", "t.txt", ".json or .jsonl"]),
     (["scene={tmp}/missing.json", "engine=pymunk", "out={out}"], ["missing.json", "no such file"]),
@@ -190,6 +194,42 @@ def test_bad_input_subprocess(tmp_path, case):
     proc = run_cli(f"scene={src}", "engine=pymunk", f"out={out}", *extra, cwd=tmp_path)
     assert_refused(proc.returncode, proc.stderr, out, *words)
     assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["scene={src}", "engine=exact", "out={out}", "colour=red"],
+     ["unknown key 'colour'", "scene, engine, out, steps, substeps"]),
+    (["scene={src}", "exact", "out={out}"], ["cannot read 'exact'", "key=value"]),
+    (["scene={src}", "engine=exact", "out={out}", "steps=[1,"], ["cannot read 'steps=[1,'"]),
+    (["scene={src},{src}", "engine=exact", "out={out}"], ["Ambiguous value", "key=[value1,value2]"]),
+    (["-m", "scene={src}", "engine=exact", "out={out}"], ["unknown option '-m'"]),
+])
+def test_hydra_errors_are_one_line_subprocess(tmp_path, argv, words):
+    """Hydra's own errors (it composes the config before pignn runs) come out as ours do: one line, exit 2."""
+    src, out = write(tmp_path / "s.json", scene()), tmp_path / "t.json"
+    proc = run_cli(*[a.format(src=src, out=out) for a in argv], cwd=tmp_path)
+    assert_refused(proc.returncode, proc.stderr, out, *words)
+    assert proc.stdout == ""
+    assert [p.name for p in tmp_path.iterdir()] == ["s.json"]  # no outputs/, .hydra/ or log file either
+
+
+def test_writes_no_run_folder_and_stays_in_its_folder(tmp_path):
+    src, out = write(tmp_path / "s.json", scene()), tmp_path / "sub" / "t.json"
+    proc = run_cli("scene=s.json", "engine=exact", "out=sub/t.json", cwd=tmp_path)  # relative to the caller's folder
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == ["s.json", "sub", "sub/t.json"]
+    assert json.loads(out.read_text())["positions"][0] == json.loads(src.read_text())["positions"]
+
+
+def test_the_trajectory_file_gets_the_users_umask(tmp_path, capsys):
+    src, out = write(tmp_path / "s.json", scene()), tmp_path / "t.json"
+    old = os.umask(0o027)  # not the 0600 of the temporary file behind the atomic write, nor 0644
+    try:
+        code, _, err = run_main(capsys, [f"scene={src}", "engine=exact", f"out={out}", "steps=2"])
+    finally:
+        os.umask(old)
+    assert code == 0, err
+    assert out.stat().st_mode & 0o777 == 0o640
 
 
 def test_help_subprocess(tmp_path):
@@ -289,16 +329,6 @@ def test_api_name_survives_importing_the_cli_module():
 
     traj = pignn.simulate(Scene.from_dict(scene()), steps=2, engine="pymunk")
     assert traj.positions.shape == (3, 3, 2)
-
-
-# --- the key=value parser ----------------------------------------------------------------------------
-def test_parse_kv():
-    spec = {"a": int, "b": float, "c": str, "n": positive_int}
-    assert parse_kv(["a=3", "b=2.5", "c=x=y"], spec, {"a"}) == {"a": 3, "b": 2.5, "c": "x=y"}
-    for argv, word in [(["a=x"], "a=x: expected an integer"), (["b=1e"], "b=1e: expected a number"),
-                       (["n=0"], "n=0"), ([], "'a'"), (["a=1", "z=1"], "'z'"), (["=1", "a=1"], "key=value")]:
-        with pytest.raises(ValueError, match=word):
-            parse_kv(argv, spec, {"a"})
 
 
 def test_the_output_file_gets_the_users_umask(tmp_path):

@@ -116,5 +116,16 @@ def test_the_bound_draw_is_the_truth_without_noise_and_seeded_with_it(cases):
 def test_evaluate_draws_its_figures(tmp_path):
     from pignn.identify.evaluate import main
 
-    assert main(["scenes=1", "methods=naive,bound", f"figures={tmp_path}"]) == 0
+    assert main(["scenes=1", "methods=[naive,bound]", f"figures={tmp_path}"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["e_error.png", "mass_ratio_bound.png"]
+
+
+@pytest.mark.parametrize("methods, needle", [("[naive,magic]", "unknown method 'magic'"),
+                                             ("naive,bound", "Ambiguous value"), ("[]", "unknown method '[]'")])
+def test_evaluate_refuses_bad_methods_in_one_line(capsys, methods, needle):
+    from pignn.identify.evaluate import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["scenes=1", f"methods={methods}"])
+    err = capsys.readouterr().err.splitlines()
+    assert stop.value.code == 2 and len(err) == 1 and needle in err[0], err
