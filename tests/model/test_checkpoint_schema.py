@@ -34,9 +34,12 @@ def _rewrite(src, dst, model_keys: dict, entry=None, drop=()):
 
 
 @pytest.mark.parametrize("name", SHIPPED_NAMES)
-def test_shipped_checkpoints_are_schema_1_and_roll_out_the_same_once_re_exported(name, tmp_path):
+def test_shipped_checkpoints_carry_a_known_schema_and_roll_out_the_same_once_re_exported(name, tmp_path):
+    """Shipped before the schema entry (schema 1: pignn, hybrid, learned) or after it (paper, retrained):
+    either way a re-export writes the current schema and rolls out bit for bit the same."""
     path = SHIPPED.parent / f"{name}.ckpt"
-    assert "pignn" not in torch.load(path, weights_only=True)  # written before the schema entry
+    entry = torch.load(path, weights_only=True).get("pignn")
+    assert entry is None or entry["schema"] == SCHEMA_VERSION
     again = export_checkpoint(path, tmp_path / "again.ckpt")
     assert torch.load(again, weights_only=True)["pignn"]["schema"] == SCHEMA_VERSION
     scenes = [cluster_scene(s, n=6) for s in range(3)]
