@@ -79,9 +79,7 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
                          "or choose another hydra.run.dir")
     if resume is not None and not Path(resume).is_file():
         raise ValueError(f"config: ckpt_path names no file: {resume}")
-    if cfg.get("init_from") and resume is not None:
-        raise ValueError("config: init_from and ckpt_path exclude each other (ckpt_path resumes the whole run)")
-    if cfg.get("init_from") and not Path(cfg["init_from"]).is_file():
+    if cfg.get("init_from") and resume is None and not Path(cfg["init_from"]).is_file():
         raise ValueError(f"config: init_from names no file: {cfg['init_from']}")
     L.seed_everything(cfg["seed"], workers=True)
     t0 = time.perf_counter()
@@ -90,7 +88,7 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     dm.setup()
     data_seconds = time.perf_counter() - t0
     module = PIGNNModule(cfg)
-    if cfg.get("init_from") and resume is None:
+    if cfg.get("init_from") and resume is None:  # resuming a fine-tune: its checkpoint holds the weights
         start_from_weights(module, cfg["init_from"])
     elif resume is None:
         fit_normaliser(module, dm)

@@ -280,14 +280,22 @@ def test_init_from_loads_the_weights_and_refuses_another_architecture(uninterrup
     wider = PIGNNModule(_cfg(root, "model.hidden=32"))
     with pytest.raises(ValueError, match=r"init_from=.*another architecture"):
         run.start_from_weights(wider, last)
-    with pytest.raises(ValueError, match="init_from and ckpt_path exclude each other"):
-        run.train(_cfg(root, f"init_from={last}", f"ckpt_path={last}"), root / "both")
     with pytest.raises(ValueError, match="init_from names no file"):
         run.train(_cfg(root, f"init_from={root / 'nope.ckpt'}"), root / "none")
 
 
-def test_init_from_then_one_epoch_trains(uninterrupted):
+def test_init_from_then_one_epoch_trains_and_the_fine_tune_resumes(uninterrupted):
+    """A fine-tune trains; resumed with ckpt_path= (init_from still in its config, its file gone) it
+    continues from its own checkpoint and reaches the metrics of an uninterrupted fine-tune."""
+    import shutil
+
     root, _ = uninterrupted
-    last = root / "uninterrupted" / "checkpoints" / "last.ckpt"
-    metrics = run.train(_cfg(root, f"init_from={last}"), root / "finetuned")
-    assert metrics["epochs"] == 1 and math.isfinite(metrics["accuracy"])
+    start = root / "start.ckpt"
+    shutil.copy(root / "uninterrupted" / "checkpoints" / "last.ckpt", start)
+    want = run.train(_cfg(root, f"init_from={start}", "trainer.max_epochs=2"), root / "finetuned")
+    assert want["epochs"] == 2 and math.isfinite(want["accuracy"])
+    run.train(_cfg(root, f"init_from={start}", "trainer.max_epochs=1"), root / "finetune_cut")
+    start.unlink()
+    got = run.train(_cfg(root, f"init_from={start}", "trainer.max_epochs=2",
+                         f"ckpt_path={root / 'finetune_cut' / 'checkpoints' / 'last.ckpt'}"), root / "finetune_cut")
+    _same_metrics(want, got)
