@@ -56,6 +56,21 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
     return (EventSimulator if uses_events(cfg["model"]) else LearnedSimulator)(spec)
 
 
+def load_weights(sim: LearnedSimulator, path) -> None:
+    """Fine-tuning: ``sim`` takes a checkpoint's weights and feature statistics. The checkpoint's
+    architecture must be ``sim``'s: a key or shape that differs is refused, naming it."""
+    _, state = read_checkpoint(path)
+    own = sim.state_dict()
+    differ = sorted(set(own) ^ set(state))
+    if differ:
+        raise ValueError(f"config: init_from={path} has another architecture (key {differ[0]!r} differs)")
+    for key, value in state.items():
+        if tuple(value.shape) != tuple(own[key].shape):
+            raise ValueError(f"config: init_from={path} has another architecture "
+                             f"({key}: {tuple(value.shape)} here {tuple(own[key].shape)})")
+    sim.load_state_dict(state)
+
+
 def kinematics_problem(model_cfg: dict) -> str | None:
     """Why a model config's ``kinematics`` cannot run (None if it can): ``events`` runs the learned
     response inside the frame solver's event loop, which needs the impulse decoder and no prior; a

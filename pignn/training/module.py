@@ -10,7 +10,7 @@ from hydra.utils import instantiate
 from torch_geometric.data import Batch
 
 from ..data.datamodule import epoch_seed
-from ..model.checkpoint import schema_entry, simulator_from_config
+from ..model.checkpoint import load_weights, schema_entry, simulator_from_config
 from ..model.simulator import State
 from ..physics.contact_kernel import kinetic_energy, momentum_scale
 from . import losses
@@ -28,11 +28,19 @@ def state_of(batch, frame: int = 0) -> State:
 class PIGNNModule(L.LightningModule):
     """``cfg`` is the whole run config as plain containers (DESIGN §10: no DictConfig in checkpoints)."""
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg: dict, init_from=None, normaliser_states=None):
+        """``init_from``: a checkpoint whose weights and feature statistics the simulator starts from
+        (fine-tuning); else ``normaliser_states`` (a list of State) fit the statistics; else they stay
+        to be restored (a resumed run, a loaded checkpoint)."""
         super().__init__()
         self.save_hyperparameters({"cfg": cfg})
         self.cfg = cfg
         self.sim = simulator_from_config(cfg)
+        if init_from:
+            load_weights(self.sim, init_from)
+            log.info("weights from %s (fresh optimiser and schedule)", init_from)
+        elif normaliser_states is not None:
+            self.sim.fit_normaliser(normaliser_states)
         self.weights = {"pred": 1.0, **{term: cfg["loss"][term] for term in losses.WEIGHTED_TERMS}}
         self.noise = float(cfg["loss"]["noise"])
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch

@@ -15,7 +15,6 @@ from torch_geometric.loader import DataLoader
 
 from ..data.datamodule import RolloutDataModule
 from ..data.dataset import dataset_summary
-from ..model.checkpoint import read_checkpoint
 from ..reports.report import write_metrics_json
 from .config import validate_config
 from .module import PIGNNModule, state_of
@@ -34,27 +33,13 @@ def route_lightning_logs() -> None:
         logger.propagate = True
 
 
-def fit_normaliser(module: PIGNNModule, dm: RolloutDataModule) -> None:
-    loader = DataLoader(dm.windows("train"), batch_size=int(dm.cfg["batch_size"]), shuffle=False)
-    states = (state_of(b, 0) for _, b in zip(range(NORMALISER_BATCHES), loader))
-    module.sim.fit_normaliser(states)
-
-
-def start_from_weights(module: PIGNNModule, path) -> None:
-    """Fine-tuning: the simulator's weights and feature statistics from a checkpoint, with this run's
-    optimiser, schedule and epoch count (``ckpt_path`` resumes all of those instead). The checkpoint's
-    architecture must be this run's: a key or shape that differs is refused, naming it."""
-    _, state = read_checkpoint(path)
-    own = module.sim.state_dict()
-    missing = sorted(set(own) - set(state)) + sorted(set(state) - set(own))
-    if missing:
-        raise ValueError(f"config: init_from={path} has another architecture (key {missing[0]!r} differs)")
-    for key, value in state.items():
-        if tuple(value.shape) != tuple(own[key].shape):
-            raise ValueError(f"config: init_from={path} has another architecture "
-                             f"({key}: {tuple(value.shape)} here {tuple(own[key].shape)})")
-    module.sim.load_state_dict(state)
-    log.info("weights from %s (fresh optimiser and schedule)", path)
+def normaliser_states(dm: RolloutDataModule) -> list:
+    """The first training batches' states, from which a new model fits its feature statistics."""
+    # its own generator: iterating a DataLoader draws a seed from the global one, which the model's
+    # weights are drawn from next, so a run's weights do not depend on when this is called
+    loader = DataLoader(dm.windows("train"), batch_size=int(dm.cfg["batch_size"]), shuffle=False,
+                        generator=torch.Generator())
+    return [state_of(b, 0) for _, b in zip(range(NORMALISER_BATCHES), loader)]
 
 
 def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
@@ -86,12 +71,14 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     dm = RolloutDataModule(cfg["data"], margin=cfg["graph"]["contact_margin"], seed=cfg["seed"])
     dm.prepare_data()
     dm.setup()
+    # everything the run needs of the data, in one visit: windows, the summary, the normaliser's batches
+    train_windows, data_summary = len(dm.windows("train")), dataset_summary(dm.folder)
+    # a resumed run takes its weights and statistics from ckpt_path (a resumed fine-tune too);
+    # a fine-tune from init_from's; a new run fits its statistics
+    init_from = None if resume is not None else cfg.get("init_from")
+    states = normaliser_states(dm) if resume is None and not init_from else None
     data_seconds = time.perf_counter() - t0
-    module = PIGNNModule(cfg)
-    if cfg.get("init_from") and resume is None:  # resuming a fine-tune: its checkpoint holds the weights
-        start_from_weights(module, cfg["init_from"])
-    elif resume is None:
-        fit_normaliser(module, dm)
+    module = PIGNNModule(cfg, init_from=init_from, normaliser_states=states)
     trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir),
                         logger=built_from_specs(cfg.get("logger"), save_dir=str(run_dir)) or False,
                         callbacks=built_from_specs(cfg.get("callbacks"), dirpath=str(ckpt_dir)))
@@ -105,13 +92,13 @@ def train(cfg: dict, run_dir: Path, report: Callable | None = None) -> dict:
     use_best = trainer.strategy.broadcast(bool(best and os.path.exists(best)))
     trainer.test(module, datamodule=dm, ckpt_path=best if use_best else None, verbose=False)
     metrics = dict(module.test_metrics)
-    windows = len(dm.windows("train")) * trainer.current_epoch
+    windows = train_windows * trainer.current_epoch
     metrics.update({"fit_seconds": round(fit_seconds, 1), "data_seconds": round(data_seconds, 1),
                     "epochs": trainer.current_epoch,
                     "train_windows_per_s": round(windows / max(fit_seconds, 1e-9), 1),
                     "parameters": sum(p.numel() for p in module.sim.parameters())})
     if trainer.is_global_zero:  # under DDP only rank 0 writes metrics.json and report.md
-        _write_outputs(run_dir, cfg, metrics, dm, module, trainer.logger, best, report)
+        _write_outputs(run_dir, cfg, metrics, dm, module, trainer.logger, best, report, data_summary)
     return metrics
 
 
@@ -143,7 +130,7 @@ def _refuse_ddp_in_multirun(trainer) -> None:
                          "with tasks_per_node = trainer.devices (docs/scale_out.md)")
 
 
-def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report):
+def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report, data_summary):
     write_metrics_json(run_dir, metrics)
     try:
         if logger is not None:
@@ -152,7 +139,7 @@ def _write_outputs(run_dir, cfg, metrics, dm, module, logger, best, report):
     except Exception as err:  # the HParams tab is a convenience; never lose the run over it
         log.warning("could not log hparams: %s", err)
     if report is not None:
-        report(run_dir, cfg, metrics, dm, module, best, dataset_summary(dm.folder))
+        report(run_dir, cfg, metrics, dm, module, best, data_summary)
     log.info("test metrics: %s", json.dumps({k: metrics[k] for k in ("accuracy", "compliance") if k in metrics}))
 
 

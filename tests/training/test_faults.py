@@ -272,14 +272,12 @@ def test_init_from_loads_the_weights_and_refuses_another_architecture(uninterrup
 
     root, _ = uninterrupted
     last = root / "uninterrupted" / "checkpoints" / "last.ckpt"
-    module = PIGNNModule(_cfg(root))
-    run.start_from_weights(module, last)
+    module = PIGNNModule(_cfg(root), init_from=last)
     saved = {k.removeprefix("sim."): v for k, v in torch.load(last, weights_only=True)["state_dict"].items()}
     for key, value in module.sim.state_dict().items():
         assert torch.equal(value, saved[key]), key
-    wider = PIGNNModule(_cfg(root, "model.hidden=32"))
     with pytest.raises(ValueError, match=r"init_from=.*another architecture"):
-        run.start_from_weights(wider, last)
+        PIGNNModule(_cfg(root, "model.hidden=32"), init_from=last)
     with pytest.raises(ValueError, match="init_from names no file"):
         run.train(_cfg(root, f"init_from={root / 'nope.ckpt'}"), root / "none")
 
