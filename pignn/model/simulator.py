@@ -148,8 +148,8 @@ class LearnedSimulator(nn.Module):
         """Edges (2, E) over bodies and wall ghosts (index ≥ N: a ghost of body ``wall_body``) and,
         per processor layer, the attention (E, heads) each edge got in this frame; [] without attention."""
         g = self.preprocess(state)
-        with recording_attention(self.network) as layers:
-            self.postprocess(state, g, self.process(g))
+        with recording_attention(self.network) as layers:  # the network alone: nothing to decode
+            self.process(g)
         edges = g.active[torch.cat([g.local_pairs, g.local_pairs.flip(0)], dim=1)]
         return edges, [layer.attention for layer in layers if layer.attention is not None]
 
