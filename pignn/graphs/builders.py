@@ -67,14 +67,16 @@ def contact_graph(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, dt: f
     reach = float(2 * r.max() + margin + (14 if chain else 2) * vmax * dt)
     pairs = candidate_pairs(pos, batch, reach)
     i, j = pairs
-    keep = pairs_can_touch(p[j] - p[i], v[j] - v[i], r[i] + r[j], dt, margin)
+    row_i, row_j = lambda x: x.index_select(0, i), lambda x: x.index_select(0, j)  # ~3× x[i] on the CPU
+    dp, sigma = row_j(p) - row_i(p), row_i(r) + row_j(r)
+    keep = pairs_can_touch(dp, row_j(v) - row_i(v), sigma, dt, margin)
     if chain:
         kick = 2 * pair_speed(pairs[:, keep], v)
         if extra_kick is not None:
             kick = kick + extra_kick.to(kick)
         u = safe_norm(v) + kick
-        second = ((kick[i] > 0) | (kick[j] > 0)) & ~keep
-        reached = safe_norm(p[j] - p[i]) <= r[i] + r[j] + margin + (u[i] + u[j]) * dt
+        second = ((row_i(kick) > 0) | (row_j(kick) > 0)) & ~keep
+        reached = safe_norm(dp) <= sigma + margin + (row_i(u) + row_j(u)) * dt
         keep = keep | (second & reached)
     return as_directed(pairs[:, keep])
 
@@ -82,7 +84,7 @@ def contact_graph(pos: Tensor, vel: Tensor, radius: Tensor, batch: Tensor, dt: f
 def pair_speed(pairs: Tensor, vel: Tensor) -> Tensor:
     """Per body, the largest relative speed |v_j − v_i| over its pairs (0 without one); (N,)."""
     i, j = pairs
-    speed = safe_norm((vel[j] - vel[i]).double())
+    speed = safe_norm((vel.index_select(0, j) - vel.index_select(0, i)).double())
     out = torch.zeros(len(vel), dtype=torch.float64, device=vel.device)
     return out.scatter_reduce(0, i, speed, "amax").scatter_reduce(0, j, speed, "amax")
 

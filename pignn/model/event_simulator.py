@@ -85,8 +85,9 @@ class LazyContext:
     Bodies with no edge keep zeros (the response's "no context"); ``h`` is None until some
     component has run, so a frame where nothing fires runs no network at all. The first call also
     runs every component holding a pair or wall that touches in straight flight within the frame
-    (most of what will fire), so that a frame makes one large network call and few small ones. Each update is
-    out of place, so contacts resolved earlier in the frame keep their autograd history.
+    (most of what will fire), so that a frame makes one large network call and few small ones. While
+    autograd records, each update is out of place, so contacts resolved earlier in the frame keep their
+    history; in inference the table is filled in place.
     """
 
     def __init__(self, sim: EventSimulator, g, n: int):
@@ -124,13 +125,19 @@ class LazyContext:
             return self.h
         nodes = chosen.nonzero().squeeze(1)
         local = torch.full_like(g.active, -1).index_put((nodes,), torch.arange(len(nodes), device=nodes.device))
-        keep = chosen[g.local_pairs[0]]  # a pair lies inside one component: one end decides
-        edge_rows = torch.cat([keep, keep])
-        x = self.sim.normaliser.node(g.node_x[nodes])
-        ea = self.sim.normaliser.edge(g.edge_x[edge_rows])
-        h, _ = self.sim.network(x, as_directed(local[g.local_pairs[:, keep]]), ea)
-        real = g.active[nodes] < self.n
-        base = h.new_zeros(self.n, h.shape[1]) if self.h is None else self.h
-        self.h = base.index_put((g.active[nodes][real],), h[real])
+        keep = chosen[g.local_pairs[0]].nonzero().squeeze(1)  # a pair lies inside one component: one end decides
+        edge_rows = torch.cat([keep, keep + g.local_pairs.shape[1]])
+        x = self.sim.normaliser.node(g.node_x.index_select(0, nodes))
+        ea = self.sim.normaliser.edge(g.edge_x.index_select(0, edge_rows))
+        h, _ = self.sim.network(x, as_directed(local[g.local_pairs.index_select(1, keep)]), ea)
+        bodies = g.active.index_select(0, nodes)
+        real = (bodies < self.n).nonzero().squeeze(1)
+        rows, values = bodies.index_select(0, real), h.index_select(0, real)
+        if self.h is None:
+            self.h = h.new_zeros(self.n, h.shape[1]).index_put_((rows,), values)
+        elif torch.is_grad_enabled():  # out of place: earlier contacts keep their autograd history
+            self.h = self.h.index_put((rows,), values)
+        else:  # inference: no history to keep, so no copy of the (N, H) table per call
+            self.h.index_put_((rows,), values)
         self.done |= chosen
         return self.h

@@ -69,6 +69,6 @@ class ContactResponse(nn.Module):
         """[h₁ + h₂, h₁ ⊙ h₂] (K, 2H), symmetric in the two bodies; zeros without a graph."""
         if h is None or self.context == 0:
             return torch.zeros(k, 2 * self.context, device=device)
-        h2 = h[c.second]
-        h1 = torch.where(c.is_wall[:, None], self.wall.expand(k, -1), h[c.first.clamp_min(0)])
+        h2 = h.index_select(0, c.second)
+        h1 = torch.where(c.is_wall[:, None], self.wall.expand(k, -1), h.index_select(0, c.first.clamp_min(0)))
         return torch.cat([h1 + h2, h1 * h2], dim=1)

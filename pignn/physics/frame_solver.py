@@ -216,9 +216,7 @@ class _Frame:
                 pairs = self.tree.pairs(reach)
             else:
                 pairs = candidate_pairs(p, self.batch, reach)
-        i, j = pairs
-        gap = safe_norm(p[j] - p[i]) - self.r[i] - self.r[j]
-        return pairs[:, gap <= budget[i] + budget[j]]
+        return pairs[:, _gap(p, self.r, pairs) <= budget.index_select(0, pairs[0]) + budget.index_select(0, pairs[1])]
 
     @torch.no_grad()
     def _links(self, p: Tensor, span: float) -> tuple[Tensor, Tensor]:
@@ -228,10 +226,8 @@ class _Frame:
                  else torch.isfinite(self.box[:, 0]))
         if not self.split:
             return self.pairs, boxed
-        p, reach = p.detach(), self.bound * span
-        i, j = self.pairs
-        gap = safe_norm(p[j] - p[i]) - self.r[i] - self.r[j]
-        links = self.pairs[:, gap <= reach[i] + reach[j]]
+        p, reach, (i, j) = p.detach(), self.bound * span, self.pairs
+        links = self.pairs[:, _gap(p, self.r, self.pairs) <= reach.index_select(0, i) + reach.index_select(0, j)]
         if self.box is not None:  # NaN rows (free space) compare False
             room = torch.minimum(p - self.box[:, :2], self.box[:, 2:] - p).min(1).values - self.r
             boxed = boxed & (room <= reach)
@@ -298,6 +294,13 @@ class _Frame:
         capped[self.batch[rep[torch.cat([w.unit_capped for w in ws])]]] = True
         return FrameEvents(p, v, torch.stack([pi, pj]), p_imp, p_shift, p_time, wb, side, w_imp, w_shift, w_time,
                            count, capped, self.re_solved)
+
+
+def _gap(p: Tensor, r: Tensor, pairs: Tensor) -> Tensor:
+    """Surface gap (P,) of each pair (2, P); rows by index_select (~3× p[i] on the CPU, same values)."""
+    i, j = pairs
+    dp = p.index_select(0, j) - p.index_select(0, i)
+    return safe_norm(dp) - r.index_select(0, i) - r.index_select(0, j)
 
 
 def _in_batch_ids(response, bodies: Tensor):
