@@ -305,7 +305,11 @@ def _gap(p: Tensor, r: Tensor, pairs: Tensor) -> Tensor:
 
 def _in_batch_ids(response, bodies: Tensor):
     """The response seen with the batch's body indices: a loop over gathered ``bodies`` numbers them
-    0..len−1, but a response may look bodies up by index (a learned one reads their embeddings)."""
+    0..len−1, but a response may look bodies up by index (a learned one reads their embeddings).
+    Eq. 4 reads no index, so it is handed over as it is."""
+    if response is eq4_response:
+        return response
+
     def call(c: Contacts) -> Tensor:
         first = torch.where(c.first >= 0, bodies[c.first.clamp_min(0)], c.first)
         return response(replace(c, first=first, second=bodies[c.second]))
