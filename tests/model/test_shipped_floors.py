@@ -37,9 +37,9 @@ FLOORS = {
     "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.65, "inelastic": 0.99},
     # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
-    # the paper's own model (+experiment=paper_model, then paper_model_finetune): measured 0.5939, 0.516, 0.3827,
-    # 0.1145, 0.5964
-    "paper.ckpt": {"aimed": 0.58, "box": 0.505, "pileup_10": 0.37, "crowded_box": 0.10, "inelastic": 0.585},
+    # the paper's own model (+experiment=paper_model, paper_model_finetune, then paper_model_rollout): measured
+    # 0.6879, 0.515, 0.3767, 0.1278, 0.5936
+    "paper.ckpt": {"aimed": 0.675, "box": 0.505, "pileup_10": 0.365, "crowded_box": 0.115, "inelastic": 0.58},
     # +experiment=ablation_frame (no event loop): measured 0.9186, 0.8655, 0.7067, 0.2425, 0.6318
     "learned.ckpt": {"aimed": 0.905, "box": 0.855, "pileup_10": 0.695, "crowded_box": 0.23, "inelastic": 0.62},
 }

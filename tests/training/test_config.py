@@ -34,6 +34,10 @@ EXPERIMENTS = {
     "paper_model_finetune": lambda c: c["model"]["decoder"] == "node" and c["graph"]["kind"] == "full"
                                       and {m.get("layout") for m in c["data"]["mixture"]} == {"default", "aimed"}
                                       and c["optim"]["lr"] < 1e-3,
+    # its third stage: two-frame windows and mostly aimed scenes, the same model
+    "paper_model_rollout": lambda c: c["model"]["decoder"] == "node" and c["graph"]["kind"] == "full"
+                                     and c["data"]["unroll"] == 2 and c["data"]["mixture"][1]["share"] > 0.5
+                                     and c["data"]["mixture"][1]["layout"] == "aimed",
     "ablation_frame": lambda c: c["model"]["kinematics"] == "frame" and c["model"]["prior"] is False
                                 and c["model"]["impulse_form"] == "polar",
     "shipped": lambda c: c["data"]["engine"] == "exact" and len(c["data"]["mixture"]) >= 4
