@@ -88,22 +88,22 @@ class EventLoop:
         for _ in range(self.max_iterations):
             t_next, tp, tw = self._next_times()
             has = self._advance(t_next)
-            if not bool(has.any()):
+            stopped = int(has.sum())  # units that stopped at a contact: they go on running
+            if not stopped:
                 self.active = has
                 return self._result()
-            self._fire(has, t_next, tp, tw)
+            self._fire(has, stopped, t_next, tp, tw)
             self.active = has
-            self._shrink(has)
+            self._shrink(has, stopped)
         # the cap: what is left of the window is ballistic, and the unit is flagged (``capped``)
         self.p = self.p + self.v * ((self.span - self.clock) * self.active)[self.unit][:, None]
         return self._result()
 
-    def _shrink(self, has: Tensor) -> None:
+    def _shrink(self, has: Tensor, stopped: int) -> None:
         """Drop the pairs and wall bodies of the units that finished from the working sets."""
-        running = int(has.sum())
-        if running == self.running:
+        if stopped == self.running:
             return
-        self.running = running
+        self.running = stopped
         keep = has.index_select(0, self.w_unit).nonzero().squeeze(1)
         self.ap, self.wi, self.wj, self.w_sigma, self.w_unit = (
             x.index_select(0, keep) for x in (self.ap, self.wi, self.wj, self.w_sigma, self.w_unit))
@@ -133,14 +133,14 @@ class EventLoop:
         self.clock = torch.where(has, self.clock + t_next, torch.where(self.active, self.span, self.clock))
         return has
 
-    def _fire(self, has: Tensor, t_next: Tensor, tp: Tensor, tw: Tensor) -> None:
+    def _fire(self, has: Tensor, stopped: int, t_next: Tensor, tp: Tensor, tw: Tensor) -> None:
         """Each stopped unit's earliest contact (a pair wins a tie with a wall, as in the exact
         engine), all handed to the response in one call; one contact per unit, so no body is in
         two of them and the updates never collide."""
         w_unit = self.w_unit
         at = _first_per_unit(tp == t_next.index_select(0, w_unit), w_unit, has)  # in the working set
         k, ik, jk = self.ap.index_select(0, at), self.wi.index_select(0, at), self.wj.index_select(0, at)
-        body, side = self._walls_to_fire(has, k, t_next, tw)
+        body, side = self._walls_to_fire(has, stopped, k, t_next, tw)
         t_abs = self.t0 + self.clock
         p, v = self.p, self.v
         dp = p.index_select(0, jk) - p.index_select(0, ik)
@@ -171,10 +171,11 @@ class EventLoop:
         moved = torch.cat([ik, second])
         self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach().index_select(0, moved)), "amax")
 
-    def _walls_to_fire(self, has: Tensor, k: Tensor, t_next: Tensor, tw: Tensor) -> tuple[Tensor, Tensor]:
+    def _walls_to_fire(self, has: Tensor, stopped: int, k: Tensor, t_next: Tensor, tw: Tensor
+                       ) -> tuple[Tensor, Tensor]:
         """Body and side (W,) of the earliest wall contact of each stopped unit that has no pair at t_next."""
         ab = self.ab
-        if not len(ab) or len(k) == int(has.sum()):
+        if not len(ab) or len(k) == stopped:
             return ab[:0], ab[:0]
         wall_units = has.clone()
         wall_units[self.pair_unit[k]] = False
