@@ -3,12 +3,15 @@
 The network corrects a kinematic reading of the window (``starts``), so the features hold that
 reading as well as the raw tracks:
 
-- the base state at frame H (a line through each disk's last contact-free frames) and the base
-  (log m, e) read off the contacts seen (momentum along the normal, approach and separation speeds);
+- the base state at frame H (``starts.last_state``: a line through each disk's last run, or its
+  last contact's outgoing line) and the base (log m, e) read off the pair contacts seen
+  (``starts.pair_readings``: contact time, normal, kicks; momentum and restitution);
 - per body: its track relative to its own position at frame H over the last ``SLOTS`` frames, its
-  velocity lines before and after its contacts, the finite difference at H, r, σ, H;
+  velocity lines before and after its contacts, the finite difference at H, r, σ, H, and where its
+  base state comes from (line, contact line or finite difference, and on how many frames);
 - per pair that came within ``CLOSE_GAP`` of touching (both directions): their relative track,
-  the gap per frame, the pair's own mass-ratio and e readings.
+  the gap per frame, the pair's own mass-ratio and e readings, whether they were read with a
+  contact time, and how much of each kick the noise could be.
 
 Vectors are kept apart from scalars (``*_vec`` (…, C, 2)) so that training can rotate a scene
 (the physics has no preferred direction) without recomputing anything. Everything is relative
@@ -21,15 +24,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .observation import Observation
-from .starts import (contact_guess, finite_difference, first_line_state, kinks, last_line_state,
-                     noise_level, pair_readings, read_window)
+from .starts import (CONTACT_LINE, LINE, contact_guess, finite_difference, first_line_state, kinks,
+                     last_state, noise_level, pair_readings, read_window)
 
 SLOTS = 16  # frames of track the network sees: the last SLOTS of the window (H ≤ 15 fits whole)
 CLOSE_GAP = 0.5  # m: a pair whose smallest gap in the window (less 4 σ) falls below this gets an edge
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top of CLOSE_GAP
 NOISE_SCALE = 0.01  # m: σ as the network sees it, σ / NOISE_SCALE
-NODE_VEC, NODE_SCALAR = SLOTS + 4, SLOTS + 6
-EDGE_VEC, EDGE_SCALAR = SLOTS + 1, SLOTS + 8
+NODE_VEC, NODE_SCALAR = SLOTS + 4, SLOTS + 9
+EDGE_VEC, EDGE_SCALAR = SLOTS + 1, SLOTS + 11
 
 
 @dataclass(frozen=True)
@@ -53,9 +56,10 @@ def window_features(obs: Observation) -> WindowFeatures:
     """The features of one observed window (a few ms: line fits and the contacts seen)."""
     seen = read_window(obs)  # contacts and runs, read once for every reading below
     readings = pair_readings(obs, seen)
-    pos, vel = last_line_state(obs, seen)
+    state = last_state(obs, seen, readings)
+    pos, vel = state.pos, state.vel
     log_m, e = contact_guess(obs, readings)
-    node_vec, node_scalar = _node_features(obs, seen, pos, vel, log_m, e)
+    node_vec, node_scalar = _node_features(obs, seen, state, log_m, e)
     edge_index, edge_vec, edge_scalar = _edge_features(obs, readings, vel)
     return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e)
 
@@ -70,7 +74,8 @@ def _slots(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return out, mask
 
 
-def _node_features(obs: Observation, seen, pos, vel, log_m, e) -> tuple[np.ndarray, np.ndarray]:
+def _node_features(obs: Observation, seen, state, log_m, e) -> tuple[np.ndarray, np.ndarray]:
+    pos, vel = state.pos, state.vel
     x, mask = _slots(obs)
     x_h = obs.observed[-1]
     track = (x - x_h) * mask[:, None, None]  # (SLOTS, N, 2) relative to frame H
@@ -82,7 +87,8 @@ def _node_features(obs: Observation, seen, pos, vel, log_m, e) -> tuple[np.ndarr
     bent = kinks(obs).sum(axis=0)
     scalar = np.column_stack([np.broadcast_to(mask, (obs.n, SLOTS)), obs.radii, np.full(obs.n, sigma / NOISE_SCALE),
                               np.full(obs.n, obs.window / SLOTS), log_m - np.log(obs.radii**2),
-                              np.full(obs.n, e), bent / obs.window])
+                              np.full(obs.n, e), bent / obs.window,
+                              state.source == LINE, state.source == CONTACT_LINE, state.frames / SLOTS])
     return vec, scalar
 
 
@@ -113,15 +119,18 @@ def _edge_features(obs: Observation, readings, vel) -> tuple[np.ndarray, np.ndar
 
 
 def _pair_table(readings: list, edge_index: np.ndarray) -> np.ndarray:
-    """(E, 5) per ordered pair (i → j): log(m_j / m_i) read off their contact and a flag, its e and a flag,
-    and the number of times the pair was seen touching; zeros where there is no reading."""
+    """(E, 8) per ordered pair (i → j): log(m_j / m_i) read off their contact and a flag, its e and a flag,
+    the number of times the pair was seen touching, a flag for a reading made with its contact time,
+    and the noise share of i's and j's kicks (1 where unknown); zeros where there is no reading."""
     table = {}
     for c in readings:
-        for a, b, sign in ((c.body, c.partner, -1.0), (c.partner, c.body, 1.0)):
-            row = table.setdefault((a, b), np.zeros(5))
+        for a, b, sign, errors in ((c.body, c.partner, -1.0, c.kick_error), (c.partner, c.body, 1.0, c.kick_error[::-1])):
+            row = table.setdefault((a, b), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]))
             if c.log_ratio is not None:
                 row[0], row[1] = sign * c.log_ratio, 1.0  # log_ratio is log(m_body / m_partner)
             if c.e is not None:
                 row[2], row[3] = c.e, 1.0
             row[4] += 1.0
-    return np.array([table.get((int(a), int(b)), np.zeros(5)) for a, b in edge_index.T]).reshape(-1, 5)
+            if c.time is not None:
+                row[5], row[6], row[7] = 1.0, errors[0], errors[1]
+    return np.array([table.get((int(a), int(b)), np.zeros(8)) for a, b in edge_index.T]).reshape(-1, 8)

@@ -1,11 +1,15 @@
-"""Kinematics read off the observed window: contacts seen, contact-free segments, line fits.
+"""Kinematics read off the observed window: contacts seen, runs on one line, line fits, and what
+each pair contact shows.
 
 Between contacts a disk moves on a straight line, so a least-squares line through a run of
 contact-free frames averages the noise away (a two-frame difference does not: at σ = 0.01 m it
 leaves ≈ 0.14 m/s of velocity error). Contacts are read from the positions alone: a pair whose
-gap came within reach of a frame's travel, or a visible kink in one disk's path. These give the
-fit its starts (``first_line_state``, ``last_line_state``, ``contact_guess``) and the line-fit
-baseline its state.
+gap came within reach of a frame's travel, or a visible kink in one disk's path; two adjacent
+kinks pin a contact between two frames. Where both incoming lines of a pair are known, they give
+the contact's time and normal, and each body's frames after it (one is enough) its kick along the
+normal: momentum gives the mass ratio, Newton's law of restitution e, both exact on noise-free
+frames. These give the fit its starts (``first_line_state``, ``last_line_state``,
+``contact_guess``), the learned identifier its base reading, and the line-fit baseline its state.
 """
 from __future__ import annotations
 
@@ -22,6 +26,11 @@ E_RANGE = (0.05, 1.0)  # a read-off e is clipped into this range
 E_GUESS = 0.75  # e when no contact shows it: the middle of the e the issue asks for, [0.5, 1]
 KINK_GATE = 4.0  # a second difference above this many of its noise σ's is a velocity change
 KINK_FLOOR = 1e-9  # m: ... and above this one when there is no noise (round-off of exact frames)
+TIME_SLACK = 0.25  # frames: a contact time read off noisy incoming lines may fall this far outside its runs
+KICK_GATE = 0.3  # a kick whose noise standard error passes this share of it is not read
+RESIDUAL_GATE = 4.0  # σ's: a frame farther than this from a body's outgoing line is not on it
+RESIDUAL_FLOOR = 1e-7  # m: ... and farther than this where there is no noise
+ANCHOR_FRAMES = 3  # a last run shorter than this gives way to its contact's outgoing line (last_line_state)
 
 
 @dataclass(frozen=True)
@@ -72,20 +81,39 @@ def kinks(obs: Observation) -> np.ndarray:
 
 
 def segments(obs: Observation, contacts: list[SeenContact]) -> list[list[np.ndarray]]:
-    """Per body, its runs of contact-free frames (each an index array, at least 2 frames): a contact
-    nearest frame k may lie anywhere in (k−1, k+1), so frames k−1..k+1 belong to no run, nor does a
-    frame with a kink (:func:`kinks`)."""
+    """Per body, its runs of frames on one line (index arrays, one frame or more, in order). A
+    velocity change shows as kinks (:func:`kinks`); two adjacent kinks at s, s+1 pin it to
+    (t_s, t_s+1), so frames ≤ s and ≥ s+1 keep their lines, and a group of 2k adjacent kinks is read
+    as k such changes; a group of odd length cuts every interval it may lie in. A contact seen nearest frame k with no kinks near it may lie anywhere in
+    (k−1, k+1): frames k−1..k+1 then stand alone. A one-frame run fits no line (``_lines``) but can
+    anchor a velocity after a contact (:func:`pair_readings`)."""
     frames = obs.window + 1
     bent = kinks(obs)
     out = []
     for i in range(obs.n):
-        free = ~bent[:, i]
+        cut = np.zeros(frames - 1, dtype=bool)  # cut[f]: a velocity change may lie in (t_f, t_f+1)
+        groups = _groups(bent[:, i])
+        for start, end in groups:
+            if (end - start) % 2:  # an even count: contacts in (s, s+1), (s+2, s+3), ...
+                cut[start:end:2] = True
+            else:
+                cut[max(start - 1, 0):end + 1] = True
         for c in contacts:
-            if i in (c.body, c.partner):
-                free[max(c.frame - 1, 0):c.frame + 2] = False
-        runs = np.split(np.arange(frames), np.flatnonzero(np.diff(free.astype(int))) + 1)
-        out.append([run for run in runs if free[run[0]] and len(run) >= 2])
+            if i in (c.body, c.partner) and not any(s - 2 <= c.frame <= e + 2 for s, e in groups):
+                cut[max(c.frame - 2, 0):c.frame + 2] = True
+        out.append(np.split(np.arange(frames), np.flatnonzero(cut) + 1))
     return out
+
+
+def _groups(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) frame of each run of consecutive True flags."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(int), [0]])))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _lines(body_runs: list[np.ndarray]) -> list[np.ndarray]:
+    """The runs a line can be fitted through (two frames or more)."""
+    return [run for run in body_runs if len(run) >= 2]
 
 
 def line_fit(obs: Observation, body: int, frames: np.ndarray, at: int) -> tuple[np.ndarray, np.ndarray]:
@@ -109,15 +137,57 @@ def read_window(obs: Observation) -> tuple[list[SeenContact], list[list[np.ndarr
     return contacts, segments(obs, contacts)
 
 
-def last_line_state(obs: Observation, seen: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """State at frame H from a line through each disk's last contact-free run (the baseline of issue
-    18); a disk whose last run ends before H−1, or that has none, falls back to the finite difference."""
+@dataclass(frozen=True)
+class StateReading:
+    """The state at frame H read off the window: pos, vel (N, 2); per body ``source`` (N,) 0 the
+    finite difference, 1 a line through its last run, 2 the outgoing line of its last contact; and
+    ``frames`` (N,) the frames that reading rests on."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    source: np.ndarray
+    frames: np.ndarray
+
+
+FINITE_DIFFERENCE, LINE, CONTACT_LINE = 0, 1, 2  # StateReading.source
+
+
+def last_state(obs: Observation, seen: tuple | None = None,
+               readings: list["PairReading"] | None = None) -> StateReading:
+    """State at frame H: a line through each disk's last run when that run holds ``ANCHOR_FRAMES``
+    frames or more; a shorter last run that follows a pair contact read with its contact time
+    (:func:`pair_readings`) is that contact's outgoing line; else a line through a last run ending
+    at H−1 or H; else the finite difference."""
     pos, vel = finite_difference(obs)
-    runs = (seen or read_window(obs))[1]
-    for i, body_runs in enumerate(runs):
-        if body_runs and body_runs[-1][-1] >= obs.window - 1:
-            pos[i], vel[i] = line_fit(obs, i, body_runs[-1], obs.window)
-    return pos, vel
+    source, frames = np.full(obs.n, FINITE_DIFFERENCE), np.full(obs.n, 2)
+    seen = seen or read_window(obs)
+    readings = pair_readings(obs, seen) if readings is None else readings
+    after = {}  # body → (first frame, position at frame H, velocity): a read contact's outgoing line that holds to H
+    for c in readings:
+        if c.time is None:
+            continue
+        for side, body in enumerate((c.body, c.partner)):
+            first, last = c.on_line[side]
+            if last == obs.window and first > after.get(body, (-1,))[0]:
+                p_h = c.contact_pos[side] + c.vel_after[side] * (obs.window * obs.dt - c.time)
+                after[body] = (first, p_h, c.vel_after[side])
+    for i, body_runs in enumerate(seen[1]):
+        last = body_runs[-1]
+        if len(last) < ANCHOR_FRAMES and i in after and after[i][0] == last[0]:
+            pos[i], vel[i], source[i], frames[i] = after[i][1], after[i][2], CONTACT_LINE, obs.window + 1 - last[0]
+            continue
+        lines = _lines(body_runs)
+        if lines and lines[-1][-1] >= obs.window - 1:
+            pos[i], vel[i] = line_fit(obs, i, lines[-1], obs.window)
+            source[i], frames[i] = LINE, len(lines[-1])
+    return StateReading(pos, vel, source, frames)
+
+
+def last_line_state(obs: Observation, seen: tuple | None = None,
+                    readings: list["PairReading"] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """pos, vel (N, 2) at frame H as :func:`last_state` reads them (the line-fit baseline of issue 18)."""
+    state = last_state(obs, seen, readings)
+    return state.pos, state.vel
 
 
 def first_line_state(obs: Observation, seen: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -127,44 +197,147 @@ def first_line_state(obs: Observation, seen: tuple | None = None) -> tuple[np.nd
     x = obs.observed
     pos, vel = x[0].copy(), (x[1] - x[0]) / obs.dt
     for i, body_runs in enumerate((seen or read_window(obs))[1]):
-        if body_runs and body_runs[0][0] <= 1:
-            pos[i], vel[i] = line_fit(obs, i, body_runs[0], 0)
+        lines = _lines(body_runs)
+        if lines and lines[0][0] <= 1:
+            pos[i], vel[i] = line_fit(obs, i, lines[0], 0)
     return pos, vel
 
 
 @dataclass(frozen=True)
 class PairReading:
-    """What one seen pair contact shows: ``log_ratio`` = log(m_body / m_partner) from momentum along the
-    normal (None when the changes do not point apart), ``e`` from the normal speeds (None when the
-    pair was not approaching)."""
+    """What one seen pair contact shows: ``log_ratio`` = log(m_body / m_partner) (None when the
+    kicks do not push the pair apart, or noise hides them), ``e`` from the normal speeds (None when
+    the pair was not approaching, or noise hides it). Read with its contact time (``time`` not None):
+    ``contact_pos`` (2, 2) where body and partner were then, ``vel_after`` (2, 2) their outgoing
+    velocities, ``on_line`` (2,) the first and last frame each one's outgoing line holds, ``kick_error`` (2,) each
+    kick's standard error from the noise as a share of the kick (0 on noise-free frames)."""
 
     body: int
     partner: int
     frame: int
     log_ratio: float | None
     e: float | None
+    time: float | None = None
+    contact_pos: np.ndarray | None = None
+    vel_after: np.ndarray | None = None
+    on_line: tuple = (None, None)
+    kick_error: tuple = (None, None)
 
 
 def pair_readings(obs: Observation, seen: tuple | None = None) -> list[PairReading]:
-    """Each seen pair contact with a contact-free run on both sides, read with momentum
-    (m_i Δv_i·n = −m_j Δv_j·n) and Newton's law of restitution (u_n' = −e u_n)."""
+    """Each seen pair contact with a line before it for both bodies. Where their incoming lines
+    reach r_i + r_j between those lines and the frames after, the contact time t_c, the normal n
+    and where each body was then are known; each body's kick along n (Δv_i = −a_i n, Δv_j = a_j n)
+    is then a least-squares fit to its frames after t_c, one frame enough, and momentum
+    (m_i a_i = m_j a_j) and restitution (u_n' = −e u_n) give the reading. Otherwise a line after
+    the contact is needed for both, and the reading is made from the velocity changes."""
     contacts, runs = seen or read_window(obs)
+    sigma = noise_level(obs)
     out = []
     for c in contacts:
         if c.partner < 0:
             continue
-        change = [_velocity_change(obs, runs[b], b, c.frame) for b in (c.body, c.partner)]
-        if any(ch is None for ch in change):
+        around = [_around(runs[b], c.frame) for b in (c.body, c.partner)]
+        if any(a is None for a in around):
             continue
-        (bi, ai), (bj, aj) = change
-        n = obs.observed[c.frame, c.partner] - obs.observed[c.frame, c.body]
-        n /= np.linalg.norm(n)
-        di, dj = (ai - bi) @ n, (aj - bj) @ n
-        approach = (bj - bi) @ n
-        out.append(PairReading(c.body, c.partner, c.frame,
-                               float(np.log(dj / -di)) if di < 0 < dj else None,  # pushed apart along n
-                               float(-((aj - ai) @ n) / approach) if approach < 0 else None))
-    return out
+        anchored = _anchored(obs, c, around, sigma)
+        out.append(anchored if anchored is not None else _from_lines(obs, c, around, runs))
+    return [r for r in out if r is not None]
+
+
+def _around(body_runs: list[np.ndarray], frame: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(incoming line's run, frames that may follow the contact) of a body around a contact seen at
+    ``frame``: the last run of two frames or more ending by ``frame``, and every frame after it up
+    to the end of the run that holds frame ``frame`` + 2 (or H), the first certainly past the
+    contact. None without an incoming line."""
+    before = [k for k, run in enumerate(body_runs) if len(run) >= 2 and run[-1] <= frame]
+    if not before:
+        return None
+    pre = body_runs[before[-1]]
+    last = body_runs[-1][-1]
+    past = min(frame + 2, last)
+    end = next(run[-1] for run in body_runs if run[0] <= past <= run[-1])
+    return pre, np.arange(pre[-1] + 1, end + 1)
+
+
+def _anchored(obs: Observation, c: SeenContact, around, sigma: float) -> PairReading | None:
+    """The reading with its contact time (see :func:`pair_readings`), or None where the incoming
+    lines do not touch by then, or a body has no frame on its outgoing line."""
+    (pre_i, after_i), (pre_j, after_j) = around
+    dt, r = obs.dt, obs.radii
+    (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, run, 0) for b, run in ((c.body, pre_i), (c.partner, pre_j)))
+    t_c = _touch_time(p_j - p_i, v_j - v_i, r[c.body] + r[c.partner])
+    if t_c is None or not (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * dt <= t_c <= (c.frame + 1 + TIME_SLACK) * dt:
+        return None
+    at = np.stack([p_i + v_i * t_c, p_j + v_j * t_c])
+    n = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
+    kicks, spread, on_line = [], [], []
+    for side, (body, v, after) in enumerate(((c.body, v_i, after_i), (c.partner, v_j, after_j))):
+        kick = _kick(obs, body, at[side], v, n, t_c, after, sigma)
+        if kick is None:
+            return None
+        kicks.append((-1.0 if side == 0 else 1.0) * kick[0])
+        spread.append(kick[1])
+        on_line.append(kick[2])
+    a_i, a_j = kicks
+    u_n = float((v_j - v_i) @ n)
+    visible = all(s <= KICK_GATE * a for s, a in zip(spread, kicks))
+    log_ratio = float(np.log(a_j / a_i)) if a_i > 0 and a_j > 0 and visible else None
+    e_ok = u_n < 0 and np.hypot(*spread) <= KICK_GATE * -u_n
+    e = float(-(u_n + a_i + a_j) / u_n) if e_ok else None
+    vel_after = np.stack([v_i - a_i * n, v_j + a_j * n])
+    share = tuple(float(min(s / max(abs(a), 1e-12), 1.0)) for s, a in zip(spread, kicks))
+    return PairReading(c.body, c.partner, c.frame, log_ratio, e, t_c, at, vel_after, tuple(on_line), share)
+
+
+def _kick(obs: Observation, body: int, at: np.ndarray, v: np.ndarray, n: np.ndarray, t_c: float,
+          after: np.ndarray, sigma: float) -> tuple[float, float, tuple[int, int]] | None:
+    """(Δv·n, its standard error from the noise, (first, last) frame used) of a body that left a contact at
+    t_c from ``at`` with incoming velocity v: least squares over the frames after t_c, as many as
+    stay on one line (each frame's miss within RESIDUAL_GATE σ of it); None if not one frame does."""
+    frames = after[after * obs.dt > t_c + 1e-12]
+    drift = obs.observed[frames, body] - at - v * (frames * obs.dt - t_c)[:, None]  # what the kick moved it
+    tau = frames * obs.dt - t_c
+    tol = RESIDUAL_GATE * sigma + RESIDUAL_FLOOR
+    used = 0
+    for k in range(1, len(frames) + 1):
+        kick = float(np.sum(tau[:k] * (drift[:k] @ n)) / np.sum(tau[:k] ** 2))
+        miss = np.linalg.norm(drift[:k] - kick * tau[:k, None] * n, axis=1)
+        if miss.max() > tol:
+            break
+        used = k
+    if not used:
+        return None
+    kick = float(np.sum(tau[:used] * (drift[:used] @ n)) / np.sum(tau[:used] ** 2))
+    return kick, sigma / float(np.sqrt(np.sum(tau[:used] ** 2))), (int(frames[0]), int(frames[used - 1]))
+
+
+def _touch_time(dp: np.ndarray, dv: np.ndarray, sigma: float) -> float | None:
+    """The first t with |dp + dv t| = sigma (dp, dv at t = 0), or None if the lines never come that close."""
+    a, b, c = dv @ dv, dp @ dv, dp @ dp - sigma**2
+    disc = b * b - a * c
+    if a <= 0 or disc < 0:
+        return None
+    return float((-b - np.sqrt(disc)) / a)
+
+
+def _from_lines(obs: Observation, c: SeenContact, around, runs) -> PairReading | None:
+    """The reading from the line velocities before and after (momentum along the normal at the frame
+    nearest the contact), where the contact time cannot be had; None without a line after for both."""
+    velocities = []
+    for body, (pre, after) in zip((c.body, c.partner), around):
+        post = next((run for run in _lines(runs[body]) if run[0] > pre[-1] and run[0] <= c.frame + 2), None)
+        if post is None:
+            return None
+        velocities.append((line_fit(obs, body, pre, 0)[1], line_fit(obs, body, post, 0)[1]))
+    (bi, ai), (bj, aj) = velocities
+    n = obs.observed[c.frame, c.partner] - obs.observed[c.frame, c.body]
+    n /= np.linalg.norm(n)
+    di, dj = (ai - bi) @ n, (aj - bj) @ n
+    approach = (bj - bi) @ n
+    return PairReading(c.body, c.partner, c.frame,
+                       float(np.log(dj / -di)) if di < 0 < dj else None,  # pushed apart along n
+                       float(-((aj - ai) @ n) / approach) if approach < 0 else None)
 
 
 def contact_guess(obs: Observation, readings: list[PairReading] | None = None) -> tuple[np.ndarray, float]:
@@ -176,15 +349,6 @@ def contact_guess(obs: Observation, readings: list[PairReading] | None = None) -
     log_m = _log_masses(obs.radii, ratios)
     e = float(np.clip(np.median(es), *E_RANGE)) if es else E_GUESS
     return log_m, e
-
-
-def _velocity_change(obs, body_runs, body, frame):
-    """The body's velocity on its runs just before and just after ``frame``, or None."""
-    before = [run for run in body_runs if run[-1] < frame]
-    after = [run for run in body_runs if run[0] > frame]
-    if not before or not after:
-        return None
-    return line_fit(obs, body, before[-1], 0)[1], line_fit(obs, body, after[0], 0)[1]
 
 
 PRIOR_WEIGHT = 1e-3  # pull of log m towards log r² (density 1), weak: it only fixes each group's scale
