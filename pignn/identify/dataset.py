@@ -26,7 +26,7 @@ from .observation import Observation
 from .suite import draw_case
 
 SPLITS = {"train": 0, "val": 1}  # the stream of each split under the run's seed
-FORMAT = 4  # bump when the features or targets change: the cache key holds it
+FORMAT = 5  # bump when the features or targets change: the cache key holds it
 
 
 def _sample(cfg: dict, ss: np.random.SeedSequence) -> dict:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pignn.physics.exact import ExactSolver
+from pignn.physics.exact import EventLimitError, ExactSolver
 
 
 @dataclass(frozen=True)
@@ -88,3 +88,19 @@ def colliding_pairs(contacts: list[Contact]) -> list[tuple[int, int]]:
     """The distinct body pairs (i < j) that touched, in order of first contact."""
     pairs = [(min(c.body, c.partner), max(c.body, c.partner)) for c in contacts if c.partner >= 0]
     return list(dict.fromkeys(pairs))
+
+
+def backward_frames(obs, pos, vel, masses, restitution: float) -> tuple[np.ndarray, list[Contact]] | None:
+    """Frames 0..H (H+1, N, 2) of the window ``obs`` and the contacts fired, from the exact engine run
+    backwards from the state (pos, vel) at frame H (velocities negated, restitution 1/e); None where
+    it cannot finish the window (a collapse, an overflow): what the fit and the learned identifier
+    compare with the observed frames."""
+    try:  # a wild guess (a mass near its bound, a huge speed) may overflow: refused, not raised
+        with np.errstate(over="ignore", invalid="ignore"):
+            frames, _, contacts = run_logged(pos, -np.asarray(vel), masses, obs.radii, 1.0 / restitution, obs.box,
+                                             obs.dt, obs.window)
+    except EventLimitError:
+        return None
+    if not np.isfinite(frames).all():
+        return None
+    return frames[::-1], contacts

@@ -6,7 +6,8 @@ reading as well as the raw tracks:
 - the base state at frame H (``starts.last_state``: a line through each disk's last run, or its
   last contact's outgoing line) and the base (log m, e) read off the pair contacts seen
   (``starts.pair_readings``: contact time, normal, kicks; momentum and restitution);
-- per body: its track relative to its own position at frame H over the last ``SLOTS`` frames, its
+- per body: its track relative to its own position at frame H over the last ``SLOTS`` frames, by how
+  much the base reading misses each of those frames (the exact engine run back from it), its
   velocity lines before and after its contacts, the finite difference at H, r, σ, H, and where its
   base state comes from (line, contact line or finite difference, and on how many frames);
 - per pair that came within ``CLOSE_GAP`` of touching (both directions): their relative track,
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .events import backward_frames
 from .observation import Observation
 from .starts import (CONTACT_LINE, LINE, contact_guess, finite_difference, first_line_state, kinks,
                      last_state, noise_level, pair_readings, read_window)
@@ -31,7 +33,8 @@ SLOTS = 16  # frames of track the network sees: the last SLOTS of the window (H 
 CLOSE_GAP = 0.5  # m: a pair whose smallest gap in the window (less 4 σ) falls below this gets an edge
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top of CLOSE_GAP
 NOISE_SCALE = 0.01  # m: σ as the network sees it, σ / NOISE_SCALE
-NODE_VEC, NODE_SCALAR = SLOTS + 4, SLOTS + 9
+MISS_CLIP = 20.0  # the base reading's misses, in NOISE_SCALE, are cut to this length (a wild reading misses by metres)
+NODE_VEC, NODE_SCALAR = 2 * SLOTS + 4, SLOTS + 9
 EDGE_VEC, EDGE_SCALAR = SLOTS + 1, SLOTS + 11
 
 
@@ -59,7 +62,7 @@ def window_features(obs: Observation) -> WindowFeatures:
     state = last_state(obs, seen, readings)
     pos, vel = state.pos, state.vel
     log_m, e = contact_guess(obs, readings)
-    node_vec, node_scalar = _node_features(obs, seen, state, log_m, e)
+    node_vec, node_scalar = _node_features(obs, seen, state, log_m, e, _misses(obs, pos, vel, log_m, e))
     edge_index, edge_vec, edge_scalar = _edge_features(obs, readings, vel)
     return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e)
 
@@ -74,14 +77,29 @@ def _slots(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     return out, mask
 
 
-def _node_features(obs: Observation, seen, state, log_m, e) -> tuple[np.ndarray, np.ndarray]:
+def _misses(obs: Observation, pos, vel, log_m, e) -> np.ndarray:
+    """(SLOTS, N, 2) by how much the base reading misses each observed frame: the observed positions
+    less the exact engine's run back from the base state at H with the base m and e, in NOISE_SCALE,
+    each cut to MISS_CLIP; zeros where the engine cannot run it. What a fit would look at first: where
+    the reading is wrong, and how."""
+    run = backward_frames(obs, pos, vel, np.exp(log_m), e)
+    out = np.zeros((SLOTS, obs.n, 2))
+    if run is None:
+        return out
+    miss = (obs.observed - run[0])[-SLOTS:] / NOISE_SCALE
+    length = np.linalg.norm(miss, axis=-1, keepdims=True)
+    out[SLOTS - len(miss):] = miss * np.minimum(1.0, MISS_CLIP / np.maximum(length, 1e-300))
+    return out
+
+
+def _node_features(obs: Observation, seen, state, log_m, e, misses) -> tuple[np.ndarray, np.ndarray]:
     pos, vel = state.pos, state.vel
     x, mask = _slots(obs)
     x_h = obs.observed[-1]
     track = (x - x_h) * mask[:, None, None]  # (SLOTS, N, 2) relative to frame H
     _, vel_first = first_line_state(obs, seen)
     _, vel_fd = finite_difference(obs)
-    vec = np.concatenate([track.transpose(1, 0, 2),
+    vec = np.concatenate([track.transpose(1, 0, 2), misses.transpose(1, 0, 2),
                           np.stack([vel, vel_first, vel_fd, (pos - x_h) / NOISE_SCALE], axis=1)], axis=1)
     sigma = noise_level(obs)
     bent = kinks(obs).sum(axis=0)

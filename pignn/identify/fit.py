@@ -36,7 +36,7 @@ import numpy as np
 from pignn.physics.exact import EventLimitError
 
 from .config import FitConfig
-from .events import Contact, run_logged
+from .events import Contact, backward_frames, run_logged
 from .observation import Observation
 from .solver_model import pack, unpack, window_jacobian
 from .starts import E_GUESS, contact_guess, first_line_state, last_line_state
@@ -72,15 +72,8 @@ class _Problem:
     def residual(self, theta: np.ndarray):
         """(r (M,), contacts), or None where the engine cannot finish the window (collapse, overflow)."""
         p, v, log_m, e = unpack(theta, self.n)
-        try:  # a wild trial step (a mass near its bound, a huge speed) may overflow: it is refused below
-            with np.errstate(over="ignore", invalid="ignore"):
-                frames, _, contacts = run_logged(p, -v, np.exp(log_m), self.obs.radii, 1.0 / e, self.obs.box,
-                                                 self.obs.dt, self.obs.window)
-        except EventLimitError:
-            return None
-        if not np.isfinite(frames).all():
-            return None
-        return frames[::-1].reshape(-1) - self.target, contacts
+        run = backward_frames(self.obs, p, v, np.exp(log_m), e)
+        return None if run is None else (run[0].reshape(-1) - self.target, run[1])
 
     def cost(self, theta: np.ndarray) -> float:
         out = self.residual(theta)

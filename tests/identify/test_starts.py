@@ -64,3 +64,15 @@ def test_a_disk_hit_again_after_its_read_contact_does_not_get_that_contact_s_lin
     state = last_state(obs)
     assert state.source[0] == CONTACT_LINE and np.abs(state.vel[0] - vel[-1][0]).max() < EXACT
     assert state.source[1] != CONTACT_LINE
+
+
+def test_an_exact_reading_misses_no_observed_frame():
+    # density-1 masses (the gauge the reading's weak prior pulls to): the base reading is the truth, so
+    # the engine run back from it lands on every observed frame (the misses the network reads)
+    from pignn.identify.features import SLOTS, window_features
+
+    radii = [0.4, 0.5]
+    obs, _, contacts = observed([[0, 0], [1.7, 0.3]], [[1.1, 0.1], [-0.9, 0.0]], [r * r for r in radii], radii, 0.7)
+    assert len(contacts) == 1
+    misses = window_features(obs).node_vec[:, SLOTS:2 * SLOTS]  # in units of 0.01 m
+    assert np.abs(misses).max() < 1e-6

@@ -38,6 +38,9 @@ EXPERIMENTS = {
     "paper_model_rollout": lambda c: c["model"]["decoder"] == "node" and c["graph"]["kind"] == "full"
                                      and c["data"]["unroll"] == 2 and c["data"]["mixture"][1]["share"] > 0.5
                                      and c["data"]["mixture"][1]["layout"] == "aimed",
+    # its fourth: the same data and windows, the energy and momentum terms weighed up
+    "paper_model_conserve": lambda c: c["model"]["decoder"] == "node" and c["data"]["unroll"] == 2
+                                      and min(c["loss"]["energy"], c["loss"]["momentum"]) >= 0.5,
     "ablation_frame": lambda c: c["model"]["kinematics"] == "frame" and c["model"]["prior"] is False
                                 and c["model"]["impulse_form"] == "polar",
     "shipped": lambda c: c["data"]["engine"] == "exact" and len(c["data"]["mixture"]) >= 4

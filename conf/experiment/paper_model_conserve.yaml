@@ -1,0 +1,18 @@
+# @package _global_
+# python -m pignn.train +experiment=paper_model_conserve init_from=STAGE3.ckpt threads=1
+# Stage 4 of pignn/pretrained/paper.ckpt (stages 1-3: +experiment=paper_model, paper_model_finetune,
+# paper_model_rollout). The same data and two-frame windows as stage 3; the energy and momentum terms
+# of the loss weigh 5x more (0.5 each: the conservation rates are the figures the paper model misses),
+# at half stage 3's lr. Only loss weights and schedule change: the model and its inference are the paper's.
+# 10 epochs, ~2.5 min each with threads=1 on this 2-core machine beside one other job.
+defaults:
+  - paper_model_rollout
+  - _self_
+name: paper_model_conserve
+loss:
+  energy: 0.5
+  momentum: 0.5
+optim:
+  lr: 1.0e-4
+trainer:
+  max_epochs: 10
