@@ -55,7 +55,7 @@ METHODS = ("naive", "true_fd", "true_line", "learned", "learned_refine", "fit", 
 DEFAULT_REFINE = 5  # LM iterations of the learned_refine row (dev draw seed=2000: see docs/identify.md)
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "true_fd": "true m and e, finite-difference velocity",
-          "true_line": "true m and e, line through the last contact-free frames",
+          "true_line": "true m and e, the state read off the window (starts.last_state)",
           "learned": "learned (GNN, one batched pass)",
           "learned_refine": "learned + refine (LM iterations from the learned guess)",
           "fit": "fit (LM, Jacobian through resolve_frame)",
