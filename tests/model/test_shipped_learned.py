@@ -11,10 +11,9 @@ HEAD_ON = Scene([[-2.0, 0.0], [2.0, 0.0]], [[1.5, 0.0], [-1.5, 0.0]], [1.0, 1.0]
 
 
 # the largest |x - x_true| at t = 5 s, in radii: the impulse model holds the DESIGN §6 tolerance (0.5 r); the
-# paper's per-node Δv leaves the disks slower after the contact: measured 3.32 r (1.66 m; they leave at
-# 1.20 and 1.09 m/s instead of 1.5), where its second stage had 0.73 r (the third trades this case for
-# aimed multi-body scenes)
-BOUNCE_TOL = {"paper.ckpt": 3.5, "learned.ckpt": 0.5}
+# paper's per-node Δv leaves the disks a little slower after the contact: measured 0.86 r (they leave at
+# 1.55 and 1.39 m/s instead of 1.5 and 1.5)
+BOUNCE_TOL = {"paper.ckpt": 1.0, "learned.ckpt": 0.5}
 
 
 @pytest.mark.parametrize("name, decoder, features", [("paper.ckpt", "node", "paper"),
