@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pignn.physics.exact import contact_times
+
 from .observation import Observation
 
 REACH_FRAMES = 0.6  # a pair "touched" if its smallest gap ≤ this × (|v_i| + |v_j|) dt + NOISE_GATE σ
@@ -266,8 +268,8 @@ def _anchored(obs: Observation, c: SeenContact, around, sigma: float) -> PairRea
     (pre_i, after_i), (pre_j, after_j) = around
     dt, r = obs.dt, obs.radii
     (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, run, 0) for b, run in ((c.body, pre_i), (c.partner, pre_j)))
-    t_c = _touch_time(p_j - p_i, v_j - v_i, r[c.body] + r[c.partner])
-    if t_c is None or not (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * dt <= t_c <= (c.frame + 1 + TIME_SLACK) * dt:
+    t_c = float(contact_times((p_j - p_i)[None], (v_j - v_i)[None], np.array([r[c.body] + r[c.partner]]))[0])
+    if not np.isfinite(t_c) or not (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * dt <= t_c <= (c.frame + 1 + TIME_SLACK) * dt:
         return None
     at = np.stack([p_i + v_i * t_c, p_j + v_j * t_c])
     n = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
@@ -310,15 +312,6 @@ def _kick(obs: Observation, body: int, at: np.ndarray, v: np.ndarray, n: np.ndar
         return None
     kick = float(np.sum(tau[:used] * (drift[:used] @ n)) / np.sum(tau[:used] ** 2))
     return kick, sigma / float(np.sqrt(np.sum(tau[:used] ** 2))), (int(frames[0]), int(frames[used - 1]))
-
-
-def _touch_time(dp: np.ndarray, dv: np.ndarray, sigma: float) -> float | None:
-    """The first t with |dp + dv t| = sigma (dp, dv at t = 0), or None if the lines never come that close."""
-    a, b, c = dv @ dv, dp @ dv, dp @ dp - sigma**2
-    disc = b * b - a * c
-    if a <= 0 or disc < 0:
-        return None
-    return float((-b - np.sqrt(disc)) / a)
 
 
 def _from_lines(obs: Observation, c: SeenContact, around, runs) -> PairReading | None:
