@@ -142,7 +142,8 @@ def _pair_table(readings: list, edge_index: np.ndarray) -> np.ndarray:
     and the noise share of i's and j's kicks (1 where unknown); zeros where there is no reading."""
     table = {}
     for c in readings:
-        for a, b, sign, errors in ((c.body, c.partner, -1.0, c.kick_error), (c.partner, c.body, 1.0, c.kick_error[::-1])):
+        for a, b, sign, errors in ((c.body, c.partner, -1.0, c.kick_error),
+                                   (c.partner, c.body, 1.0, c.kick_error[::-1])):
             row = table.setdefault((a, b), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]))
             if c.log_ratio is not None:
                 row[0], row[1] = sign * c.log_ratio, 1.0  # log_ratio is log(m_body / m_partner)

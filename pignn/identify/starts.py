@@ -32,7 +32,7 @@ TIME_SLACK = 0.25  # frames: a contact time read off noisy incoming lines may fa
 KICK_GATE = 0.3  # a kick whose noise standard error passes this share of it is not read
 RESIDUAL_GATE = 4.0  # σ's: a frame farther than this from a body's outgoing line is not on it
 RESIDUAL_FLOOR = 1e-7  # m: ... and farther than this where there is no noise
-ANCHOR_FRAMES = 3  # a last run shorter than this gives way to its contact's outgoing line (last_line_state)
+ANCHOR_FRAMES = 3  # a last run shorter than this gives way to its contact's outgoing line (last_state)
 
 
 @dataclass(frozen=True)
@@ -86,8 +86,9 @@ def segments(obs: Observation, contacts: list[SeenContact]) -> list[list[np.ndar
     """Per body, its runs of frames on one line (index arrays, one frame or more, in order). A
     velocity change shows as kinks (:func:`kinks`); two adjacent kinks at s, s+1 pin it to
     (t_s, t_s+1), so frames ≤ s and ≥ s+1 keep their lines, and a group of 2k adjacent kinks is read
-    as k such changes; a group of odd length cuts every interval it may lie in. A contact seen nearest frame k with no kinks near it may lie anywhere in
-    (k−1, k+1): frames k−1..k+1 then stand alone. A one-frame run fits no line (``_lines``) but can
+    as k such changes; a group of odd length cuts every interval it may lie in. A contact seen
+    nearest frame k with no kinks near it may lie anywhere in (k−1, k+1): frames k−1..k+1 then
+    stand alone. A one-frame run fits no line (``_lines``) but can
     anchor a velocity after a contact (:func:`pair_readings`)."""
     frames = obs.window + 1
     bent = kinks(obs)
@@ -211,8 +212,9 @@ class PairReading:
     kicks do not push the pair apart, or noise hides them), ``e`` from the normal speeds (None when
     the pair was not approaching, or noise hides it). Read with its contact time (``time`` not None):
     ``contact_pos`` (2, 2) where body and partner were then, ``vel_after`` (2, 2) their outgoing
-    velocities, ``on_line`` (2,) the first and last frame each one's outgoing line holds, ``kick_error`` (2,) each
-    kick's standard error from the noise as a share of the kick (0 on noise-free frames)."""
+    velocities, ``on_line`` (2,) the first and last frame each one's outgoing line holds,
+    ``kick_error`` (2,) each kick's standard error from the noise as a share of the kick (0 on
+    noise-free frames)."""
 
     body: int
     partner: int
@@ -242,9 +244,10 @@ def pair_readings(obs: Observation, seen: tuple | None = None) -> list[PairReadi
         around = [_around(runs[b], c.frame) for b in (c.body, c.partner)]
         if any(a is None for a in around):
             continue
-        anchored = _anchored(obs, c, around, sigma)
-        out.append(anchored if anchored is not None else _from_lines(obs, c, around, runs))
-    return [r for r in out if r is not None]
+        reading = _anchored(obs, c, around, sigma) or _from_lines(obs, c, around, runs)
+        if reading is not None:
+            out.append(reading)
+    return out
 
 
 def _around(body_runs: list[np.ndarray], frame: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -269,7 +272,8 @@ def _anchored(obs: Observation, c: SeenContact, around, sigma: float) -> PairRea
     dt, r = obs.dt, obs.radii
     (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, run, 0) for b, run in ((c.body, pre_i), (c.partner, pre_j)))
     t_c = float(contact_times((p_j - p_i)[None], (v_j - v_i)[None], np.array([r[c.body] + r[c.partner]]))[0])
-    if not np.isfinite(t_c) or not (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * dt <= t_c <= (c.frame + 1 + TIME_SLACK) * dt:
+    earliest, latest = (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * dt, (c.frame + 1 + TIME_SLACK) * dt
+    if not np.isfinite(t_c) or not earliest <= t_c <= latest:
         return None
     at = np.stack([p_i + v_i * t_c, p_j + v_j * t_c])
     n = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
@@ -294,24 +298,20 @@ def _anchored(obs: Observation, c: SeenContact, around, sigma: float) -> PairRea
 
 def _kick(obs: Observation, body: int, at: np.ndarray, v: np.ndarray, n: np.ndarray, t_c: float,
           after: np.ndarray, sigma: float) -> tuple[float, float, tuple[int, int]] | None:
-    """(Δv·n, its standard error from the noise, (first, last) frame used) of a body that left a contact at
-    t_c from ``at`` with incoming velocity v: least squares over the frames after t_c, as many as
-    stay on one line (each frame's miss within RESIDUAL_GATE σ of it); None if not one frame does."""
+    """(Δv·n, its standard error from the noise, (first, last) frame used) of a body that left a
+    contact at t_c from ``at`` with incoming velocity v: least squares over the frames after t_c, as
+    many as stay on one line (each frame's miss within RESIDUAL_GATE σ of it); None if not one does."""
     frames = after[after * obs.dt > t_c + 1e-12]
     drift = obs.observed[frames, body] - at - v * (frames * obs.dt - t_c)[:, None]  # what the kick moved it
     tau = frames * obs.dt - t_c
     tol = RESIDUAL_GATE * sigma + RESIDUAL_FLOOR
-    used = 0
+    best = None
     for k in range(1, len(frames) + 1):
         kick = float(np.sum(tau[:k] * (drift[:k] @ n)) / np.sum(tau[:k] ** 2))
-        miss = np.linalg.norm(drift[:k] - kick * tau[:k, None] * n, axis=1)
-        if miss.max() > tol:
+        if np.linalg.norm(drift[:k] - kick * tau[:k, None] * n, axis=1).max() > tol:
             break
-        used = k
-    if not used:
-        return None
-    kick = float(np.sum(tau[:used] * (drift[:used] @ n)) / np.sum(tau[:used] ** 2))
-    return kick, sigma / float(np.sqrt(np.sum(tau[:used] ** 2))), (int(frames[0]), int(frames[used - 1]))
+        best = kick, sigma / float(np.sqrt(np.sum(tau[:k] ** 2))), (int(frames[0]), int(frames[k - 1]))
+    return best
 
 
 def _from_lines(obs: Observation, c: SeenContact, around, runs) -> PairReading | None:
