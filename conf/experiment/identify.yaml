@@ -14,6 +14,8 @@ identify:
   zero_noise_share: 0.2    # ... except this share at exactly 0 (the σ = 0 rows)
   noise_known_share: 0.5   # the share of windows whose σ is handed over (else read off the window)
   restitution: [0.3, 1.0]  # e ~ U
+  passes_before: 0         # frozen passes that run before the one this run trains (+experiment=identify_pass2: 1) ...
+  first_passes: null       # ... and the identify checkpoint that holds them
   workers: 2               # processes drawing the windows (a split does not depend on it)
   hidden: 64
   layers: 3

@@ -5,7 +5,9 @@ frame H), with N from ``n_bodies``, H from ``window``, e from ``restitution`` an
 (a share exactly 0, and a share whose σ is not handed over: the network then reads the σ the
 window shows). Sample k of a split draws from its own child stream of SeedSequence([seed, split]),
 so a dataset does not depend on how many workers made it. The targets: the true state at frame H
-(as a correction of the base reading), log m centred in each true group, e.
+(as a correction of the base), log m centred in each true group, e. For a later pass the base is
+the estimate of the passes before it (``first_passes``, frozen), and the windows' cache is keyed
+by their weights.
 """
 from __future__ import annotations
 
@@ -20,18 +22,19 @@ import torch
 
 from .events import contact_groups
 from .features import window_features
-from .learned import as_graph
+from .learned import as_graph, passes_digest, run_passes
 from .network import POS_SCALE, VEL_SCALE
 from .observation import Observation
+from .solver_model import unpack
 from .suite import draw_case
 
 SPLITS = {"train": 0, "val": 1}  # the stream of each split under the run's seed
 FORMAT = 5  # bump when the features or targets change: the cache key holds it
 
 
-def _sample(cfg: dict, ss: np.random.SeedSequence) -> dict:
+def _sample(cfg: dict, ss: np.random.SeedSequence, passes=()) -> dict:
     """One window's features and targets as NumPy arrays (plain arrays cross process boundaries cheaply;
-    tensors would each hold a shared-memory file open)."""
+    tensors would each hold a shared-memory file open), around the estimate of ``passes`` when given."""
     rng = np.random.default_rng(ss)
     n = int(rng.choice(cfg["n_bodies"]))
     window = int(rng.integers(cfg["window"][0], cfg["window"][1] + 1))
@@ -41,7 +44,7 @@ def _sample(cfg: dict, ss: np.random.SeedSequence) -> dict:
     noisy = frames + rng.normal(0.0, sigma, frames.shape)
     known = rng.random() < cfg["noise_known_share"]
     obs = Observation.trusted(case.scene.radii, noisy, case.scene.dt, None, sigma if known else None)
-    feat = window_features(obs)
+    feat = _features_after(passes, obs)
     group, identified = contact_groups(n, case.contacts)
     log_m = np.log(case.scene.masses)
     for g in np.unique(group):  # only ratios within a group are identifiable: centre each group
@@ -50,6 +53,14 @@ def _sample(cfg: dict, ss: np.random.SeedSequence) -> dict:
                             (case.truth.velocities[window] - feat.base_vel) / VEL_SCALE], axis=1)
     return {"features": feat, "y_state": state, "y_log_m": log_m, "group": group, "identified": identified,
             "y_e": case.scene.restitution}
+
+
+def _features_after(passes, obs: Observation):
+    """The features the pass after ``passes`` reads: around their estimate, or the kinematic reading."""
+    if not len(passes):
+        return window_features(obs)
+    (feat,), ((theta, _, _),) = run_passes(passes, [obs])
+    return window_features(obs, unpack(theta, obs.n), feat.reading)
 
 
 def _as_data(sample: dict):
@@ -64,15 +75,17 @@ def _as_data(sample: dict):
 
 
 def _chunk(args):
-    cfg, streams = args
-    return [_sample(cfg, ss) for ss in streams]
+    cfg, streams, passes = args
+    torch.set_num_threads(1)  # the workers share the cores; a pass over one window is tiny
+    return [_sample(cfg, ss, passes) for ss in streams]
 
 
-def make_split(cfg: dict, split: str, count: int) -> list:
-    """``count`` samples of ``split``, made by ``cfg['workers']`` processes."""
+def make_split(cfg: dict, split: str, count: int, passes=()) -> list:
+    """``count`` samples of ``split``, made by ``cfg['workers']`` processes, around the estimate of
+    ``passes`` (frozen earlier passes) when given."""
     streams = np.random.SeedSequence([cfg["seed"], SPLITS[split]]).spawn(count)
     workers = max(1, min(int(cfg["workers"]), count))
-    chunks = [(cfg, streams[k::workers]) for k in range(workers)]
+    chunks = [(cfg, streams[k::workers], passes) for k in range(workers)]
     if workers == 1:
         parts = [_chunk(chunks[0])]
     else:
@@ -84,15 +97,17 @@ def make_split(cfg: dict, split: str, count: int) -> list:
     return [_as_data(sample) for sample in out]
 
 
-def cached_split(cfg: dict, split: str, count: int, root) -> list:
+def cached_split(cfg: dict, split: str, count: int, root, passes=()) -> list:
     """The split from ``root/identify-<hash>/<split>.pt``, made (and written atomically) if missing."""
     keyed = {k: cfg[k] for k in ("seed", "n_bodies", "window", "noise", "zero_noise_share", "noise_known_share",
                                  "restitution")}
+    if len(passes):
+        keyed["passes"] = passes_digest(passes)
     digest = hashlib.sha256(json.dumps({**keyed, "count": count, "format": FORMAT}, sort_keys=True).encode())
     path = Path(root) / f"identify-{digest.hexdigest()[:12]}" / f"{split}.pt"
     if path.is_file():
         return torch.load(path, weights_only=False)  # our own cache, keyed by everything it depends on
-    samples = make_split(cfg, split, count)
+    samples = make_split(cfg, split, count, passes)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}")
     torch.save(samples, tmp)

@@ -1,7 +1,8 @@
 """What the learned identifier reads off an observed window: NumPy arrays, no torch, no learning.
 
-The network corrects a kinematic reading of the window (``starts``), so the features hold that
-reading as well as the raw tracks:
+The network corrects a base: the kinematic reading of the window (``starts``) for the first pass,
+the estimate of the pass before for each later one (``learned.py``). The features hold that base
+as well as the raw tracks:
 
 - the base state at frame H (``starts.last_state``: a line through each disk's last run, or its
   last contact's outgoing line) and the base (log m, e) read off the pair contacts seen
@@ -26,8 +27,8 @@ import numpy as np
 
 from .events import backward_frames
 from .observation import Observation
-from .starts import (CONTACT_LINE, LINE, contact_guess, finite_difference, first_line_state, kinks,
-                     last_state, noise_level, pair_readings, read_window)
+from .starts import (CONTACT_LINE, LINE, PairReading, StateReading, contact_guess, finite_difference,
+                     first_line_state, kinks, last_state, noise_level, pair_readings, read_window)
 
 SLOTS = 16  # frames of track the network sees: the last SLOTS of the window (H ≤ 15 fits whole)
 CLOSE_GAP = 0.5  # m: a pair whose smallest gap in the window (less 4 σ) falls below this gets an edge
@@ -39,10 +40,31 @@ EDGE_VEC, EDGE_SCALAR = SLOTS + 1, SLOTS + 11
 
 
 @dataclass(frozen=True)
+class WindowReading:
+    """The kinematic reading of a window (``starts.py``), made once: the features around any guess
+    reuse it. ``seen``: the contacts seen and each body's runs; ``readings``: the pair contacts read;
+    ``state``: the state at frame H; ``log_m``, ``e``: the (log m, e) the contacts give."""
+
+    seen: tuple
+    readings: list[PairReading]
+    state: StateReading
+    log_m: np.ndarray
+    e: float
+
+
+def read(obs: Observation) -> WindowReading:
+    """The kinematic reading of one window (a few ms: line fits and the contacts seen)."""
+    seen = read_window(obs)
+    readings = pair_readings(obs, seen)
+    log_m, e = contact_guess(obs, readings)
+    return WindowReading(seen, readings, last_state(obs, seen, readings), log_m, e)
+
+
+@dataclass(frozen=True)
 class WindowFeatures:
     """node_vec (N, NODE_VEC, 2), node_scalar (N, NODE_SCALAR), edge_index (2, E), edge_vec (E, EDGE_VEC, 2),
-    edge_scalar (E, EDGE_SCALAR); the base reading: base_pos, base_vel (N, 2) at frame H, base_log_m (N,),
-    base_e."""
+    edge_scalar (E, EDGE_SCALAR); the base the network corrects: base_pos, base_vel (N, 2) at frame H,
+    base_log_m (N,), base_e; and the window's kinematic ``reading``."""
 
     node_vec: np.ndarray
     node_scalar: np.ndarray
@@ -53,18 +75,23 @@ class WindowFeatures:
     base_vel: np.ndarray
     base_log_m: np.ndarray
     base_e: float
+    reading: WindowReading
 
 
-def window_features(obs: Observation) -> WindowFeatures:
-    """The features of one observed window (a few ms: line fits and the contacts seen)."""
-    seen = read_window(obs)  # contacts and runs, read once for every reading below
-    readings = pair_readings(obs, seen)
-    state = last_state(obs, seen, readings)
-    pos, vel = state.pos, state.vel
-    log_m, e = contact_guess(obs, readings)
-    node_vec, node_scalar = _node_features(obs, seen, state, log_m, e, _misses(obs, pos, vel, log_m, e))
-    edge_index, edge_vec, edge_scalar = _edge_features(obs, readings, vel)
-    return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e)
+def window_features(obs: Observation, guess: tuple | None = None,
+                    reading: WindowReading | None = None) -> WindowFeatures:
+    """The features of one observed window around a base: ``guess`` (pos, vel (N, 2) at frame H, log m
+    (N,), e: an earlier pass's estimate) when given, else the window's kinematic reading. ``reading``:
+    that reading, when already made (a second pass reuses the first's)."""
+    reading = reading if reading is not None else read(obs)
+    if guess is None:
+        guess = reading.state.pos, reading.state.vel, reading.log_m, reading.e
+    pos, vel, log_m, e = (np.asarray(guess[0], float), np.asarray(guess[1], float), np.asarray(guess[2], float),
+                          float(guess[3]))
+    misses = _misses(obs, pos, vel, log_m, e)
+    node_vec, node_scalar = _node_features(obs, reading.seen, reading.state, pos, vel, log_m, e, misses)
+    edge_index, edge_vec, edge_scalar = _edge_features(obs, reading.readings, vel)
+    return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e, reading)
 
 
 def _slots(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +105,7 @@ def _slots(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _misses(obs: Observation, pos, vel, log_m, e) -> np.ndarray:
-    """(SLOTS, N, 2) by how much the base reading misses each observed frame: the observed positions
+    """(SLOTS, N, 2) by how much the base misses each observed frame: the observed positions
     less the exact engine's run back from the base state at H with the base m and e, in NOISE_SCALE,
     each cut to MISS_CLIP; zeros where the engine cannot run it. What a fit would look at first: where
     the reading is wrong, and how."""
@@ -92,8 +119,9 @@ def _misses(obs: Observation, pos, vel, log_m, e) -> np.ndarray:
     return out
 
 
-def _node_features(obs: Observation, seen, state, log_m, e, misses) -> tuple[np.ndarray, np.ndarray]:
-    pos, vel = state.pos, state.vel
+def _node_features(obs: Observation, seen, state, pos, vel, log_m, e, misses) -> tuple[np.ndarray, np.ndarray]:
+    """``state``: the kinematic reading (where it came from, and on how many frames); pos, vel, log m, e:
+    the base the network corrects."""
     x, mask = _slots(obs)
     x_h = obs.observed[-1]
     track = (x - x_h) * mask[:, None, None]  # (SLOTS, N, 2) relative to frame H

@@ -1,17 +1,24 @@
-"""``method=learned``: amortised inference, one network pass for a whole batch of windows.
+"""``method=learned``: amortised inference, one batched network pass per stage for a whole batch.
 
 Three calls, as in learning_to_simulate: the window's features (``features.py``, NumPy), the
-network (``network.py``, corrections to the kinematic reading), then physics: θ = the corrected
-state at frame H, log m, e; its backward run through the exact engine gives the contacts (and so
-the groups, as for ``method=fit``), and the exact engine forecasts from it. ``refine=K`` then runs
-K Levenberg–Marquardt iterations of ``fit.py`` from θ.
+network (``network.py``, corrections to a base), then physics: θ = the corrected state at frame H,
+log m, e; its backward run through the exact engine gives the contacts (and so the groups, as for
+``method=fit``), and the exact engine forecasts from it.
+
+An identifier is a sequence of passes (iterative amortised inference): the first corrects the
+kinematic reading; each later one reads the features rebuilt around the estimate before it (above
+all, by how much that estimate misses the observed frames) and corrects that estimate. Each pass
+is trained on its predecessors' outputs (``training.py``). ``refine=K`` then runs K
+Levenberg–Marquardt iterations of ``fit.py`` from θ.
 """
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
 from torch_geometric.data import Batch, Data
 
 from ..model.checkpoint import SCHEMA_VERSION
@@ -20,7 +27,7 @@ from .features import WindowFeatures, window_features
 from .fit import E_BOUNDS, backward_contacts, refine
 from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import Observation
-from .solver_model import pack
+from .solver_model import pack, unpack
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "identify.ckpt"
 CHECKPOINT_KIND = "pignn.identify"  # the marker an identify checkpoint carries in its hyper-parameters
@@ -46,8 +53,9 @@ def network_inputs(batch, rotation: torch.Tensor | None = None) -> tuple[torch.T
     return x, edge_attr
 
 
-def load_identifier(path=None) -> IdentifyNet:
-    """The network of an identify checkpoint (``pretrained/identify.ckpt`` when ``path`` is None)."""
+def load_identifier(path=None) -> nn.ModuleList:
+    """The passes of an identify checkpoint (``pretrained/identify.ckpt`` when ``path`` is None), first
+    pass first."""
     path = Path(path) if path is not None else PRETRAINED
     if not path.is_file():
         raise ValueError(f"checkpoint={path}: no such file")
@@ -58,9 +66,23 @@ def load_identifier(path=None) -> IdentifyNet:
     except Exception:
         raise ValueError(f"checkpoint={path}: not an identify checkpoint (python -m pignn.train "
                          "+experiment=identify makes one)") from None
-    net = IdentifyNet(hp["node_dim"], hp["edge_dim"], hp["hidden"], hp["layers"])
-    net.load_state_dict({k.removeprefix("net."): v for k, v in ckpt["state_dict"].items() if k.startswith("net.")})
-    return net.eval()
+    shapes = [*hp.get("frozen_shapes", []), [hp["hidden"], hp["layers"]]]
+    passes = nn.ModuleList(IdentifyNet(hp["node_dim"], hp["edge_dim"], hidden, layers) for hidden, layers in shapes)
+    state = ckpt["state_dict"]
+    for k, net in enumerate(passes):  # the frozen passes are frozen.0, frozen.1, ...; the pass trained last is net
+        prefix = "net." if k == len(passes) - 1 else f"frozen.{k}."
+        net.load_state_dict({key.removeprefix(prefix): v for key, v in state.items() if key.startswith(prefix)})
+    return passes.eval()
+
+
+def passes_digest(passes) -> str:
+    """A short hash of the passes' weights: the key of the training windows built on their outputs."""
+    h = hashlib.sha256()
+    for net in passes:
+        for key, value in net.state_dict().items():
+            h.update(key.encode())
+            h.update(value.detach().cpu().numpy().tobytes())
+    return h.hexdigest()[:12]
 
 
 def ship_checkpoint(src, dst=PRETRAINED) -> Path:
@@ -75,9 +97,29 @@ def ship_checkpoint(src, dst=PRETRAINED) -> Path:
 
 
 @torch.no_grad()
-def learned_thetas(net: IdentifyNet, observations: list[Observation]) -> list[tuple]:
-    """Per window (θ (5N+1,), log-m standard deviation (N,), e standard deviation): one batched pass."""
+def run_passes(passes, observations: list[Observation]) -> tuple[list[WindowFeatures], list[tuple] | None]:
+    """The features each window shows the last of ``passes``, and that pass's output per window
+    (θ (5N+1,), log-m standard deviation (N,), e standard deviation); (the first features, None)
+    when there are no passes. One batched network call per pass."""
     feats = [window_features(obs) for obs in observations]
+    thetas = None
+    for k, net in enumerate(passes):
+        if k:  # the features around the last pass's estimate, on the same kinematic reading
+            feats = [window_features(obs, unpack(theta, obs.n), f.reading)
+                     for obs, f, (theta, _, _) in zip(observations, feats, thetas)]
+        thetas = _corrected(net, feats)
+    return feats, thetas
+
+
+def learned_thetas(passes, observations: list[Observation]) -> list[tuple]:
+    """Per window (θ (5N+1,), log-m standard deviation (N,), e standard deviation) after every pass."""
+    if not len(passes):
+        raise ValueError("an identifier needs at least one pass")
+    return run_passes(passes, observations)[1]
+
+
+def _corrected(net: IdentifyNet, feats: list[WindowFeatures]) -> list[tuple]:
+    """One pass over a batch: each window's base corrected by the network."""
     batch = Batch.from_data_list([as_graph(f) for f in feats])
     x, edge_attr = network_inputs(batch)
     out = net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
@@ -95,8 +137,9 @@ def learned_thetas(net: IdentifyNet, observations: list[Observation]) -> list[tu
 
 
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,
-                      net: IdentifyNet | None = None, tol: float = 0.0) -> list[Estimate]:
-    """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it)."""
+                      net: nn.ModuleList | None = None, tol: float = 0.0) -> list[Estimate]:
+    """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it);
+    ``net``: the passes of ``load_identifier``, when already loaded."""
     net = net if net is not None else load_identifier(checkpoint)
     out = []
     for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations)):

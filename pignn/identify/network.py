@@ -24,6 +24,7 @@ class IdentifyNet(nn.Module):
 
     def __init__(self, node_dim: int, edge_dim: int, hidden: int = 96, layers: int = 3):
         super().__init__()
+        self.hidden, self.layers = hidden, layers  # a later pass's checkpoint records its frozen passes' shapes
         self.core = EncodeProcess(node_dim, edge_dim, hidden, layers, attention=False)
         self.state = mlp(hidden, hidden, 4)
         self.mass = mlp(hidden, hidden, 2)

@@ -4,6 +4,9 @@ The LightningModule has one ``_step`` for every stage: per-body state (Δp, Δv 
 centred in each true group (only ratios within a group are identifiable), the scene's e, and the
 log-variance heads (a Gaussian NLL on the detached errors, so the variances never pull the means).
 Training turns each scene by a random angle (the physics has no preferred direction).
+
+``identify.first_passes`` names an identify checkpoint whose passes run first, frozen: the run then
+trains one more pass on their estimates (``learned.py``), and its checkpoint holds them all.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from pignn.reports.report import write_metrics_json
 from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
 from .fit import E_BOUNDS
-from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, network_inputs
+from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, load_identifier, network_inputs
 from .network import POS_SCALE, IdentifyNet
 from .observation import H_RANGE
 from .score import MASS_RATIO_TOL
@@ -35,12 +38,14 @@ TERMS = ("state", "mass", "restitution", "variance")
 class IdentifyModule(L.LightningModule):
     """The network and its loss; ``cfg`` is the run's ``identify`` section (plain containers)."""
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg: dict, frozen=()):
         super().__init__()
         cfg = {**cfg, "kind": CHECKPOINT_KIND, "node_dim": 2 * NODE_VEC + NODE_SCALAR,
-               "edge_dim": 2 * EDGE_VEC + EDGE_SCALAR}
+               "edge_dim": 2 * EDGE_VEC + EDGE_SCALAR,
+               "frozen_shapes": [[net.hidden, net.layers] for net in frozen]}
         self.save_hyperparameters({"cfg": cfg})
         self.cfg = cfg
+        self.frozen = torch.nn.ModuleList(frozen).requires_grad_(False)  # in the checkpoint; never trained here
         self.net = IdentifyNet(cfg["node_dim"], cfg["edge_dim"], cfg["hidden"], cfg["layers"])
         self.test_metrics: dict = {}
 
@@ -78,7 +83,7 @@ class IdentifyModule(L.LightningModule):
                              if k.startswith("test/")}
 
     def configure_optimizers(self):
-        opt = torch.optim.AdamW(self.parameters(), lr=self.cfg["lr"], weight_decay=self.cfg["weight_decay"])
+        opt = torch.optim.AdamW(self.net.parameters(), lr=self.cfg["lr"], weight_decay=self.cfg["weight_decay"])
         steps = self.trainer.estimated_stepping_batches
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(int(steps), 1),
                                                            eta_min=self.cfg["lr"] * self.cfg["min_lr_ratio"])
@@ -126,13 +131,13 @@ def _nll(err: torch.Tensor, log_var: torch.Tensor) -> torch.Tensor:
 class IdentifyData(L.LightningDataModule):
     """The cached training and validation windows (``dataset.cached_split``); the test split is val."""
 
-    def __init__(self, cfg: dict, root):
+    def __init__(self, cfg: dict, root, passes=()):
         super().__init__()
-        self.cfg, self.root = cfg, root
+        self.cfg, self.root, self.passes = cfg, root, passes
 
     def setup(self, stage=None):
-        self.train_set = cached_split(self.cfg, "train", self.cfg["n_train"], self.root)
-        self.val_set = cached_split(self.cfg, "val", self.cfg["n_val"], self.root)
+        self.train_set = cached_split(self.cfg, "train", self.cfg["n_train"], self.root, self.passes)
+        self.val_set = cached_split(self.cfg, "val", self.cfg["n_val"], self.root, self.passes)
 
     def train_dataloader(self):
         return DataLoader(self.train_set, batch_size=self.cfg["batch_size"], shuffle=True)
@@ -158,6 +163,11 @@ def validate_identify(icfg: dict) -> None:
         if (not isinstance(pair, (list, tuple)) or len(pair) != 2 or pair[0] > pair[1] or pair[0] < low
                 or (high is not None and pair[1] > high)):
             fail(key, f"must be [low, high] within [{low}, {high if high is not None else 'inf'}]")
+    before, given = icfg.get("passes_before", 0), icfg.get("first_passes")
+    if before and given is None:
+        fail("first_passes", f"must name the identify checkpoint of the {before} pass(es) this pass follows")
+    if given is not None and (not Path(given).is_file() or len(load_identifier(given)) != before):
+        fail("first_passes", f"must be an identify checkpoint of identify.passes_before={before} pass(es)")
     if not icfg["n_bodies"] or any(not isinstance(n, int) or n < 2 for n in icfg["n_bodies"]):
         fail("n_bodies", "must be a non-empty list of body counts >= 2 (every disk must collide)")
     for key in ("zero_noise_share", "noise_known_share"):
@@ -176,11 +186,12 @@ def train_identify(cfg: dict, run_dir: Path) -> dict:
         torch.set_num_threads(int(cfg["threads"]))
     L.seed_everything(cfg["seed"], workers=True)
     icfg = cfg["identify"]
+    frozen = load_identifier(icfg["first_passes"]) if icfg.get("first_passes") is not None else ()
     t0 = time.perf_counter()
-    data = IdentifyData(icfg, cfg["data"]["root"])
+    data = IdentifyData(icfg, cfg["data"]["root"], frozen)
     data.setup()
     data_seconds = time.perf_counter() - t0
-    module = IdentifyModule(icfg)
+    module = IdentifyModule(icfg, list(frozen))
     trainer = L.Trainer(**cfg["trainer"], default_root_dir=str(run_dir),
                         logger=built_from_specs(cfg.get("logger"), save_dir=str(run_dir)) or False,
                         callbacks=built_from_specs(cfg.get("callbacks"), dirpath=str(run_dir / "checkpoints")))
@@ -190,6 +201,7 @@ def train_identify(cfg: dict, run_dir: Path) -> dict:
     best = trainer.checkpoint_callback.best_model_path if trainer.checkpoint_callback else None
     trainer.test(module, datamodule=data, ckpt_path=best or None, verbose=False)
     metrics = {**module.test_metrics, "fit_seconds": round(fit_seconds, 1), "data_seconds": round(data_seconds, 1),
-               "epochs": trainer.current_epoch, "parameters": sum(p.numel() for p in module.net.parameters())}
+               "epochs": trainer.current_epoch, "parameters": sum(p.numel() for p in module.net.parameters()),
+               "passes": len(frozen) + 1}
     write_metrics_json(run_dir, metrics)
     return metrics

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from pignn.identify import Observation, identify
 from pignn.identify.events import run_logged
@@ -100,12 +101,17 @@ def test_the_shipped_checkpoint_is_small():
     assert PRETRAINED.stat().st_size < 5 * 2**20
 
 
+def tiny_identify(tmp_path, *overrides, experiment="identify"):
+    return compose([f"+experiment={experiment}", "identify.n_train=24", "identify.n_val=8", "identify.workers=1",
+                    "identify.hidden=16", "identify.layers=1", "identify.batch_size=8", "trainer.max_epochs=1",
+                    "trainer.enable_progress_bar=false", "trainer.accelerator=cpu", f"data.root={tmp_path / 'data'}",
+                    *overrides])
+
+
 def test_experiment_identify_trains_and_writes_a_loadable_checkpoint(tmp_path):
     from pignn.identify.training import train_identify
 
-    cfg = compose(["+experiment=identify", "identify.n_train=24", "identify.n_val=8", "identify.workers=1",
-                   "identify.hidden=16", "identify.layers=1", "identify.batch_size=8", "trainer.max_epochs=1",
-                   "trainer.enable_progress_bar=false", "trainer.accelerator=cpu", f"data.root={tmp_path / 'data'}"])
+    cfg = tiny_identify(tmp_path)
     assert cfg["task"] == "identify"
     metrics = train_identify(cfg, tmp_path / "run")
     assert (tmp_path / "run" / "checkpoints" / "last.ckpt").is_file()
@@ -114,6 +120,33 @@ def test_experiment_identify_trains_and_writes_a_loadable_checkpoint(tmp_path):
     net = load_identifier(tmp_path / "run" / "checkpoints" / "last.ckpt")
     est = identify(TINY, steps=3, checkpoint=tmp_path / "run" / "checkpoints" / "last.ckpt")
     assert sum(p.numel() for p in net.parameters()) < 50_000 and est.positions.shape == (4, 3, 2)
+
+
+def test_a_second_pass_trains_on_the_first_passes_estimate_and_ships_with_it(tmp_path):
+    from pignn.identify.learned import run_passes
+    from pignn.identify.solver_model import unpack
+    from pignn.identify.training import train_identify
+
+    first = tmp_path / "one" / "checkpoints" / "last.ckpt"
+    train_identify(tiny_identify(tmp_path), tmp_path / "one")
+    with pytest.raises(ValueError, match="config: identify.first_passes must name"):
+        train_identify(tiny_identify(tmp_path, experiment="identify_pass2"), tmp_path / "bad")
+    with pytest.raises(ValueError, match="config: identify.first_passes must be an identify checkpoint of"):
+        train_identify(tiny_identify(tmp_path, f"identify.first_passes={first}"), tmp_path / "bad")
+    metrics = train_identify(tiny_identify(tmp_path, f"identify.first_passes={first}", experiment="identify_pass2"),
+                             tmp_path / "two")
+    passes = load_identifier(tmp_path / "two" / "checkpoints" / "last.ckpt")
+    assert metrics["passes"] == 2 and len(passes) == 2
+    one = load_identifier(first)[0]
+    assert all(torch.equal(a, b) for a, b in zip(one.state_dict().values(), passes[0].state_dict().values()))
+    # the second pass reads the features rebuilt around the first pass's estimate
+    obs = Observation.from_dict(TINY)
+    _, ((theta, _, _),) = run_passes(passes[:1], [obs])
+    (feat,), _ = run_passes(passes, [obs])
+    pos, vel, log_m, e = unpack(theta, obs.n)
+    assert np.allclose(feat.base_pos, pos) and np.allclose(feat.base_vel, vel) and feat.base_e == pytest.approx(e)
+    est = identify(TINY, steps=3, checkpoint=tmp_path / "two" / "checkpoints" / "last.ckpt")
+    assert est.positions.shape == (4, 3, 2)
 
 
 def test_training_windows_do_not_depend_on_the_worker_count():

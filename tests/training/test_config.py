@@ -22,6 +22,8 @@ def test_default_config_is_valid_and_holds_the_contract_keys():
 
 
 EXPERIMENTS = {
+    # a later pass of the identifier: trained on the estimates of the checkpoint it must be given
+    "identify_pass2": lambda c: c.get("task") == "identify" and c["identify"]["passes_before"] == 1,
     "ablation_noattn": lambda c: c["model"]["attention"] is False,
     "ablation_nophys": lambda c: c["loss"]["energy"] == c["loss"]["momentum"] == c["loss"]["collision"] == 0,
     "ablation_fullgraph": lambda c: c["graph"]["kind"] == "full",

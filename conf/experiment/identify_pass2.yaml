@@ -1,0 +1,12 @@
+# @package _global_
+# python -m pignn.train +experiment=identify_pass2 identify.first_passes=PASS1.ckpt threads=1
+# The second pass of pignn/pretrained/identify.ckpt (docs/identify.md): the passes of first_passes
+# (the best epoch of +experiment=identify) run first, frozen; this pass reads the features rebuilt
+# around their estimate (by how much it misses the observed frames, above all) and corrects it.
+# The same windows as the first pass (the same seed), made again around that estimate.
+defaults:
+  - identify
+  - _self_
+name: identify_pass2
+identify:
+  passes_before: 1         # identify.first_passes= must name a checkpoint of one pass
