@@ -4,9 +4,9 @@
 # paper_model_rollout). The same data and two-frame windows as stage 3; the energy and momentum terms
 # of the loss weigh 5x more (0.5 each: the conservation rates are the figures the paper model misses),
 # at half stage 3's lr. Only loss weights and schedule change: the model and its inference are the paper's.
-# 10 epochs, ~2.5 min each with threads=1 on this 2-core machine beside one other job. Stages 5, 6 and 7
-# run it again from the last one's best epoch with loss.energy=loss.momentum=1.0, 2.0, then 4.0, and
-# trainer.max_epochs=12, 12, then 8 (README, "The paper's model as written"); paper.ckpt is stage 7.
+# 10 epochs, ~2.5 min each with threads=1 on this 2-core machine beside one other job. Stages 5 to 9
+# run it again from the last one's best epoch with loss.energy=loss.momentum=1, 2, 4, 8, then 16, and
+# trainer.max_epochs=12, 12, 8, 8, then 8 (README, "The paper's model as written"); paper.ckpt is stage 9.
 defaults:
   - paper_model_rollout
   - _self_
