@@ -29,7 +29,7 @@ from .solver_model import unpack
 from .suite import draw_case
 
 SPLITS = {"train": 0, "val": 1}  # the stream of each split under the run's seed
-FORMAT = 5  # bump when the features or targets change: the cache key holds it
+FORMAT = 7  # bump when the features or targets change: the cache key holds it
 
 
 def _sample(cfg: dict, ss: np.random.SeedSequence, passes=()) -> dict:

@@ -56,7 +56,7 @@ DEFAULT_REFINE = 5  # LM iterations of the learned_refine row (dev draw seed=200
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "true_fd": "true m and e, finite-difference velocity",
           "true_line": "true m and e, the state read off the window (starts.last_state)",
-          "learned": "learned (GNN, one batched pass)",
+          "learned": "learned (GNN passes, each one batched call)",
           "learned_refine": "learned + refine (LM iterations from the learned guess)",
           "fit": "fit (LM, Jacobian through resolve_frame)",
           "bound": "linearised Cramér–Rao draw (reads the truth: a reference)"}

@@ -8,9 +8,10 @@ as well as the raw tracks:
   last contact's outgoing line) and the base (log m, e) read off the pair contacts seen
   (``starts.pair_readings``: contact time, normal, kicks; momentum and restitution);
 - per body: its track relative to its own position at frame H over the last ``SLOTS`` frames, by how
-  much the base reading misses each of those frames (the exact engine run back from it), its
-  velocity lines before and after its contacts, the finite difference at H, r, σ, H, and where its
-  base state comes from (line, contact line or finite difference, and on how many frames);
+  much the base misses each of those frames (the exact engine run back from it), its velocity
+  lines before and after its contacts, the finite difference at H, r, σ, H, where its base state
+  comes from (line, contact line or finite difference, and on how many frames), and the state the
+  base m and e give through its last contact from both incoming lines (``starts.law_state``);
 - per pair that came within ``CLOSE_GAP`` of touching (both directions): their relative track,
   the gap per frame, the pair's own mass-ratio and e readings, whether they were read with a
   contact time, and how much of each kick the noise could be.
@@ -28,14 +29,15 @@ import numpy as np
 from .events import backward_frames
 from .observation import Observation
 from .starts import (CONTACT_LINE, LINE, PairReading, StateReading, contact_guess, finite_difference,
-                     first_line_state, kinks, last_state, noise_level, pair_readings, read_window)
+                     first_line_state, kinks, last_state, law_state, noise_level, pair_readings, read_window)
 
 SLOTS = 16  # frames of track the network sees: the last SLOTS of the window (H ≤ 15 fits whole)
 CLOSE_GAP = 0.5  # m: a pair whose smallest gap in the window (less 4 σ) falls below this gets an edge
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top of CLOSE_GAP
 NOISE_SCALE = 0.01  # m: σ as the network sees it, σ / NOISE_SCALE
-MISS_CLIP = 20.0  # the base reading's misses, in NOISE_SCALE, are cut to this length (a wild reading misses by metres)
-NODE_VEC, NODE_SCALAR = 2 * SLOTS + 4, SLOTS + 9
+VEL_UNIT = 0.05  # m/s: the law state's velocity step from the base, as the network sees it
+MISS_CLIP = 20.0  # the base's misses (in NOISE_SCALE) and law steps are cut to this length (a wild base misses by metres)
+NODE_VEC, NODE_SCALAR = 2 * SLOTS + 6, SLOTS + 11
 EDGE_VEC, EDGE_SCALAR = SLOTS + 1, SLOTS + 11
 
 
@@ -89,7 +91,8 @@ def window_features(obs: Observation, guess: tuple | None = None,
     pos, vel, log_m, e = (np.asarray(guess[0], float), np.asarray(guess[1], float), np.asarray(guess[2], float),
                           float(guess[3]))
     misses = _misses(obs, pos, vel, log_m, e)
-    node_vec, node_scalar = _node_features(obs, reading.seen, reading.state, pos, vel, log_m, e, misses)
+    law = law_state(obs, reading.seen, reading.readings, log_m, e)
+    node_vec, node_scalar = _node_features(obs, reading.seen, reading.state, pos, vel, log_m, e, misses, law)
     edge_index, edge_vec, edge_scalar = _edge_features(obs, reading.readings, vel)
     return WindowFeatures(node_vec, node_scalar, edge_index, edge_vec, edge_scalar, pos, vel, log_m, e, reading)
 
@@ -114,27 +117,38 @@ def _misses(obs: Observation, pos, vel, log_m, e) -> np.ndarray:
     if run is None:
         return out
     miss = (obs.observed - run[0])[-SLOTS:] / NOISE_SCALE
-    length = np.linalg.norm(miss, axis=-1, keepdims=True)
-    out[SLOTS - len(miss):] = miss * np.minimum(1.0, MISS_CLIP / np.maximum(length, 1e-300))
+    out[SLOTS - len(miss):] = _cut(miss)
     return out
 
 
-def _node_features(obs: Observation, seen, state, pos, vel, log_m, e, misses) -> tuple[np.ndarray, np.ndarray]:
+def _cut(vectors: np.ndarray) -> np.ndarray:
+    """(…, 2) vectors cut to length MISS_CLIP."""
+    length = np.linalg.norm(vectors, axis=-1, keepdims=True)
+    return vectors * np.minimum(1.0, MISS_CLIP / np.maximum(length, 1e-300))
+
+
+def _node_features(obs: Observation, seen, state, pos, vel, log_m, e, misses, law) -> tuple[np.ndarray, np.ndarray]:
     """``state``: the kinematic reading (where it came from, and on how many frames); pos, vel, log m, e:
-    the base the network corrects."""
+    the base the network corrects; ``law``: the state the base m and e give through each body's last
+    contact (``starts.law_state``), zeros where there is none."""
     x, mask = _slots(obs)
     x_h = obs.observed[-1]
     track = (x - x_h) * mask[:, None, None]  # (SLOTS, N, 2) relative to frame H
     _, vel_first = first_line_state(obs, seen)
     _, vel_fd = finite_difference(obs)
+    # the law state as a step from the base, each cut like the misses (a wrong m or e may send it metres off)
+    law_vel = np.where(law.known[:, None], _cut((law.vel - vel) / VEL_UNIT), 0.0)
+    law_pos = np.where(law.known[:, None], _cut((law.pos - pos) / NOISE_SCALE), 0.0)
     vec = np.concatenate([track.transpose(1, 0, 2), misses.transpose(1, 0, 2),
-                          np.stack([vel, vel_first, vel_fd, (pos - x_h) / NOISE_SCALE], axis=1)], axis=1)
+                          np.stack([vel, vel_first, vel_fd, (pos - x_h) / NOISE_SCALE, law_vel, law_pos], axis=1)],
+                         axis=1)
     sigma = noise_level(obs)
     bent = kinks(obs).sum(axis=0)
     scalar = np.column_stack([np.broadcast_to(mask, (obs.n, SLOTS)), obs.radii, np.full(obs.n, sigma / NOISE_SCALE),
                               np.full(obs.n, obs.window / SLOTS), log_m - np.log(obs.radii**2),
                               np.full(obs.n, e), bent / obs.window,
-                              state.source == LINE, state.source == CONTACT_LINE, state.frames / SLOTS])
+                              state.source == LINE, state.source == CONTACT_LINE, state.frames / SLOTS,
+                              law.known, law.since / (SLOTS * obs.dt)])
     return vec, scalar
 
 

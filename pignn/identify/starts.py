@@ -296,6 +296,73 @@ def _anchored(obs: Observation, c: SeenContact, around, sigma: float) -> PairRea
     return PairReading(c.body, c.partner, c.frame, log_ratio, e, t_c, at, vel_after, tuple(on_line), share)
 
 
+@dataclass(frozen=True)
+class LawState:
+    """The state at frame H that Newton's law of restitution gives each body from its last contact:
+    pos, vel (N, 2) (NaN where there is none), ``known`` (N,) bools, ``since`` (N,) s from that
+    contact to frame H."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    known: np.ndarray
+    since: np.ndarray
+
+
+def law_state(obs: Observation, seen: tuple, readings: list[PairReading], log_m: np.ndarray, e: float) -> LawState:
+    """Per body whose last seen contact is with another body, where both have an incoming line that
+    follows every other contact they were seen in: the contact time and normal where those lines
+    touch (as :func:`pair_readings`), the outgoing velocity that paper eq. 4 gives with the masses
+    exp(``log_m``) and ``e``, and that outgoing line carried to frame H. Exact when m and e are, and
+    nothing touched the body since (where the contact was read, :func:`pair_readings`, its outgoing
+    line must hold to H); unlike the outgoing line it needs no frame after the contact, and its
+    precision is the incoming lines' (a later pass reads it around an estimate of m, e)."""
+    contacts, runs = seen
+    holds = {(c.body, c.partner, c.frame): c.on_line for c in readings if c.time is not None}
+    n_bodies, t_h = obs.n, obs.window * obs.dt
+    pos, vel = np.full((n_bodies, 2), np.nan), np.full((n_bodies, 2), np.nan)
+    known, since = np.zeros(n_bodies, dtype=bool), np.zeros(n_bodies)
+    m, r = np.exp(log_m), obs.radii
+    for body in range(n_bodies):
+        mine = [c for c in contacts if body in (c.body, c.partner)]
+        if not mine or mine[-1].partner < 0:
+            continue
+        c = mine[-1]
+        pair = (c.body, c.partner)
+        around = [_around(runs[b], c.frame) for b in pair]
+        if (any(a is None for a in around) or runs[body][-1][0] > c.frame + 2
+                or not all(_follows_every_contact(contacts, c, b, a[0]) for b, a in zip(pair, around))):
+            continue  # a chain, or a velocity change after the contact (a kink no seen contact explains)
+        side = pair.index(body)
+        on_line = holds.get((c.body, c.partner, c.frame), (None, None))[side]
+        if on_line is not None and on_line[1] != obs.window:
+            continue  # the frames after the contact leave its outgoing line: something else touched it
+        (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, a[0], 0) for b, a in zip(pair, around))
+        t_c = float(contact_times((p_j - p_i)[None], (v_j - v_i)[None], np.array([r[pair[0]] + r[pair[1]]]))[0])
+        earliest = (max(around[0][0][-1], around[1][0][-1]) - TIME_SLACK) * obs.dt
+        if not np.isfinite(t_c) or not earliest <= t_c <= t_h:
+            continue
+        normal = (p_j - p_i) + (v_j - v_i) * t_c
+        normal /= np.linalg.norm(normal)
+        u_n = float((v_j - v_i) @ normal)
+        if u_n >= 0:
+            continue
+        m_i, m_j = m[pair[0]], m[pair[1]]
+        impulse = -(1.0 + e) * m_i * m_j / (m_i + m_j) * u_n * normal  # on j, −it on i (paper eq. 4)
+        p_in, v_in = (p_i, v_i) if side == 0 else (p_j, v_j)
+        v_out = v_in + (impulse if side else -impulse) / m[body]
+        pos[body] = p_in + v_in * t_c + v_out * (t_h - t_c)
+        vel[body], known[body], since[body] = v_out, True, t_h - t_c
+    return LawState(pos, vel, known, since)
+
+
+def _follows_every_contact(contacts: list[SeenContact], c: SeenContact, body: int, incoming: np.ndarray) -> bool:
+    """Whether ``body``'s incoming line to contact ``c`` ends within two frames of it and after every
+    other contact it was seen in by then (else something between them changed its velocity)."""
+    return incoming[-1] >= c.frame - 2 and all(
+        incoming[-1] > other.frame for other in contacts
+        if other is not c and body in (other.body, other.partner) and other.frame <= c.frame)
+
+
 def _kick(obs: Observation, body: int, at: np.ndarray, v: np.ndarray, n: np.ndarray, t_c: float,
           after: np.ndarray, sigma: float) -> tuple[float, float, tuple[int, int]] | None:
     """(Δv·n, its standard error from the noise, (first, last) frame used) of a body that left a

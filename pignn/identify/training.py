@@ -26,7 +26,7 @@ from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
 from .fit import E_BOUNDS
 from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, load_identifier, network_inputs
-from .network import POS_SCALE, IdentifyNet
+from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import H_RANGE
 from .score import MASS_RATIO_TOL
 
@@ -56,7 +56,7 @@ class IdentifyModule(L.LightningModule):
         rotation = _random_rotations(batch.num_graphs, self.device) if stage == "train" else None
         x, edge_attr = network_inputs(batch, rotation)
         out = self.net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
-        terms, errors = _loss_terms(out, batch, rotation)
+        terms, errors = _loss_terms(out, batch, rotation, self.cfg["loss"].get("velocity_unit", VEL_SCALE))
         weights = self.cfg["loss"]
         total = sum(weights[name] * terms[name] for name in TERMS)
         for name, value in {**terms, "total": total}.items():
@@ -100,8 +100,9 @@ def _random_rotations(graphs: int, device) -> torch.Tensor:
     return rot
 
 
-def _loss_terms(out: dict, batch, rotation) -> tuple[dict, dict]:
-    """The loss terms (Huber on errors in their units) and the raw errors (for the logged metrics)."""
+def _loss_terms(out: dict, batch, rotation, velocity_unit: float = VEL_SCALE) -> tuple[dict, dict]:
+    """The loss terms (Huber on errors in their units: POS_SCALE, ``velocity_unit``, MASS_UNIT, E_UNIT)
+    and the raw errors (for the logged metrics)."""
     target = batch.y_state.view(-1, 2, 2)
     if rotation is not None:
         target = torch.einsum("nij,ncj->nci", rotation[batch.batch], target)
@@ -114,7 +115,8 @@ def _loss_terms(out: dict, batch, rotation) -> tuple[dict, dict]:
     e_err = batch.base_e + out["e"] - batch.y_e
     zero = torch.zeros((), device=log_m.device)
     variance = _nll(mass_err.detach(), out["log_m_var"][ident]) + _nll(e_err.detach(), out["e_var"])
-    terms = {"state": huber_loss(state_err, torch.zeros_like(state_err)),
+    in_units = state_err * state_err.new_tensor([1.0, VEL_SCALE / velocity_unit])[:, None]
+    terms = {"state": huber_loss(in_units, torch.zeros_like(in_units)),
              "mass": huber_loss(mass_err / MASS_UNIT, torch.zeros_like(mass_err)) if ident.any() else zero,
              "restitution": huber_loss(e_err / E_UNIT, torch.zeros_like(e_err)),
              "variance": variance}
@@ -163,6 +165,8 @@ def validate_identify(icfg: dict) -> None:
         if (not isinstance(pair, (list, tuple)) or len(pair) != 2 or pair[0] > pair[1] or pair[0] < low
                 or (high is not None and pair[1] > high)):
             fail(key, f"must be [low, high] within [{low}, {high if high is not None else 'inf'}]")
+    if not icfg["loss"].get("velocity_unit", VEL_SCALE) > 0:
+        raise ValueError(f"config: identify.loss.velocity_unit must be > 0 m/s, got {icfg['loss']['velocity_unit']!r}")
     before, given = icfg.get("passes_before", 0), icfg.get("first_passes")
     if before and given is None:
         fail("first_passes", f"must name the identify checkpoint of the {before} pass(es) this pass follows")

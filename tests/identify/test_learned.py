@@ -186,7 +186,8 @@ def compose_evaluate():
 @pytest.mark.parametrize("override, key", [("identify.n_train=0", "identify.n_train"),
                                            ("identify.window=[5,40]", "identify.window"),
                                            ("identify.restitution=[0.0,1.0]", "identify.restitution"),
-                                           ("identify.n_bodies=[1]", "identify.n_bodies")])
+                                           ("identify.n_bodies=[1]", "identify.n_bodies"),
+                                           ("identify.loss.velocity_unit=0", "identify.loss.velocity_unit")])
 def test_a_bad_identify_setting_is_refused_at_start_up(tmp_path, override, key):
     from pignn.identify.training import train_identify
 

@@ -76,3 +76,26 @@ def test_an_exact_reading_misses_no_observed_frame():
     assert len(contacts) == 1
     misses = window_features(obs).node_vec[:, SLOTS:2 * SLOTS]  # in units of 0.01 m
     assert np.abs(misses).max() < 1e-6
+
+
+@pytest.mark.parametrize("apart", [1.1, 2.75])  # contact at 0.12 s, and at 0.94 s with one frame after it
+def test_the_law_state_with_the_true_masses_and_e_is_the_outgoing_state(apart):
+    from pignn.identify.starts import law_state
+
+    obs, vel, contacts = observed([[0, 0], [apart, 0.3]], [[1.1, 0.1], [-0.9, 0.0]], [1.0, 2.7], [0.4, 0.5], 0.7)
+    law = law_state(obs, read_window(obs), pair_readings(obs), np.log([1.0, 2.7]), 0.7)
+    assert law.known.all() and np.abs(law.vel - vel[-1]).max() < EXACT
+    assert np.abs(law.pos - np.array(obs.observed[-1])).max() < EXACT
+    assert np.allclose(law.since, 1.0 - contacts[0].time)
+    wrong = law_state(obs, read_window(obs), pair_readings(obs), np.log([1.0, 1.0]), 0.7)  # a wrong mass ratio gives another state
+    assert np.abs(wrong.vel - vel[-1]).max() > 0.1
+
+
+def test_a_chain_gets_no_law_state_for_the_disk_hit_twice():
+    obs, vel, contacts = observed([[-0.575, 0], [1.5, 0], [2.45, 0.1]], [[1.5, 0], [0, 0], [0, 0]], [1.0, 1.0, 1.0],
+                                  [0.4, 0.4, 0.4], 1.0)
+    from pignn.identify.starts import law_state
+
+    law = law_state(obs, read_window(obs), pair_readings(obs), np.zeros(3), 1.0)
+    assert not law.known[1]
+    assert law.known[0] and np.abs(law.vel[0] - vel[-1][0]).max() < EXACT
