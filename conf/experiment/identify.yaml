@@ -24,7 +24,7 @@ identify:
   weight_decay: 0.0
   min_lr_ratio: 0.02       # the cosine schedule ends at lr × this
   loss:                    # weights of the terms (each Huber in its unit: 0.01 m, velocity_unit, 5 % in m, 0.05 in e)
-    velocity_unit: 0.025   # m/s: the state term's unit of velocity error (a forecast 4 s out turns 0.025 m/s into 0.1 m)
+    velocity_unit: 0.01    # m/s: the state term's unit of velocity error (a forecast 4 s out turns 0.01 m/s into 0.04 m)
     state: 1.0
     mass: 1.0
     restitution: 1.0
