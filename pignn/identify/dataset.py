@@ -22,10 +22,9 @@ import torch
 
 from .events import contact_groups
 from .features import window_features
-from .learned import as_graph, passes_digest, run_passes
+from .learned import as_graph, features_around, passes_digest, run_passes
 from .network import POS_SCALE, VEL_SCALE
 from .observation import Observation
-from .solver_model import unpack
 from .suite import draw_case
 
 SPLITS = {"train": 0, "val": 1}  # the stream of each split under the run's seed
@@ -59,8 +58,8 @@ def _features_after(passes, obs: Observation):
     """The features the pass after ``passes`` reads: around their estimate, or the kinematic reading."""
     if not len(passes):
         return window_features(obs)
-    (feat,), ((theta, _, _),) = run_passes(passes, [obs])
-    return window_features(obs, unpack(theta, obs.n), feat.reading)
+    feats, thetas = run_passes(passes, [obs])
+    return features_around([obs], feats, thetas)[0]
 
 
 def _as_data(sample: dict):

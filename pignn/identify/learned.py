@@ -104,11 +104,18 @@ def run_passes(passes, observations: list[Observation]) -> tuple[list[WindowFeat
     feats = [window_features(obs) for obs in observations]
     thetas = None
     for k, net in enumerate(passes):
-        if k:  # the features around the last pass's estimate, on the same kinematic reading
-            feats = [window_features(obs, unpack(theta, obs.n), f.reading)
-                     for obs, f, (theta, _, _) in zip(observations, feats, thetas)]
+        if k:
+            feats = features_around(observations, feats, thetas)
         thetas = _corrected(net, feats)
     return feats, thetas
+
+
+def features_around(observations: list[Observation], feats: list[WindowFeatures], thetas: list[tuple]
+                    ) -> list[WindowFeatures]:
+    """The features around a pass's estimates ``thetas`` (as ``run_passes`` gives them), on the same
+    kinematic reading as ``feats``: what the next pass reads."""
+    return [window_features(obs, unpack(theta, obs.n), f.reading)
+            for obs, f, (theta, _, _) in zip(observations, feats, thetas)]
 
 
 def learned_thetas(passes, observations: list[Observation]) -> list[tuple]:

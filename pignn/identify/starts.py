@@ -269,14 +269,10 @@ def _anchored(obs: Observation, c: SeenContact, around, sigma: float) -> PairRea
     """The reading with its contact time (see :func:`pair_readings`), or None where the incoming
     lines do not touch by then, or a body has no frame on its outgoing line."""
     (pre_i, after_i), (pre_j, after_j) = around
-    dt, r = obs.dt, obs.radii
-    (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, run, 0) for b, run in ((c.body, pre_i), (c.partner, pre_j)))
-    t_c = float(contact_times((p_j - p_i)[None], (v_j - v_i)[None], np.array([r[c.body] + r[c.partner]]))[0])
-    earliest, latest = (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * dt, (c.frame + 1 + TIME_SLACK) * dt
-    if not np.isfinite(t_c) or not earliest <= t_c <= latest:
+    touch = _incoming_touch(obs, c, pre_i, pre_j, (c.frame + 1 + TIME_SLACK) * obs.dt)
+    if touch is None:
         return None
-    at = np.stack([p_i + v_i * t_c, p_j + v_j * t_c])
-    n = (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
+    (v_i, v_j), t_c, at, n = touch
     kicks, spread, on_line = [], [], []
     for side, (body, v, after) in enumerate(((c.body, v_i, after_i), (c.partner, v_j, after_j))):
         kick = _kick(obs, body, at[side], v, n, t_c, after, sigma)
@@ -321,7 +317,7 @@ def law_state(obs: Observation, seen: tuple, readings: list[PairReading], log_m:
     n_bodies, t_h = obs.n, obs.window * obs.dt
     pos, vel = np.full((n_bodies, 2), np.nan), np.full((n_bodies, 2), np.nan)
     known, since = np.zeros(n_bodies, dtype=bool), np.zeros(n_bodies)
-    m, r = np.exp(log_m), obs.radii
+    m = np.exp(log_m)
     for body in range(n_bodies):
         mine = [c for c in contacts if body in (c.body, c.partner)]
         if not mine or mine[-1].partner < 0:
@@ -336,21 +332,17 @@ def law_state(obs: Observation, seen: tuple, readings: list[PairReading], log_m:
         on_line = holds.get((c.body, c.partner, c.frame), (None, None))[side]
         if on_line is not None and on_line[1] != obs.window:
             continue  # the frames after the contact leave its outgoing line: something else touched it
-        (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, a[0], 0) for b, a in zip(pair, around))
-        t_c = float(contact_times((p_j - p_i)[None], (v_j - v_i)[None], np.array([r[pair[0]] + r[pair[1]]]))[0])
-        earliest = (max(around[0][0][-1], around[1][0][-1]) - TIME_SLACK) * obs.dt
-        if not np.isfinite(t_c) or not earliest <= t_c <= t_h:
+        touch = _incoming_touch(obs, c, around[0][0], around[1][0], t_h)
+        if touch is None:
             continue
-        normal = (p_j - p_i) + (v_j - v_i) * t_c
-        normal /= np.linalg.norm(normal)
+        (v_i, v_j), t_c, at, normal = touch
         u_n = float((v_j - v_i) @ normal)
         if u_n >= 0:
             continue
         m_i, m_j = m[pair[0]], m[pair[1]]
         impulse = -(1.0 + e) * m_i * m_j / (m_i + m_j) * u_n * normal  # on j, −it on i (paper eq. 4)
-        p_in, v_in = (p_i, v_i) if side == 0 else (p_j, v_j)
-        v_out = v_in + (impulse if side else -impulse) / m[body]
-        pos[body] = p_in + v_in * t_c + v_out * (t_h - t_c)
+        v_out = (v_i, v_j)[side] + (impulse if side else -impulse) / m[body]
+        pos[body] = at[side] + v_out * (t_h - t_c)
         vel[body], known[body], since[body] = v_out, True, t_h - t_c
     return LawState(pos, vel, known, since)
 
@@ -361,6 +353,20 @@ def _follows_every_contact(contacts: list[SeenContact], c: SeenContact, body: in
     return incoming[-1] >= c.frame - 2 and all(
         incoming[-1] > other.frame for other in contacts
         if other is not c and body in (other.body, other.partner) and other.frame <= c.frame)
+
+
+def _incoming_touch(obs: Observation, c: SeenContact, pre_i: np.ndarray, pre_j: np.ndarray, latest: float):
+    """Where the lines through the incoming runs ``pre_i``, ``pre_j`` of ``c``'s pair reach r_i + r_j:
+    ((v_i, v_j), t_c, the two positions then (2, 2), the normal n from body to partner); None where
+    they do not touch between their last frames (less TIME_SLACK) and ``latest`` (s)."""
+    (p_i, v_i), (p_j, v_j) = (line_fit(obs, b, run, 0) for b, run in ((c.body, pre_i), (c.partner, pre_j)))
+    reach = np.array([obs.radii[c.body] + obs.radii[c.partner]])
+    t_c = float(contact_times((p_j - p_i)[None], (v_j - v_i)[None], reach)[0])
+    earliest = (max(pre_i[-1], pre_j[-1]) - TIME_SLACK) * obs.dt
+    if not np.isfinite(t_c) or not earliest <= t_c <= latest:
+        return None
+    at = np.stack([p_i + v_i * t_c, p_j + v_j * t_c])
+    return (v_i, v_j), t_c, at, (at[1] - at[0]) / np.linalg.norm(at[1] - at[0])
 
 
 def _kick(obs: Observation, body: int, at: np.ndarray, v: np.ndarray, n: np.ndarray, t_c: float,

@@ -56,7 +56,7 @@ class IdentifyModule(L.LightningModule):
         rotation = _random_rotations(batch.num_graphs, self.device) if stage == "train" else None
         x, edge_attr = network_inputs(batch, rotation)
         out = self.net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
-        terms, errors = _loss_terms(out, batch, rotation, self.cfg["loss"].get("velocity_unit", VEL_SCALE))
+        terms, errors = _loss_terms(out, batch, rotation, self.cfg["loss"]["velocity_unit"])
         weights = self.cfg["loss"]
         total = sum(weights[name] * terms[name] for name in TERMS)
         for name, value in {**terms, "total": total}.items():
@@ -165,7 +165,7 @@ def validate_identify(icfg: dict) -> None:
         if (not isinstance(pair, (list, tuple)) or len(pair) != 2 or pair[0] > pair[1] or pair[0] < low
                 or (high is not None and pair[1] > high)):
             fail(key, f"must be [low, high] within [{low}, {high if high is not None else 'inf'}]")
-    if not icfg["loss"].get("velocity_unit", VEL_SCALE) > 0:
+    if not icfg["loss"]["velocity_unit"] > 0:
         raise ValueError(f"config: identify.loss.velocity_unit must be > 0 m/s, got {icfg['loss']['velocity_unit']!r}")
     before, given = icfg.get("passes_before", 0), icfg.get("first_passes")
     if before and given is None:
