@@ -23,8 +23,10 @@ identify:
   lr: 1.0e-3
   weight_decay: 0.0
   min_lr_ratio: 0.02       # the cosine schedule ends at lr × this
-  loss:                    # weights of the terms (each Huber in its unit: 0.01 m, velocity_unit, 5 % in m, 0.05 in e)
+  loss:                    # weights of the terms, each a Huber loss on its errors in its unit (position: 0.01 m)
     velocity_unit: 0.01    # m/s: the state term's unit of velocity error (a forecast 4 s out turns 0.01 m/s into 0.04 m)
+    mass_unit: 0.05        # log m: the mass term's unit (0.05: a 5 % ratio error)
+    restitution_unit: 0.05 # the restitution term's unit of e error
     state: 1.0
     mass: 1.0
     restitution: 1.0

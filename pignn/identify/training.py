@@ -30,8 +30,7 @@ from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import H_RANGE
 from .score import MASS_RATIO_TOL
 
-MASS_UNIT = 0.05  # log m error the loss counts as 1 (a 5 % ratio error)
-E_UNIT = 0.05  # e error the loss counts as 1
+UNITS = ("velocity_unit", "mass_unit", "restitution_unit")  # identify.loss keys: each error the loss counts as 1
 TERMS = ("state", "mass", "restitution", "variance")
 
 
@@ -56,7 +55,7 @@ class IdentifyModule(L.LightningModule):
         rotation = _random_rotations(batch.num_graphs, self.device) if stage == "train" else None
         x, edge_attr = network_inputs(batch, rotation)
         out = self.net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
-        terms, errors = _loss_terms(out, batch, rotation, self.cfg["loss"]["velocity_unit"])
+        terms, errors = _loss_terms(out, batch, rotation, *(self.cfg["loss"][unit] for unit in UNITS))
         weights = self.cfg["loss"]
         total = sum(weights[name] * terms[name] for name in TERMS)
         for name, value in {**terms, "total": total}.items():
@@ -100,9 +99,10 @@ def _random_rotations(graphs: int, device) -> torch.Tensor:
     return rot
 
 
-def _loss_terms(out: dict, batch, rotation, velocity_unit: float = VEL_SCALE) -> tuple[dict, dict]:
-    """The loss terms (Huber on errors in their units: POS_SCALE, ``velocity_unit``, MASS_UNIT, E_UNIT)
-    and the raw errors (for the logged metrics)."""
+def _loss_terms(out: dict, batch, rotation, velocity_unit: float, mass_unit: float, restitution_unit: float
+                ) -> tuple[dict, dict]:
+    """The loss terms (Huber on errors in their units: POS_SCALE, ``velocity_unit`` (m/s), ``mass_unit``
+    (in log m) and ``restitution_unit``) and the raw errors (for the logged metrics)."""
     target = batch.y_state.view(-1, 2, 2)
     if rotation is not None:
         target = torch.einsum("nij,ncj->nci", rotation[batch.batch], target)
@@ -117,8 +117,8 @@ def _loss_terms(out: dict, batch, rotation, velocity_unit: float = VEL_SCALE) ->
     variance = _nll(mass_err.detach(), out["log_m_var"][ident]) + _nll(e_err.detach(), out["e_var"])
     in_units = state_err * state_err.new_tensor([1.0, VEL_SCALE / velocity_unit])[:, None]
     terms = {"state": huber_loss(in_units, torch.zeros_like(in_units)),
-             "mass": huber_loss(mass_err / MASS_UNIT, torch.zeros_like(mass_err)) if ident.any() else zero,
-             "restitution": huber_loss(e_err / E_UNIT, torch.zeros_like(e_err)),
+             "mass": huber_loss(mass_err / mass_unit, torch.zeros_like(mass_err)) if ident.any() else zero,
+             "restitution": huber_loss(e_err / restitution_unit, torch.zeros_like(e_err)),
              "variance": variance}
     pos_err = state_err[:, 0].norm(dim=-1) * POS_SCALE  # m
     return terms, {"e": e_err.detach(), "mass": mass_err.detach(), "pos": pos_err.detach()}
@@ -165,8 +165,9 @@ def validate_identify(icfg: dict) -> None:
         if (not isinstance(pair, (list, tuple)) or len(pair) != 2 or pair[0] > pair[1] or pair[0] < low
                 or (high is not None and pair[1] > high)):
             fail(key, f"must be [low, high] within [{low}, {high if high is not None else 'inf'}]")
-    if not icfg["loss"]["velocity_unit"] > 0:
-        raise ValueError(f"config: identify.loss.velocity_unit must be > 0 m/s, got {icfg['loss']['velocity_unit']!r}")
+    for unit in UNITS:
+        if not icfg["loss"][unit] > 0:
+            raise ValueError(f"config: identify.loss.{unit} must be > 0, got {icfg['loss'][unit]!r}")
     before, given = icfg.get("passes_before", 0), icfg.get("first_passes")
     if before and given is None:
         fail("first_passes", f"must name the identify checkpoint of the {before} pass(es) this pass follows")

@@ -187,7 +187,8 @@ def compose_evaluate():
                                            ("identify.window=[5,40]", "identify.window"),
                                            ("identify.restitution=[0.0,1.0]", "identify.restitution"),
                                            ("identify.n_bodies=[1]", "identify.n_bodies"),
-                                           ("identify.loss.velocity_unit=0", "identify.loss.velocity_unit")])
+                                           ("identify.loss.velocity_unit=0", "identify.loss.velocity_unit"),
+                                           ("identify.loss.mass_unit=-0.01", "identify.loss.mass_unit")])
 def test_a_bad_identify_setting_is_refused_at_start_up(tmp_path, override, key):
     from pignn.identify.training import train_identify
 
