@@ -10,6 +10,7 @@ sweep_suites: []        # with sweep: also score every job's tested checkpoint o
 sweep_n_scenes: 100     # scenes per suite of sweep_suites
 test_split: true        # also score the checkpoint's own test split (regenerated if missing)
 correction: null          # null: as the checkpoint says; false: its prior alone (frame solver, no network); true: with its learned correction
+sensitivity: []         # offsets δ (m): per suite also the exact engine started δ off and the model's one-step position error
 horizon: false          # also the physics rates by rollout frame (bins of 10) and one step from the true state, on the test split
 n_scenes: 200           # scenes per suite (a suite's own n_scenes overrides it)
 seed: 0

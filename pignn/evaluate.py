@@ -25,7 +25,8 @@ def main(cfg: DictConfig) -> None:
                                   int(cfg["seed"]), bool(cfg["test_split"]), correction,
                                   bool(cfg["baselines"]), int(cfg["baseline_scenes"]),
                                   tuple(cfg["baseline_substeps"]), cfg.get("test_data") or {},
-                                  bool(cfg["horizon"]), observed=observed_options(cfg))
+                                  bool(cfg["horizon"]), observed=observed_options(cfg),
+                                  sensitivity=tuple(cfg["sensitivity"] or ()))
     scores = [f"{name} {metrics[f'{name}/accuracy']:.4f}" for name in (cfg.get("suites") or {})]
     if "accuracy" in metrics:
         scores.insert(0, f"test split {metrics['accuracy']:.4f}")

@@ -50,15 +50,15 @@ def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int, name: s
     return sample_scenes(SamplerConfig(**spec), n_scenes, [seed, 7])
 
 
-def chaos_floor(scenes, truths) -> dict:
-    """§6 metrics (``accuracy``, ``valid_time`` ...) of the exact engine started CHAOS_OFFSET m off:
-    the best any approximate method can do."""
+def chaos_floor(scenes, truths, offset: float = CHAOS_OFFSET) -> dict:
+    """§6 metrics (``accuracy``, ``valid_time`` ...) of the exact engine started ``offset`` m off (each
+    coordinate N(0, offset²)): at CHAOS_OFFSET, the best any approximate method can do."""
     rng = np.random.default_rng(0)
     nudged = []
     for s in scenes:
         for _ in range(NUDGE_TRIES):
             try:
-                nudged.append(s.with_state(s.positions + rng.normal(0, CHAOS_OFFSET, s.positions.shape),
+                nudged.append(s.with_state(s.positions + rng.normal(0, offset, s.positions.shape),
                                              s.velocities))
                 break
             except ValueError:
@@ -82,11 +82,29 @@ def suite_baselines(scenes, truths, preds, n_baseline: int, substeps: tuple) -> 
     return out
 
 
+def suite_sensitivity(model, scenes, truths, offsets: tuple) -> dict:
+    """How much error a suite forgives, beside how much the model makes: the exact engine started δ m off
+    for each δ of ``offsets`` (``offset_δ_accuracy``), and the model's position error one step from the
+    true state, over every frame (``one_step_error_{median,mean,p90}_mm``)."""
+    out = {f"offset_{delta:g}_accuracy": chaos_floor(scenes, truths, delta)["accuracy"] for delta in offsets}
+    errors = []
+    for k in range(len(truths[0].positions) - 1):
+        starts = [s.with_state_unchecked(t.positions[k], t.velocities[k]) for s, t in zip(scenes, truths)]
+        errors += [np.linalg.norm(p.positions[1] - t.positions[k + 1], axis=-1)
+                   for t, p in zip(truths, model.rollout(starts, 1))]
+    errors = 1e3 * np.concatenate(errors)
+    out.update({"one_step_error_median_mm": float(np.median(errors)), "one_step_error_mean_mm": float(errors.mean()),
+                "one_step_error_p90_mm": float(np.percentile(errors, 90))})
+    return out
+
+
 def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: int, baselines: bool = True,
                     baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
-                    figures: dict | None = None, run_dir: Path | None = None) -> tuple[dict, list]:
+                    figures: dict | None = None, run_dir: Path | None = None,
+                    sensitivity: tuple = ()) -> tuple[dict, list]:
     """Every suite against the exact engine; with ``figures`` and ``run_dir``, the first scene of the
-    largest pile-up suite animated side by side (exact | model | pymunk 100) into ``figures``."""
+    largest pile-up suite animated side by side (exact | model | pymunk 100) into ``figures``;
+    with ``sensitivity`` offsets (m), :func:`suite_sensitivity` too."""
     metrics, rows = {}, []
     piles = [n for n in suites if n.startswith("pileup")]
     animate = max(piles, key=lambda n: max(suites[n].get("n_bodies", [0]))) if piles else None
@@ -100,23 +118,32 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
         if baselines:
             m.update(suite_baselines(scenes, truths, preds, int(suite.get("baseline_scenes", baseline_scenes)),
                                      tuple(baseline_substeps)))
+        if sensitivity:
+            m.update(suite_sensitivity(model, scenes, truths, tuple(sensitivity)))
         metrics.update({f"{name}/{k}": v for k, v in m.items()})
         if name == animate and figures is not None and run_dir is not None:
             figures[f"Pile-up ({name}, scene 0): exact engine, this model, pymunk at 100 substeps"] = \
                 side_by_side_gif(scenes[0], {"exact engine": truths[0], "this model": preds[0],
                                              "pymunk, 100 substeps": simulate(scenes[0], None, "pymunk")},
                                  Path(run_dir) / "figures" / f"{name}.gif")
-        rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]}})
+        rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]},
+                     **{k: v for k, v in m.items() if k.startswith(("offset_", "one_step_error"))}})
         log.info("suite %s: accuracy %.4f (%.1f s)", name, m["accuracy"], time.perf_counter() - t0)
     return metrics, rows
 
 
 def suites_section(rows: list, baselines: bool) -> str:
-    """The suite table, with a line that says which scenes each baseline column was scored on."""
+    """The suite table, with a line that says which scenes each baseline column was scored on, and
+    the sensitivity table where there is one."""
     note = ("\n`chaos_floor_*`: the exact engine started 1e-6 m off, on all the suite's scenes. "
             "`pymunk*_accuracy` (corrected pymunk at that many substeps per frame) and "
             "`baseline_model_accuracy` (the model again) are scored on the suite's first "
             "`baseline_scenes` scenes only.\n") if baselines else ""
+    extra = [k for k in (rows[0] if rows else {}) if k.startswith(("offset_", "one_step_error"))]
+    if extra:
+        note += ("\nSensitivity: `offset_δ_accuracy` is the exact engine started δ m off (each coordinate "
+                 "N(0, δ²)); `one_step_error_*` the model's position error one step from the true state, "
+                 "over every frame.\n\n" + markdown_table(rows, ("suite", "accuracy", *extra)) + "\n")
     return markdown_table(rows, SUITE_COLUMNS) + note
 
 
@@ -124,7 +151,7 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
                         test_split: bool = True, correction: bool | None = None, baselines: bool = True,
                         baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
                         test_data: dict | None = None, horizon: bool = False,
-                        observed: dict | None = None) -> dict:
+                        observed: dict | None = None, sensitivity: tuple = ()) -> dict:
     """The checkpoint's test split and suites (and, with ``observed`` = {methods, scenes}, the observed suite
     of pignn.identify, which does not use the checkpoint); metrics.json and report.md in ``run_dir``."""
     from ..model.checkpoint import load_model
@@ -136,8 +163,10 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     metrics, figures, sections = {}, {}, {}
     if test_split:
         metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections, test_data, horizon))
+    if any(isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0 for d in sensitivity):
+        raise ValueError(f"evaluate: 'sensitivity' must be a list of offsets > 0 m, got {list(sensitivity)!r}")
     suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
-                                          baseline_substeps, figures, run_dir)
+                                          baseline_substeps, figures, run_dir, sensitivity)
     metrics.update(suite_metrics)
     if suites:
         sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)

@@ -114,3 +114,29 @@ def test_without_correction_returns_a_new_model_and_leaves_its_argument_trained(
     for p, q in zip(before, model.simulator.parameters()):
         torch.testing.assert_close(p, q, rtol=0, atol=0)
     assert model.simulator.correction and not prior.simulator.correction
+
+
+def test_sensitivity_measures_the_suite_against_offsets_and_the_model_one_step():
+    """The exact engine as the 'model': its one-step error is round-off; an offset of 1e-9 m changes
+    nothing, and a bigger offset costs at least as much accuracy as a smaller one."""
+    from pignn.benches.evaluate import suite_sensitivity, suite_scenes
+    from pignn.physics.engines import simulate
+
+    class Exact:
+        def rollout(self, scenes, steps):
+            return simulate(scenes, steps, "exact")
+
+    cfg = {"data": {"n_bodies": [4], "mass": [0.5, 5.0], "radius": [0.2, 1.0], "speed": [0.5, 3.0],
+                    "restitution": [1.0, 1.0], "steps": 12, "dt": 0.1}}
+    scenes = suite_scenes(cfg, {"layout": "aimed"}, 6, 0)
+    truths = simulate(scenes, None, "exact")
+    out = suite_sensitivity(Exact(), scenes, truths, (1e-9, 0.02, 0.2))
+    assert out["offset_1e-09_accuracy"] == 1.0
+    assert out["offset_1e-09_accuracy"] >= out["offset_0.02_accuracy"] >= out["offset_0.2_accuracy"]
+    assert out["offset_0.2_accuracy"] < 1.0
+    assert out["one_step_error_p90_mm"] < 1e-6 and out["one_step_error_median_mm"] <= out["one_step_error_p90_mm"]
+
+
+def test_evaluate_refuses_a_bad_sensitivity_offset(tmp_path):
+    with pytest.raises(ValueError, match="'sensitivity' must be a list of offsets > 0 m"):
+        evaluate_checkpoint(None, tmp_path, SUITES, n_scenes=2, seed=0, test_split=False, sensitivity=(0.01, 0))
