@@ -158,13 +158,13 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
 
     if baselines and (isinstance(baseline_scenes, bool) or int(baseline_scenes) < 1):
         raise ValueError(f"evaluate: 'baseline_scenes' must be a positive integer, got {baseline_scenes!r}")
+    if any(isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0 for d in sensitivity):
+        raise ValueError(f"evaluate: 'sensitivity' must be a list of offsets > 0 m, got {list(sensitivity)!r}")
     model = load_model(checkpoint, correction=correction)  # None: as the checkpoint says
     cfg = model.config
     metrics, figures, sections = {}, {}, {}
     if test_split:
         metrics.update(_test_split_metrics(model, cfg, run_dir, figures, sections, test_data, horizon))
-    if any(isinstance(d, bool) or not isinstance(d, (int, float)) or not d > 0 for d in sensitivity):
-        raise ValueError(f"evaluate: 'sensitivity' must be a list of offsets > 0 m, got {list(sensitivity)!r}")
     suite_metrics, rows = evaluate_suites(model, cfg, suites, n_scenes, seed, baselines, baseline_scenes,
                                           baseline_substeps, figures, run_dir, sensitivity)
     metrics.update(suite_metrics)
