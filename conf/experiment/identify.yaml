@@ -6,7 +6,7 @@ task: identify
 name: identify
 identify:
   seed: 3000               # training streams; the held-out suite is seed 1000 and the dev draw 2000
-  n_train: 30000           # windows (each a scene where every disk collides by frame H)
+  n_train: 60000           # windows (each a scene where every disk collides by frame H; 30,000 scored lower)
   n_val: 800
   n_bodies: [2, 3, 4, 5]
   window: [5, 15]          # H
@@ -32,7 +32,7 @@ identify:
     restitution: 1.0
     variance: 0.1
 trainer:
-  max_epochs: 60           # ≈ 15 s an epoch on one thread of a 2-core machine beside one training job
+  max_epochs: 60           # ≈ 30 s an epoch on one thread of a 2-core machine beside one other job
 callbacks:
   model_checkpoint:
     monitor: val/loss_total
