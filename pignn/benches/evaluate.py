@@ -19,6 +19,7 @@ import numpy as np
 
 from ..data.sampler import SamplerConfig, sample_scenes
 from ..metrics.figures import side_by_side_gif
+from ..metrics.horizon import one_step_predictions
 from ..metrics.scores import aggregate
 from ..physics.engines import simulate
 from ..reports.report import markdown_table, write_metrics_json, write_report
@@ -31,6 +32,7 @@ SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "compliance", "energy_rate", "
                  "baseline_scenes", "baseline_model_accuracy", "pymunk100_accuracy", "pymunk1000_accuracy",
                  "n_diverged")
 # suite keys handed to SamplerConfig as they are (any field); the rest come from the model's data or the defaults
+SENSITIVITY_KEYS = ("offset_", "one_step_error")  # prefixes of suite_sensitivity's columns
 SAMPLER_KEYS = frozenset(f.name for f in fields(SamplerConfig))
 SUITE_OWN_KEYS = frozenset({"n_scenes", "baseline_scenes"})
 
@@ -87,11 +89,9 @@ def suite_sensitivity(model, scenes, truths, offsets: tuple) -> dict:
     for each δ of ``offsets`` (``offset_δ_accuracy``), and the model's position error one step from the
     true state, over every frame (``one_step_error_{median,mean,p90}_mm``)."""
     out = {f"offset_{delta:g}_accuracy": chaos_floor(scenes, truths, delta)["accuracy"] for delta in offsets}
-    errors = []
-    for k in range(len(truths[0].positions) - 1):
-        starts = [s.with_state_unchecked(t.positions[k], t.velocities[k]) for s, t in zip(scenes, truths)]
-        errors += [np.linalg.norm(p.positions[1] - t.positions[k + 1], axis=-1)
-                   for t, p in zip(truths, model.rollout(starts, 1))]
+    errors = [np.linalg.norm(p.positions[1] - t.positions[k + 1], axis=-1)
+              for k, preds in one_step_predictions(model, scenes, truths, len(truths[0].positions) - 1)
+              for t, p in zip(truths, preds)]
     errors = 1e3 * np.concatenate(errors)
     out.update({"one_step_error_median_mm": float(np.median(errors)), "one_step_error_mean_mm": float(errors.mean()),
                 "one_step_error_p90_mm": float(np.percentile(errors, 90))})
@@ -127,7 +127,7 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
                                              "pymunk, 100 substeps": simulate(scenes[0], None, "pymunk")},
                                  Path(run_dir) / "figures" / f"{name}.gif")
         rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]},
-                     **{k: v for k, v in m.items() if k.startswith(("offset_", "one_step_error"))}})
+                     **{k: v for k, v in m.items() if k.startswith(SENSITIVITY_KEYS)}})
         log.info("suite %s: accuracy %.4f (%.1f s)", name, m["accuracy"], time.perf_counter() - t0)
     return metrics, rows
 
@@ -139,7 +139,7 @@ def suites_section(rows: list, baselines: bool) -> str:
             "`pymunk*_accuracy` (corrected pymunk at that many substeps per frame) and "
             "`baseline_model_accuracy` (the model again) are scored on the suite's first "
             "`baseline_scenes` scenes only.\n") if baselines else ""
-    extra = [k for k in (rows[0] if rows else {}) if k.startswith(("offset_", "one_step_error"))]
+    extra = [k for k in (rows[0] if rows else {}) if k.startswith(SENSITIVITY_KEYS)]
     if extra:
         note += ("\nSensitivity: `offset_δ_accuracy` is the exact engine started δ m off (each coordinate "
                  "N(0, δ²)); `one_step_error_*` the model's position error one step from the true state, "

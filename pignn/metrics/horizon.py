@@ -32,13 +32,19 @@ def horizon_metrics(model, scenes, truths, preds) -> dict[str, float]:
     return out
 
 
+def one_step_predictions(model, scenes, truths, steps: int):
+    """(k, the model's one-step rollouts of every scene from its true state at frame k), for k < ``steps``."""
+    for k in range(steps):
+        starts = [s.with_state_unchecked(t.positions[k], t.velocities[k]) for s, t in zip(scenes, truths)]
+        yield k, model.rollout(starts, 1)
+
+
 def _one_step_errors(model, scenes, truths, steps: int) -> list[dict]:
     """Per (scene, frame k): the errors of one step from the true state at k, scored against the
     truth at k + 1 with the scene's frame 0 as the reference (ε_E and ε_P divide by it)."""
     out = []
-    for k in range(steps):
-        starts = [s.with_state_unchecked(t.positions[k], t.velocities[k]) for s, t in zip(scenes, truths)]
-        for s, t, p in zip(scenes, truths, model.rollout(starts, 1)):
+    for k, preds in one_step_predictions(model, scenes, truths, steps):
+        for s, t, p in zip(scenes, truths, preds):
             pair = lambda a, b: np.stack([a[0], b])
             out.append(errors_from_arrays(pair(t.positions, t.positions[k + 1]), pair(t.velocities, t.velocities[k + 1]),
                                           pair(t.positions, p.positions[1]), pair(t.velocities, p.velocities[1]),
