@@ -32,13 +32,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from pignn.physics.exact import EventLimitError
 
 from .config import FitConfig
 from .events import Contact, backward_frames, run_logged
 from .observation import Observation
-from .solver_model import pack, unpack, window_jacobian
+from .solver_model import pack, stacked_frames, stacked_jacobians, unpack
 from .starts import E_GUESS, contact_guess, first_line_state, last_line_state
 
 LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer a disk scene
@@ -79,11 +80,6 @@ class _Problem:
         out = self.residual(theta)
         return np.inf if out is None else float(out[0] @ out[0])
 
-    def jacobians(self, thetas: np.ndarray) -> np.ndarray:
-        """(S, M, P) for a stack of θ (S, P), through the frame solver in one backward pass."""
-        obs = self.obs
-        return window_jacobian(thetas, obs.radii, obs.box, obs.dt, obs.window)[1]
-
     def clip(self, theta: np.ndarray) -> np.ndarray:
         out = theta.copy()
         n = self.n
@@ -98,30 +94,110 @@ def fit(obs: Observation, cfg: FitConfig) -> FitResult:
     runs = [run for run in (_Run.start(problem, theta) for theta in _starts(problem, cfg)) if run is not None]
     if not runs:
         raise ValueError(f"{obs.source}: the fit found no start the engine could run")
-    for _ in range(cfg.iterations):
-        active = [run for run in runs if not run.done]
-        if not active:
-            break
-        jacobians = problem.jacobians(np.stack([run.theta for run in active]))
-        for run, jac in zip(active, jacobians):
-            run.step(problem, jac, cfg.tol)
+    _lockstep(runs, cfg.iterations, cfg.tol, _exact_residuals)
     best = min(runs, key=lambda run: run.cost)
-    return FitResult(best.theta, best.cost, best.contacts, problem.jacobians(best.theta[None])[0],
-                     [run.cost for run in runs])
+    return FitResult(best.theta, best.cost, best.contacts, _jacobians([best])[0], [run.cost for run in runs])
 
 
 def refine(obs: Observation, theta: np.ndarray, iterations: int, tol: float = 0.0) -> FitResult:
     """At most ``iterations`` Levenberg–Marquardt iterations from one θ (``refine=K`` of the learned
     guess); no screen, no other start."""
-    problem = _Problem(obs)
-    run = _Run.start(problem, theta)
-    if run is None:
-        raise ValueError(f"{obs.source}: the engine cannot run the window from this guess")
+    return refine_many([obs], [theta], iterations, tol)[0]
+
+
+def refine_many(observations: list[Observation], thetas: list[np.ndarray], iterations: int, tol: float = 0.0
+                ) -> list[FitResult]:
+    """:func:`refine` of many windows side by side: per iteration, one backward pass through the frame
+    solver gives every window's Jacobian, and each round of damped trial steps is costed by one
+    batched run of the solver (the per-operation cost of a run is paid once for the whole batch, not
+    once a window). The end point of each is costed and its contacts read by the exact engine; its
+    ``jacobian`` is the last iteration's, taken at θ before that iteration's step (the
+    uncertainties need no pass of their own: near a minimum the step is small)."""
+    problems = [_Problem(obs) for obs in observations]
+    runs = [_Run.start(problem, theta) for problem, theta in zip(problems, thetas)]
+    for obs, run in zip(observations, runs):
+        if run is None:
+            raise ValueError(f"{obs.source}: the engine cannot run the window from this guess")
+    groups = {}  # one lockstep per window length (frames, dt): the solver runs them frame by frame together
+    for k, obs in enumerate(observations):
+        groups.setdefault((obs.window, obs.dt), []).append(k)
+    for group in groups.values():
+        _lockstep([runs[k] for k in group], iterations, tol, _solver_residuals, per_round=DAMPING_TRIES)
+    for run in runs:
+        if run.contacts is None:  # ended on a step costed by the solver: the exact engine's word on it
+            out = run.problem.residual(run.theta)
+            if out is None:  # the solver finished a window the exact engine cannot (a collapse): the start stands
+                run.theta, *out = run.first
+            run.r, run.contacts, run.cost = out[0], out[1], float(out[0] @ out[0])
+    for group in groups.values():  # a run that never iterated (its cost at round-off) has no Jacobian yet
+        fresh = [runs[k] for k in group if runs[k].jac is None]
+        for run, jac in zip(fresh, _jacobians(fresh) if fresh else []):
+            run.jac = jac
+    return [FitResult(run.theta, run.cost, run.contacts, run.jac, [run.cost]) for run in runs]
+
+
+def _jacobians(runs: list["_Run"]) -> list[np.ndarray]:
+    """The Jacobian (M, P) at each run's θ, all runs (one window length) in one backward pass."""
+    obs = [run.problem.obs for run in runs]
+    out = stacked_jacobians([run.theta[None] for run in runs], [o.radii for o in obs], [o.box for o in obs],
+                            obs[0].dt, obs[0].window)
+    return [jac[0] for _, jac in out]
+
+
+def _exact_residuals(trials: list[tuple["_Run", np.ndarray]]) -> list:
+    """(r, contacts) of each trial θ from the exact engine, None where it cannot finish the window."""
+    return [run.problem.residual(theta) for run, theta in trials]
+
+
+def _solver_residuals(trials: list[tuple["_Run", np.ndarray]]) -> list:
+    """(r, None) of each trial θ from one batched run of the frame solver (no contacts read), None
+    where the run does not stay finite. A run's trials (its damping levels) go in as one stack."""
+    stacks: dict[int, list] = {}  # id(run) -> (run, [trial indices])
+    for k, (run, _) in enumerate(trials):
+        stacks.setdefault(id(run), (run, []))[1].append(k)
+    if not stacks:
+        return []
+    runs = [run for run, _ in stacks.values()]
+    obs = [run.problem.obs for run in runs]
+    with torch.no_grad():
+        frames = stacked_frames([torch.tensor(np.stack([trials[k][1] for k in ks])) for _, ks in stacks.values()],
+                                [o.radii for o in obs], [o.box for o in obs], obs[0].dt, obs[0].window)
+    out = [None] * len(trials)
+    for (run, ks), f in zip(stacks.values(), frames):
+        for k, frame in zip(ks, f.numpy()):
+            r = frame.reshape(-1) - run.problem.target
+            out[k] = (r, None) if np.isfinite(r).all() else None
+    return out
+
+
+def _lockstep(runs: list["_Run"], iterations: int, tol: float, residuals, per_round: int = 1) -> None:
+    """Levenberg–Marquardt iterations of every run side by side: one Jacobian pass for all, then rounds of
+    damped trial steps, ``per_round`` damping levels a run in each round, all costed together by
+    ``residuals``. A run takes the least-damped trial that lowers its cost (as one trial after
+    another would); after ``DAMPING_TRIES`` levels without one it is done: a local minimum."""
     for _ in range(iterations):
-        if run.done:
+        active = [run for run in runs if not run.done and not run.at_floor()]
+        if not active:
             break
-        run.step(problem, problem.jacobians(run.theta[None])[0], tol)
-    return FitResult(run.theta, run.cost, run.contacts, problem.jacobians(run.theta[None])[0], [run.cost])
+        for run, jac in zip(active, _jacobians(active)):
+            run.prepare(jac)
+        trying, tried = active, 0
+        while trying and tried < DAMPING_TRIES:
+            levels = min(per_round, DAMPING_TRIES - tried)
+            trials = [(run, lam, theta) for run in trying for lam, theta in run.proposals(levels)]
+            outs = residuals([(run, theta) for run, _, theta in trials])
+            lowered = {}
+            for (run, lam, theta), out in zip(trials, outs):
+                if id(run) not in lowered and out is not None and float(out[0] @ out[0]) < run.cost:
+                    lowered[id(run)] = (run, lam, theta, out)
+            for run, lam, theta, out in lowered.values():
+                run.accept(theta, out, tol, lam)
+            trying = [run for run in trying if id(run) not in lowered]
+            for run in trying:
+                run.lam *= DAMPING_UP**levels
+            tried += levels
+        for run in trying:
+            run.done = True  # no damping lowers the cost: a local minimum
 
 
 def backward_contacts(obs: Observation, theta: np.ndarray) -> tuple[np.ndarray, float, list[Contact]] | None:
@@ -159,37 +235,47 @@ def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
 
 
 class _Run:
-    """One start's Levenberg–Marquardt state: θ, residual, contacts, cost, damping λ, done."""
+    """One start's Levenberg–Marquardt state: its problem, θ, residual, contacts (None while costed by the
+    solver alone), cost, damping λ, done."""
 
-    def __init__(self, theta, r, contacts):
-        self.theta, self.r, self.contacts = theta, r, contacts
+    def __init__(self, problem: _Problem, theta, r, contacts):
+        self.problem, self.theta, self.r, self.contacts = problem, theta, r, contacts
         self.cost, self.lam, self.done = float(r @ r), DAMPING_START, False
+        self.jac = None  # the Jacobian of the last iteration (at θ before its step)
+        self.first = (theta, r, contacts)  # where it started
 
     @classmethod
     def start(cls, problem: _Problem, theta: np.ndarray) -> "_Run | None":
         out = problem.residual(problem.clip(theta))
-        return None if out is None else cls(problem.clip(theta), *out)
+        return None if out is None else cls(problem, problem.clip(theta), *out)
 
-    def step(self, problem: _Problem, jac: np.ndarray, tol: float) -> None:
-        """One iteration: the first damped Gauss–Newton step that lowers the cost, else done."""
-        if self.cost <= COST_FLOOR * len(self.r):
-            self.done = True
-            return
-        a, g = jac.T @ jac, jac.T @ self.r
-        scale = np.maximum(np.diag(a), 1e-12 * max(np.diag(a).max(), 1e-300))
-        for _ in range(DAMPING_TRIES):
+    def at_floor(self) -> bool:
+        """Whether the cost has hit round-off (then the run is done)."""
+        self.done = self.done or self.cost <= COST_FLOOR * len(self.r)
+        return self.done
+
+    def prepare(self, jac: np.ndarray) -> None:
+        """The normal equations at θ, for this iteration's damped steps."""
+        self.jac, self._a, self._g = jac, jac.T @ jac, jac.T @ self.r
+        diag = np.diag(self._a)
+        self._scale = np.maximum(diag, 1e-12 * max(diag.max(), 1e-300))
+
+    def proposals(self, levels: int) -> list[tuple[float, np.ndarray]]:
+        """(λ, trial θ) of the damped Gauss–Newton step at λ, λ·up, ... (``levels`` of them), least damped
+        first; a singular level is left out."""
+        out = []
+        for k in range(levels):
+            lam = self.lam * DAMPING_UP**k
             try:
-                delta = -np.linalg.solve(a + self.lam * np.diag(scale), g)
+                delta = -np.linalg.solve(self._a + lam * np.diag(self._scale), self._g)
             except np.linalg.LinAlgError:
-                self.lam *= DAMPING_UP
                 continue
-            trial = problem.clip(self.theta + delta)
-            out = problem.residual(trial)
-            if out is not None and float(out[0] @ out[0]) < self.cost:
-                new_cost = float(out[0] @ out[0])
-                self.done = self.cost - new_cost < tol * self.cost
-                self.theta, self.r, self.contacts, self.cost = trial, out[0], out[1], new_cost
-                self.lam = max(self.lam / DAMPING_DOWN, 1e-12)
-                return
-            self.lam *= DAMPING_UP
-        self.done = True  # no damping lowers the cost: a local minimum
+            out.append((lam, self.problem.clip(self.theta + delta)))
+        return out
+
+    def accept(self, theta: np.ndarray, out: tuple, tol: float, lam: float) -> None:
+        """Take the trial θ (residual and contacts ``out``) found at damping ``lam``."""
+        new_cost = float(out[0] @ out[0])
+        self.done = self.cost - new_cost < tol * self.cost
+        self.theta, self.r, self.contacts, self.cost = theta, out[0], out[1], new_cost
+        self.lam = max(lam / DAMPING_DOWN, 1e-12)

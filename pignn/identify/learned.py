@@ -24,13 +24,16 @@ from torch_geometric.data import Batch, Data
 from ..model.checkpoint import SCHEMA_VERSION
 from .estimate import Estimate, from_fit, from_theta
 from .features import WindowFeatures, window_features
-from .fit import E_BOUNDS, backward_contacts, refine
+from .fit import E_BOUNDS, backward_contacts, refine_many
 from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import Observation
 from .solver_model import pack, unpack
+from .starts import noise_level
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "identify.ckpt"
 CHECKPOINT_KIND = "pignn.identify"  # the marker an identify checkpoint carries in its hyper-parameters
+REFINE_GATE = 3.0  # refine=K keeps its θ where the cost is at most this many times the noise's expected cost
+NOISE_FLOOR = 1e-3  # m: the σ the gate assumes at least (a noise-free window still has a contact-time round-off)
 
 
 def as_graph(feat: WindowFeatures) -> Data:
@@ -145,17 +148,29 @@ def _corrected(net: IdentifyNet, feats: list[WindowFeatures]) -> list[tuple]:
 
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,
                       net: nn.ModuleList | None = None, tol: float = 0.0) -> list[Estimate]:
-    """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it);
-    ``net``: the passes of ``load_identifier``, when already loaded."""
+    """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it, all
+    windows side by side, and kept where the refined θ passes :func:`explains_window`); ``net``:
+    the passes of ``load_identifier``, when already loaded."""
     net = net if net is not None else load_identifier(checkpoint)
-    out = []
-    for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations)):
-        run = _checked(obs, theta)
-        if refine_iterations:
-            out.append(from_fit(obs, refine(obs, run[0], refine_iterations, tol), steps))
-        else:
-            out.append(from_theta(obs, run[0], run[2], steps, log_std, e_std))
-    return out
+    learned = [(_checked(obs, theta), log_std, e_std)
+               for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations))]
+    if not refine_iterations:
+        return [from_theta(obs, run[0], run[2], steps, log_std, e_std)
+                for obs, (run, log_std, e_std) in zip(observations, learned)]
+    refined = refine_many(observations, [run[0] for run, _, _ in learned], refine_iterations, tol)
+    return [from_fit(obs, result, steps) if explains_window(obs, result.cost)
+            else from_theta(obs, run[0], run[2], steps, log_std, e_std)
+            for obs, result, (run, log_std, e_std) in zip(observations, refined, learned)]
+
+
+def explains_window(obs: Observation, cost: float, gate: float | None = None) -> bool:
+    """Whether a θ of cost Σ r² (m²) explains the observed frames to their noise: cost ≤ gate · M σ̂²,
+    M the residual count, σ̂ the window's noise (given, else estimated; at least NOISE_FLOOR), gate
+    ``REFINE_GATE`` unless given.
+    A refine that ends above it sits in another local minimum of the cost (a wrong contact
+    order, a wrong mass ratio), and the learned guess it started from forecasts better there."""
+    sigma = max(noise_level(obs), NOISE_FLOOR)
+    return cost <= (REFINE_GATE if gate is None else gate) * obs.observed.size * sigma**2
 
 
 def _checked(obs: Observation, theta: np.ndarray) -> tuple:

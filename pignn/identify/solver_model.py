@@ -12,6 +12,8 @@ starts run in lockstep, so their copies share the pass too.
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -31,33 +33,57 @@ def unpack(theta, n: int):
 
 def window_frames(theta: Tensor, radii: Tensor, box: Tensor | None, dt: float, frames: int) -> Tensor:
     """Frames 0..H, (B, H+1, N, 2), for a batch of θ (B, 5N+1), run backwards from frame H."""
-    b, n = theta.shape[0], len(radii)
-    p = theta[:, :2 * n].reshape(b * n, 2)
-    v = -theta[:, 2 * n:4 * n].reshape(b * n, 2)  # time reversed
-    m = theta[:, 4 * n:5 * n].exp().reshape(-1)
-    e = (1.0 / theta[:, 5 * n:]).expand(b, n).reshape(-1)  # u_n = −u_n'/e: restitution 1/e backwards
-    r = radii.to(theta.dtype).repeat(b)
-    batch = torch.arange(b).repeat_interleave(n)
-    boxes = None if box is None else box.to(theta.dtype).expand(b, 4)
+    return stacked_frames([theta], [radii], [box], dt, frames)[0]
+
+
+def stacked_frames(thetas: Sequence[Tensor], radii: Sequence, boxes: Sequence, dt: float, frames: int) -> list[Tensor]:
+    """:func:`window_frames` of several scenes at once: stack k is θ (B_k, 5N_k+1) of a scene with
+    radii (N_k,) and box (4,) or None; every copy of every scene is one scene of the same run of
+    the solver, so the per-operation cost is paid once, not once a scene. Frames (B_k, H+1, N_k, 2)
+    per stack."""
+    pos, vel, mass, rest, rad, box_rows, sizes = [], [], [], [], [], [], []
+    for theta, r, box in zip(thetas, radii, boxes):
+        b, n = theta.shape[0], len(r)
+        pos.append(theta[:, :2 * n].reshape(b * n, 2))
+        vel.append(-theta[:, 2 * n:4 * n].reshape(b * n, 2))  # time reversed
+        mass.append(theta[:, 4 * n:5 * n].exp().reshape(-1))
+        rest.append((1.0 / theta[:, 5 * n:]).expand(b, n).reshape(-1))  # u_n = −u_n'/e: restitution 1/e backwards
+        rad.append(torch.tensor(np.asarray(r), dtype=theta.dtype).repeat(b))
+        row = torch.full((4,), torch.nan, dtype=theta.dtype) if box is None else torch.as_tensor(box, dtype=theta.dtype)
+        box_rows.append(row.reshape(1, 4).expand(b, 4))  # NaN: free space
+        sizes.append((b, n))
+    scenes = sum(b for b, _ in sizes)
+    batch = torch.repeat_interleave(torch.arange(scenes), torch.tensor([n for b, n in sizes for _ in range(b)]))
+    p, v, m, e, r = (torch.cat(x) for x in (pos, vel, mass, rest, rad))
+    boxes_t = None if all(box is None for box in boxes) else torch.cat(box_rows)
     out = [p]
     for _ in range(frames):
-        step = resolve_frame(p, v, m, r, e, batch, boxes, dt, b)
+        step = resolve_frame(p, v, m, r, e, batch, boxes_t, dt, scenes)
         p, v = step.pos, step.vel
         out.append(p)
-    return torch.stack(out[::-1]).reshape(frames + 1, b, n, 2).transpose(0, 1)
+    frames_all = torch.stack(out[::-1])  # (H+1, bodies, 2)
+    split = frames_all.split([b * n for b, n in sizes], dim=1)
+    return [f.reshape(frames + 1, b, n, 2).transpose(0, 1) for f, (b, n) in zip(split, sizes)]
 
 
 def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames: int) -> tuple[np.ndarray, np.ndarray]:
     """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one backward pass; for a
     stack θ (S, P) of starts, (S, M) and (S, M, P), all S × M copies in the same pass."""
     theta = np.asarray(theta, dtype=float)
-    stack = theta.reshape(-1, theta.shape[-1])
-    s, n = len(stack), len(radii)
-    m = 2 * n * (frames + 1)
-    copies = torch.tensor(stack, dtype=torch.float64).repeat_interleave(m, dim=0).requires_grad_()
-    out = window_frames(copies, torch.tensor(radii, dtype=torch.float64),
-                        None if box is None else torch.tensor(box, dtype=torch.float64)[None], dt, frames)
-    out = out.reshape(s, m, m)  # start, copy, residual: copy k of a start back-propagates residual k
-    out.diagonal(dim1=1, dim2=2).sum().backward()
-    frames_flat, jac = out[:, 0].detach().numpy(), copies.grad.reshape(s, m, -1).numpy()
+    frames_flat, jac = stacked_jacobians([theta.reshape(-1, theta.shape[-1])], [radii], [box], dt, frames)[0]
     return (frames_flat[0], jac[0]) if theta.ndim == 1 else (frames_flat, jac)
+
+
+def stacked_jacobians(stacks: Sequence[np.ndarray], radii: Sequence, boxes: Sequence, dt: float, frames: int
+                      ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(frames (S_k, M_k), Jacobians (S_k, M_k, P_k)) of each stack of θ (S_k, P_k) of a scene, every
+    scene's M_k copies a θ in ONE backward pass: copy i of a θ back-propagates only its residual i."""
+    copies, sizes = [], []
+    for stack, r in zip(stacks, radii):
+        m = 2 * len(r) * (frames + 1)
+        copies.append(torch.tensor(stack, dtype=torch.float64).repeat_interleave(m, dim=0).requires_grad_())
+        sizes.append((len(stack), m))
+    outs = stacked_frames(copies, radii, boxes, dt, frames)
+    outs = [out.reshape(s, m, m) for out, (s, m) in zip(outs, sizes)]  # θ, copy, residual
+    sum(out.diagonal(dim1=1, dim2=2).sum() for out in outs).backward()
+    return [(out[:, 0].detach().numpy(), c.grad.reshape(s, m, -1).numpy()) for out, c, (s, m) in zip(outs, copies, sizes)]

@@ -1,5 +1,6 @@
 """method=learned (the default): the shipped checkpoint end to end through the CLI and the API, the
-output format, determinism, a head-on collision's mass ratio, refine=K, and +experiment=identify."""
+output format, determinism, a head-on collision's mass ratio, refine=K (side by side, and its gate), and
++experiment=identify."""
 import importlib
 import json
 import math
@@ -10,8 +11,9 @@ import torch
 
 from pignn.identify import Observation, identify
 from pignn.identify.events import run_logged
-from pignn.identify.fit import backward_contacts, refine
-from pignn.identify.learned import PRETRAINED, learned_thetas, load_identifier
+from pignn.identify.fit import _lockstep, _Problem, _Run, _solver_residuals, backward_contacts, refine, refine_many
+from pignn.identify.learned import NOISE_FLOOR, PRETRAINED, explains_window, learned_thetas, load_identifier
+from pignn.identify.starts import noise_level
 from pignn.identify.suite import draw_case, observe
 from tests.conftest import compose
 
@@ -194,3 +196,37 @@ def test_a_bad_identify_setting_is_refused_at_start_up(tmp_path, override, key):
 
     with pytest.raises(ValueError, match=f"config: {key} "):
         train_identify(compose(["+experiment=identify", override]), tmp_path)
+
+
+def test_refining_windows_side_by_side_matches_one_at_a_time_and_keeps_the_damping_order():
+    cases = [draw_case(n, 10, 5, np.random.default_rng(20 + n)) for n in (2, 3, 5)]
+    observations = [observe(case, 0.01, 20, k) for k, case in enumerate(cases)]
+    starts = [backward_contacts(obs, theta)[0] for obs, (theta, _, _) in
+              zip(observations, learned_thetas(load_identifier(), observations))]
+    together = refine_many(observations, starts, 3)
+    for obs, start, result in zip(observations, starts, together):
+        alone = refine(obs, start, 3)
+        assert np.allclose(result.theta, alone.theta, rtol=0, atol=1e-9)
+        assert math.isclose(result.cost, alone.cost, rel_tol=1e-9) and result.contacts == alone.contacts
+        # every damping level in one round picks the step one level after another would
+        runs = [_Run.start(_Problem(obs), start)]
+        _lockstep(runs, 3, 0.0, _solver_residuals, per_round=1)
+        assert np.allclose(runs[0].theta, result.theta, rtol=0, atol=1e-9)
+
+
+def test_refine_keeps_the_learned_guess_where_the_refined_one_does_not_explain_the_window(monkeypatch):
+    obs = observe(draw_case(3, 10, 5, np.random.default_rng(7)), 0.01, 7, 0)
+    learned = identify(obs, steps=5).to_dict()
+    refined = identify(obs, steps=5, refine=3).to_dict()
+    assert refined != learned  # refined to the noise: kept
+    monkeypatch.setattr("pignn.identify.learned.REFINE_GATE", 0.0)  # no cost passes a zero gate
+    assert identify(obs, steps=5, refine=3).to_dict() == learned
+
+
+def test_a_window_is_explained_to_its_noise_by_a_cost_near_its_expected_value():
+    obs = observe(draw_case(2, 10, 5, np.random.default_rng(3)), 0.01, 3, 0)
+    expected = obs.observed.size * noise_level(obs) ** 2  # E Σ r² at the true θ
+    assert explains_window(obs, expected) and not explains_window(obs, 10 * expected)
+    quiet = observe(draw_case(2, 10, 5, np.random.default_rng(3)), 0.0, 3, 0)
+    assert explains_window(quiet, quiet.observed.size * NOISE_FLOOR**2)
+    assert not explains_window(quiet, 10 * quiet.observed.size * NOISE_FLOOR**2)
