@@ -30,6 +30,30 @@ class FitConfig:
 
 
 @dataclass(frozen=True)
+class RefineConfig:
+    """``refine=K`` of the learned guess: the refined guess is kept where its cost is at most ``gate``
+    times the noise's expected cost (σ at least ``noise_floor`` m); where it ends above ``retry``
+    times that, the best ``starts`` of ``screen`` seeded restarts are refined beside it."""
+
+    gate: float
+    noise_floor: float
+    retry: float
+    screen: int
+    starts: int
+    seed: int
+
+    def __post_init__(self):
+        for name in ("gate", "noise_floor", "retry"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+                raise ValueError(f"identify: refine.{name} must be a number >= 0, got {value!r}")
+        for name in ("screen", "starts"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"identify: refine.{name} must be a non-negative integer, got {value!r}")
+
+
+@dataclass(frozen=True)
 class SuiteConfig:
     """The observed suite of DESIGN §6: body counts, scenes per count, window H, forecast, σ list, seed."""
 
@@ -46,8 +70,9 @@ class SuiteConfig:
 
 
 def load(section: str, **overrides):
-    """``FitConfig`` or ``SuiteConfig`` from the YAML, with ``overrides`` (unknown keys refused)."""
-    cls = {"fit": FitConfig, "suite": SuiteConfig}[section]
+    """``FitConfig``, ``RefineConfig`` or ``SuiteConfig`` from the YAML, with ``overrides`` (unknown keys
+    refused)."""
+    cls = {"fit": FitConfig, "refine": RefineConfig, "suite": SuiteConfig}[section]
     values = yaml.safe_load(CONFIG_FILE.read_text())[section]
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(overrides) - names)

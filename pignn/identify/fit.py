@@ -39,7 +39,7 @@ from pignn.physics.exact import EventLimitError
 from .config import FitConfig
 from .events import Contact, backward_frames, run_logged
 from .observation import Observation
-from .solver_model import pack, stacked_frames, stacked_jacobians, unpack
+from .solver_model import forward_states, pack, stacked_frames, stacked_jacobians, unpack
 from .starts import E_GUESS, contact_guess, first_line_state, last_line_state
 
 LOG_MASS_BOUND = 8.0  # |log m| is kept below this: a ratio of e^16 is no longer a disk scene
@@ -118,9 +118,7 @@ def refine_many(observations: list[Observation], thetas: list[np.ndarray], itera
     for obs, run in zip(observations, runs):
         if run is None:
             raise ValueError(f"{obs.source}: the engine cannot run the window from this guess")
-    groups = {}  # one lockstep per window length (frames, dt): the solver runs them frame by frame together
-    for k, obs in enumerate(observations):
-        groups.setdefault((obs.window, obs.dt), []).append(k)
+    groups = _by_window(observations)  # one lockstep per window length: the solver runs them frame by frame together
     for group in groups.values():
         _lockstep([runs[k] for k in group], iterations, tol, _solver_residuals, per_round=DAMPING_TRIES)
     for run in runs:
@@ -136,6 +134,54 @@ def refine_many(observations: list[Observation], thetas: list[np.ndarray], itera
     return [FitResult(run.theta, run.cost, run.contacts, run.jac, [run.cost]) for run in runs]
 
 
+def screened_restarts(observations: list[Observation], thetas: list[np.ndarray], screen: int, starts: int,
+                      seed: int) -> list[list[np.ndarray]]:
+    """Other starts for :func:`refine_many` around each θ (a refined guess that did not reach the noise),
+    as :func:`fit` screens its own: each (log m, e) guess (θ's, the contact-seeded one, m ∝ r², and
+    ``screen`` seeded draws) with three states at frame H: θ's, the line-fit one
+    (``starts.last_line_state``), and a line through the first frames run forward with the guess.
+    θ itself is left out. The forward runs, then the costs of every candidate of every window, are
+    each ONE batched run of the frame solver; the lowest ``starts`` of each window come back."""
+    rng = np.random.default_rng(seed)
+    problems, guesses = [_Problem(obs) for obs in observations], []
+    for problem, theta in zip(problems, thetas):
+        obs = problem.obs
+        _, _, log_m, e = unpack(theta, obs.n)
+        g = [(log_m, e), contact_guess(obs), (np.log(obs.radii**2), E_GUESS)]
+        guesses.append(g + [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(screen)])
+    forward = [None] * len(observations)
+    for (frames, dt), group in _by_window(observations).items():
+        stacks = [torch.tensor(np.stack([pack(*first_line_state(observations[k]), lm, ee) for lm, ee in guesses[k]]))
+                  for k in group]
+        with torch.no_grad():
+            states = forward_states(stacks, [observations[k].radii for k in group],
+                                    [observations[k].box for k in group], dt, frames)
+        for k, state in zip(group, states):
+            forward[k] = state
+    candidates = []
+    for problem, theta, g, (pos_f, vel_f) in zip(problems, thetas, guesses, forward):
+        obs = problem.obs
+        pos, vel, _, _ = unpack(theta, obs.n)
+        cands = [pack(p, v, lm, ee) for p, v in ((pos, vel), last_line_state(obs)) for lm, ee in g][1:]  # [0]: θ
+        cands += [pack(p, v, lm, ee) for p, v, (lm, ee) in zip(pos_f.numpy(), vel_f.numpy(), g)]
+        candidates.append([problem.clip(c) for c in cands if np.isfinite(c).all()])
+    trials = [(problem, c) for problem, cands in zip(problems, candidates) for c in cands]
+    costs = iter([np.inf if out is None else float(out[0] @ out[0]) for out in _solver_residuals(trials)])
+    out = []
+    for cands in candidates:
+        cost = np.array([next(costs) for _ in cands])
+        out.append([cands[k] for k in np.argsort(cost, kind="stable")[:starts] if np.isfinite(cost[k])])
+    return out
+
+
+def _by_window(observations: list[Observation]) -> dict[tuple[int, float], list[int]]:
+    """The indices of the windows of each length (frames H, dt): what one batched run of the solver can share."""
+    groups: dict[tuple[int, float], list[int]] = {}
+    for k, obs in enumerate(observations):
+        groups.setdefault((obs.window, obs.dt), []).append(k)
+    return groups
+
+
 def _jacobians(runs: list["_Run"]) -> list[np.ndarray]:
     """The Jacobian (M, P) at each run's θ, all runs (one window length) in one backward pass."""
     obs = [run.problem.obs for run in runs]
@@ -144,29 +190,29 @@ def _jacobians(runs: list["_Run"]) -> list[np.ndarray]:
     return [jac[0] for _, jac in out]
 
 
-def _exact_residuals(trials: list[tuple["_Run", np.ndarray]]) -> list:
-    """(r, contacts) of each trial θ from the exact engine, None where it cannot finish the window."""
-    return [run.problem.residual(theta) for run, theta in trials]
+def _exact_residuals(trials: list[tuple[_Problem, np.ndarray]]) -> list:
+    """(r, contacts) of each trial (problem, θ) from the exact engine, None where it cannot finish the window."""
+    return [problem.residual(theta) for problem, theta in trials]
 
 
-def _solver_residuals(trials: list[tuple["_Run", np.ndarray]]) -> list:
-    """(r, None) of each trial θ from one batched run of the frame solver (no contacts read), None
-    where the run does not stay finite. A run's trials (its damping levels) go in as one stack."""
-    stacks: dict[int, list] = {}  # id(run) -> (run, [trial indices])
-    for k, (run, _) in enumerate(trials):
-        stacks.setdefault(id(run), (run, []))[1].append(k)
-    if not stacks:
-        return []
-    runs = [run for run, _ in stacks.values()]
-    obs = [run.problem.obs for run in runs]
-    with torch.no_grad():
-        frames = stacked_frames([torch.tensor(np.stack([trials[k][1] for k in ks])) for _, ks in stacks.values()],
-                                [o.radii for o in obs], [o.box for o in obs], obs[0].dt, obs[0].window)
+def _solver_residuals(trials: list[tuple[_Problem, np.ndarray]]) -> list:
+    """(r, None) of each trial (problem, θ) from batched runs of the frame solver, one a window length (no
+    contacts read); None where the run does not stay finite. A problem's trials go in as one stack."""
+    stacks: dict[int, tuple] = {}  # id(problem) -> (problem, [trial indices])
+    for k, (problem, _) in enumerate(trials):
+        stacks.setdefault(id(problem), (problem, []))[1].append(k)
+    entries = list(stacks.values())
     out = [None] * len(trials)
-    for (run, ks), f in zip(stacks.values(), frames):
-        for k, frame in zip(ks, f.numpy()):
-            r = frame.reshape(-1) - run.problem.target
-            out[k] = (r, None) if np.isfinite(r).all() else None
+    for (frames, dt), group in _by_window([problem.obs for problem, _ in entries]).items():
+        members = [entries[g] for g in group]
+        with torch.no_grad():
+            runs = stacked_frames([torch.tensor(np.stack([trials[k][1] for k in ks])) for _, ks in members],
+                                  [problem.obs.radii for problem, _ in members],
+                                  [problem.obs.box for problem, _ in members], dt, frames)
+        for (problem, ks), run in zip(members, runs):
+            for k, frame in zip(ks, run.numpy()):
+                r = frame.reshape(-1) - problem.target
+                out[k] = (r, None) if np.isfinite(r).all() else None
     return out
 
 
@@ -185,7 +231,7 @@ def _lockstep(runs: list["_Run"], iterations: int, tol: float, residuals, per_ro
         while trying and tried < DAMPING_TRIES:
             levels = min(per_round, DAMPING_TRIES - tried)
             trials = [(run, lam, theta) for run in trying for lam, theta in run.proposals(levels)]
-            outs = residuals([(run, theta) for run, _, theta in trials])
+            outs = residuals([(run.problem, theta) for run, _, theta in trials])
             lowered = {}
             for (run, lam, theta), out in zip(trials, outs):
                 if id(run) not in lowered and out is not None and float(out[0] @ out[0]) < run.cost:

@@ -24,7 +24,9 @@ from torch_geometric.data import Batch, Data
 from ..model.checkpoint import SCHEMA_VERSION
 from .estimate import Estimate, from_fit, from_theta
 from .features import WindowFeatures, window_features
-from .fit import E_BOUNDS, backward_contacts, refine_many
+from .config import RefineConfig
+from .config import load as load_config
+from .fit import E_BOUNDS, backward_contacts, refine_many, screened_restarts
 from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import Observation
 from .solver_model import pack, unpack
@@ -32,8 +34,6 @@ from .starts import noise_level
 
 PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained" / "identify.ckpt"
 CHECKPOINT_KIND = "pignn.identify"  # the marker an identify checkpoint carries in its hyper-parameters
-REFINE_GATE = 3.0  # refine=K keeps its θ where the cost is at most this many times the noise's expected cost
-NOISE_FLOOR = 1e-3  # m: the σ the gate assumes at least (a noise-free window still has a contact-time round-off)
 
 
 def as_graph(feat: WindowFeatures) -> Data:
@@ -147,30 +147,46 @@ def _corrected(net: IdentifyNet, feats: list[WindowFeatures]) -> list[tuple]:
 
 
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,
-                      net: nn.ModuleList | None = None, tol: float = 0.0) -> list[Estimate]:
-    """The learned estimate of each window (``refine_iterations`` > 0: then refined by LM from it, all
-    windows side by side, and kept where the refined θ passes :func:`explains_window`); ``net``:
-    the passes of ``load_identifier``, when already loaded."""
+                      net: nn.ModuleList | None = None, tol: float = 0.0, refine_cfg: RefineConfig | None = None
+                      ) -> list[Estimate]:
+    """The learned estimate of each window; ``net``: the passes of ``load_identifier``, when already loaded.
+
+    ``refine_iterations`` > 0: then refined by LM from it, all windows side by side. Where the refined
+    guess stays above ``retry`` times the noise's expected cost (another local minimum), screened
+    restarts are refined beside it and the lowest cost is kept; the result stands where it passes
+    :func:`explains_window`, else the learned guess does (``refine_cfg``: ``conf/identify.yaml``'s
+    ``refine`` section when None)."""
     net = net if net is not None else load_identifier(checkpoint)
     learned = [(_checked(obs, theta), log_std, e_std)
                for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations))]
     if not refine_iterations:
         return [from_theta(obs, run[0], run[2], steps, log_std, e_std)
                 for obs, (run, log_std, e_std) in zip(observations, learned)]
+    cfg = refine_cfg if refine_cfg is not None else load_config("refine")
     refined = refine_many(observations, [run[0] for run, _, _ in learned], refine_iterations, tol)
-    return [from_fit(obs, result, steps) if explains_window(obs, result.cost)
+    retry = [k for k, (obs, result) in enumerate(zip(observations, refined))
+             if not explains_window(obs, result.cost, cfg.retry, cfg.noise_floor)]
+    if retry and cfg.starts:
+        restarts = screened_restarts([observations[k] for k in retry], [refined[k].theta for k in retry],
+                                     cfg.screen, cfg.starts, cfg.seed)
+        owners = [k for k, thetas in zip(retry, restarts) for _ in thetas]
+        for k, result in zip(owners, refine_many([observations[k] for k in owners],
+                                                 [theta for thetas in restarts for theta in thetas],
+                                                 refine_iterations, tol)):
+            if result.cost < refined[k].cost:
+                refined[k] = result
+    return [from_fit(obs, result, steps) if explains_window(obs, result.cost, cfg.gate, cfg.noise_floor)
             else from_theta(obs, run[0], run[2], steps, log_std, e_std)
             for obs, result, (run, log_std, e_std) in zip(observations, refined, learned)]
 
 
-def explains_window(obs: Observation, cost: float, gate: float | None = None) -> bool:
+def explains_window(obs: Observation, cost: float, gate: float, noise_floor: float) -> bool:
     """Whether a θ of cost Σ r² (m²) explains the observed frames to their noise: cost ≤ gate · M σ̂²,
-    M the residual count, σ̂ the window's noise (given, else estimated; at least NOISE_FLOOR), gate
-    ``REFINE_GATE`` unless given.
+    M the residual count, σ̂ the window's noise (given, else estimated; at least ``noise_floor``).
     A refine that ends above it sits in another local minimum of the cost (a wrong contact
     order, a wrong mass ratio), and the learned guess it started from forecasts better there."""
-    sigma = max(noise_level(obs), NOISE_FLOOR)
-    return cost <= (REFINE_GATE if gate is None else gate) * obs.observed.size * sigma**2
+    sigma = max(noise_level(obs), noise_floor)
+    return cost <= gate * obs.observed.size * sigma**2
 
 
 def _checked(obs: Observation, theta: np.ndarray) -> tuple:

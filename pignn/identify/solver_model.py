@@ -41,29 +41,56 @@ def stacked_frames(thetas: Sequence[Tensor], radii: Sequence, boxes: Sequence, d
     radii (N_k,) and box (4,) or None; every copy of every scene is one scene of the same run of
     the solver, so the per-operation cost is paid once, not once a scene. Frames (B_k, H+1, N_k, 2)
     per stack."""
-    pos, vel, mass, rest, rad, box_rows, sizes = [], [], [], [], [], [], []
-    for theta, r, box in zip(thetas, radii, boxes):
-        b, n = theta.shape[0], len(r)
-        pos.append(theta[:, :2 * n].reshape(b * n, 2))
-        vel.append(-theta[:, 2 * n:4 * n].reshape(b * n, 2))  # time reversed
-        mass.append(theta[:, 4 * n:5 * n].exp().reshape(-1))
-        rest.append((1.0 / theta[:, 5 * n:]).expand(b, n).reshape(-1))  # u_n = −u_n'/e: restitution 1/e backwards
-        rad.append(torch.tensor(np.asarray(r), dtype=theta.dtype).repeat(b))
-        row = torch.full((4,), torch.nan, dtype=theta.dtype) if box is None else torch.as_tensor(box, dtype=theta.dtype)
-        box_rows.append(row.reshape(1, 4).expand(b, 4))  # NaN: free space
-        sizes.append((b, n))
-    scenes = sum(b for b, _ in sizes)
-    batch = torch.repeat_interleave(torch.arange(scenes), torch.tensor([n for b, n in sizes for _ in range(b)]))
-    p, v, m, e, r = (torch.cat(x) for x in (pos, vel, mass, rest, rad))
-    boxes_t = None if all(box is None for box in boxes) else torch.cat(box_rows)
-    out = [p]
+    run = _Bodies(thetas, radii, boxes, backwards=True)
+    out = [run.pos]
     for _ in range(frames):
-        step = resolve_frame(p, v, m, r, e, batch, boxes_t, dt, scenes)
-        p, v = step.pos, step.vel
-        out.append(p)
-    frames_all = torch.stack(out[::-1])  # (H+1, bodies, 2)
-    split = frames_all.split([b * n for b, n in sizes], dim=1)
-    return [f.reshape(frames + 1, b, n, 2).transpose(0, 1) for f, (b, n) in zip(split, sizes)]
+        run.step(dt)
+        out.append(run.pos)
+    return [f.transpose(0, 1) for f in run.per_stack(torch.stack(out[::-1]), dim=1)]  # (B_k, H+1, N_k, 2)
+
+
+def forward_states(thetas: Sequence[Tensor], radii: Sequence, boxes: Sequence, dt: float, frames: int
+                   ) -> list[tuple[Tensor, Tensor]]:
+    """The state (pos, vel), each (B_k, N_k, 2), ``frames`` frames FORWARD from each stack of θ (a state
+    at frame 0, log m, e), all in one run of the solver: the restarts' line-fit states from frame 0."""
+    run = _Bodies(thetas, radii, boxes, backwards=False)
+    for _ in range(frames):
+        run.step(dt)
+    return list(zip(run.per_stack(run.pos, dim=0), run.per_stack(run.vel, dim=0)))
+
+
+class _Bodies:
+    """Every copy of every stack as one batch of bodies for ``resolve_frame``; run backwards in time
+    (velocities negated, restitution 1/e: u_n = −u_n'/e) or forwards."""
+
+    def __init__(self, thetas: Sequence[Tensor], radii: Sequence, boxes: Sequence, backwards: bool):
+        pos, vel, mass, rest, rad, box_rows, self.shapes = [], [], [], [], [], [], []
+        sign = -1.0 if backwards else 1.0
+        for theta, r, box in zip(thetas, radii, boxes):
+            b, n = theta.shape[0], len(r)
+            pos.append(theta[:, :2 * n].reshape(b * n, 2))
+            vel.append(sign * theta[:, 2 * n:4 * n].reshape(b * n, 2))
+            mass.append(theta[:, 4 * n:5 * n].exp().reshape(-1))
+            e = theta[:, 5 * n:]
+            rest.append((1.0 / e if backwards else e).expand(b, n).reshape(-1))
+            rad.append(torch.tensor(np.asarray(r), dtype=theta.dtype).repeat(b))
+            row = torch.full((4,), torch.nan, dtype=theta.dtype) if box is None else torch.as_tensor(box, dtype=theta.dtype)
+            box_rows.append(row.reshape(1, 4).expand(b, 4))  # NaN: free space
+            self.shapes.append((b, n))
+        self.scenes = sum(b for b, _ in self.shapes)
+        counts = torch.tensor([n for b, n in self.shapes for _ in range(b)])
+        self.batch = torch.repeat_interleave(torch.arange(self.scenes), counts)
+        self.pos, self.vel, self.mass, self.rest, self.rad = (torch.cat(x) for x in (pos, vel, mass, rest, rad))
+        self.boxes = None if all(box is None for box in boxes) else torch.cat(box_rows)
+
+    def step(self, dt: float) -> None:
+        out = resolve_frame(self.pos, self.vel, self.mass, self.rad, self.rest, self.batch, self.boxes, dt, self.scenes)
+        self.pos, self.vel = out.pos, out.vel
+
+    def per_stack(self, x: Tensor, dim: int) -> list[Tensor]:
+        """x, with bodies along ``dim``, cut back into stacks: (..., B_k, N_k, ...) each."""
+        parts = x.split([b * n for b, n in self.shapes], dim=dim)
+        return [part.unflatten(dim, (b, n)) for part, (b, n) in zip(parts, self.shapes)]
 
 
 def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames: int) -> tuple[np.ndarray, np.ndarray]:

@@ -11,8 +11,12 @@ import torch
 
 from pignn.identify import Observation, identify
 from pignn.identify.events import run_logged
-from pignn.identify.fit import _lockstep, _Problem, _Run, _solver_residuals, backward_contacts, refine, refine_many
-from pignn.identify.learned import NOISE_FLOOR, PRETRAINED, explains_window, learned_thetas, load_identifier
+from pignn.identify.config import load as load_config
+from pignn.identify.fit import (_lockstep, _Problem, _Run, _solver_residuals, backward_contacts, refine, refine_many,
+                                screened_restarts)
+from pignn.identify.learned import (PRETRAINED, explains_window, learned_estimates, learned_thetas,
+                                    load_identifier)
+from pignn.identify.solver_model import pack
 from pignn.identify.starts import noise_level
 from pignn.identify.suite import draw_case, observe
 from tests.conftest import compose
@@ -199,8 +203,8 @@ def test_a_bad_identify_setting_is_refused_at_start_up(tmp_path, override, key):
 
 
 def test_refining_windows_side_by_side_matches_one_at_a_time_and_keeps_the_damping_order():
-    cases = [draw_case(n, 10, 5, np.random.default_rng(20 + n)) for n in (2, 3, 5)]
-    observations = [observe(case, 0.01, 20, k) for k, case in enumerate(cases)]
+    cases = [draw_case(n, h, 5, np.random.default_rng(20 + n)) for n, h in ((2, 10), (3, 6), (5, 10))]
+    observations = [observe(case, 0.01, 20, k) for k, case in enumerate(cases)]  # two window lengths
     starts = [backward_contacts(obs, theta)[0] for obs, (theta, _, _) in
               zip(observations, learned_thetas(load_identifier(), observations))]
     together = refine_many(observations, starts, 3)
@@ -214,19 +218,39 @@ def test_refining_windows_side_by_side_matches_one_at_a_time_and_keeps_the_dampi
         assert np.allclose(runs[0].theta, result.theta, rtol=0, atol=1e-9)
 
 
-def test_refine_keeps_the_learned_guess_where_the_refined_one_does_not_explain_the_window(monkeypatch):
+def test_refine_keeps_the_learned_guess_where_the_refined_one_does_not_explain_the_window():
     obs = observe(draw_case(3, 10, 5, np.random.default_rng(7)), 0.01, 7, 0)
     learned = identify(obs, steps=5).to_dict()
     refined = identify(obs, steps=5, refine=3).to_dict()
     assert refined != learned  # refined to the noise: kept
-    monkeypatch.setattr("pignn.identify.learned.REFINE_GATE", 0.0)  # no cost passes a zero gate
-    assert identify(obs, steps=5, refine=3).to_dict() == learned
+    never = load_config("refine", gate=0.0)  # no cost passes a zero gate
+    assert learned_estimates([obs], 5, refine_iterations=3, refine_cfg=never)[0].to_dict() == learned
+
+
+def test_restarts_are_refined_where_the_refined_guess_stays_above_the_noise():
+    obs = observe(draw_case(5, 10, 5, np.random.default_rng(11)), 0.01, 11, 0)
+    (theta, _, _), = learned_thetas(load_identifier(), [obs])
+    start = backward_contacts(obs, theta)[0]
+    one, = refine_many([obs], [start], 2)
+    restarts, = screened_restarts([obs], [one.theta], screen=16, starts=3, seed=0)
+    assert len(restarts) == 3 and not any(np.array_equal(r, one.theta) for r in restarts)
+    # retry 0: every window retries; the kept result is the lowest cost of the learned guess and the restarts
+    always = load_config("refine", retry=0.0, gate=1e9, screen=16, starts=3)
+    best = min([one.cost] + [r.cost for r in refine_many([obs] * 3, restarts, 2)])
+    est = learned_estimates([obs], 5, refine_iterations=2, refine_cfg=always)[0]
+    assert math.isclose(backward_contacts(obs, est_theta(est, obs))[1], best, rel_tol=1e-6)
+
+
+def est_theta(est, obs):
+    """θ back from an estimate: its state at frame H, log masses (gauged: the cost is scale-free), e."""
+    return pack(est.positions[0], est.velocities[0], np.log(np.where(est.identified, est.masses, obs.radii**2)),
+                est.restitution)
 
 
 def test_a_window_is_explained_to_its_noise_by_a_cost_near_its_expected_value():
     obs = observe(draw_case(2, 10, 5, np.random.default_rng(3)), 0.01, 3, 0)
     expected = obs.observed.size * noise_level(obs) ** 2  # E Σ r² at the true θ
-    assert explains_window(obs, expected) and not explains_window(obs, 10 * expected)
+    assert explains_window(obs, expected, 3.0, 1e-3) and not explains_window(obs, 10 * expected, 3.0, 1e-3)
     quiet = observe(draw_case(2, 10, 5, np.random.default_rng(3)), 0.0, 3, 0)
-    assert explains_window(quiet, quiet.observed.size * NOISE_FLOOR**2)
-    assert not explains_window(quiet, 10 * quiet.observed.size * NOISE_FLOOR**2)
+    assert explains_window(quiet, quiet.observed.size * 1e-6, 3.0, 1e-3)
+    assert not explains_window(quiet, 10 * quiet.observed.size * 1e-6, 3.0, 1e-3)
