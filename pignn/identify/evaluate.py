@@ -16,7 +16,7 @@ scene of a σ in one batched call; the others run one scene at a time).
   figures=  also draw estimated against true mass ratio (learned, learned_refine, fit, bound), the error
             in e against σ, and (with the learned row) forecast.gif: one 3-disk scene at σ = 0.01 m
   checkpoint=  the identify checkpoint of the learned rows (default: pignn/pretrained/identify.ckpt)
-  refine=   LM iterations of the learned_refine row (default DEFAULT_REFINE = 3)
+  refine=   LM iterations of the learned_refine row (default DEFAULT_REFINE = 5)
   screen=, starts=, iterations=   the fit row's budget (default: conf/identify.yaml)
 
 Arguments follow Hydra's override grammar (conf/cli/identify_evaluate.yaml); no run folder is written.
@@ -52,7 +52,7 @@ PER_SCENE = {  # (observation, case, index, steps, fit config) -> Estimate; the 
 }
 BATCHED = ("learned", "learned_refine")  # every window of a σ in one call (the network reads them in one pass)
 METHODS = ("naive", "true_fd", "true_line", "learned", "learned_refine", "fit", "bound")
-DEFAULT_REFINE = 3  # LM iterations of the learned_refine row (dev draw seed=2000: see docs/identify.md)
+DEFAULT_REFINE = 5  # LM iterations of the learned_refine row (dev draw seed=2000: see docs/identify.md)
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "true_fd": "true m and e, finite-difference velocity",
           "true_line": "true m and e, the state read off the window (starts.last_state)",

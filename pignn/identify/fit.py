@@ -151,8 +151,8 @@ def screened_restarts(observations: list[Observation], thetas: list[np.ndarray],
         guesses.append(g + [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(screen)])
     forward = [None] * len(observations)
     for (frames, dt), group in _by_window(observations).items():
-        stacks = [torch.tensor(np.stack([pack(*first_line_state(observations[k]), lm, ee) for lm, ee in guesses[k]]))
-                  for k in group]
+        firsts = [first_line_state(observations[k]) for k in group]
+        stacks = [torch.tensor(np.stack([pack(p0, v0, lm, ee) for lm, ee in guesses[k]])) for k, (p0, v0) in zip(group, firsts)]
         with torch.no_grad():
             states = forward_states(stacks, [observations[k].radii for k in group],
                                     [observations[k].box for k in group], dt, frames)
