@@ -10,12 +10,12 @@ fit:
   seed: 0  # the starts' random stream
 refine:  # refine=K of method=learned: K LM iterations from the learned guess, every window side by side
   gate: 3.0  # the refined guess is kept where its cost is at most gate · M σ̂² (the noise's expected cost: M
-  # residuals, σ̂ the window's noise), else the learned guess stands; dev draw seed=2000, K = 3: 0.967 / 0.921 /
-  # 0.873 / 0.724 at σ = 0 / 0.005 / 0.01 / 0.02 with gate 3, 0.958 / 0.902 / 0.862 / 0.704 with none
+  # residuals, σ̂ the window's noise), else the learned guess stands; dev draw seed=2000, K = 5, no restarts:
+  # 0.967 / 0.923 / 0.874 / 0.728 at σ = 0 / 0.005 / 0.01 / 0.02 with gate 3, 0.958 / 0.902 / 0.862 / 0.704 with none
   noise_floor: 1.0e-3  # m: the σ̂ the gate assumes at least (noise-free windows still carry contact-time round-off)
   retry: 1.3  # where the refined guess ends above retry · M σ̂², screened restarts are refined beside it
-  screen: 128  # seeded (masses, e) draws around the refined state and the line-fit one, costed in one batch
-  starts: 4  # the lowest-cost of them refined beside the learned guess (dev draw: 0.974 / 0.932 / 0.892 / 0.748)
+  screen: 128  # seeded (masses, e) draws, each with three states at frame H, all costed in one batched solver run
+  starts: 4  # the lowest-cost of them refined beside the learned guess (dev draw, K = 5: 0.977 / 0.935 / 0.899 / 0.753)
   seed: 0
 suite:  # the held-out observed suite (DESIGN §6 "observed")
   n_bodies: [2, 3, 5]

@@ -57,7 +57,7 @@ LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "true_fd": "true m and e, finite-difference velocity",
           "true_line": "true m and e, the state read off the window (starts.last_state)",
           "learned": "learned (GNN passes, each one batched call)",
-          "learned_refine": "learned + refine (LM iterations from the learned guess)",
+          "learned_refine": "learned + refine (LM from the learned guess, batched; restarts and gate)",
           "fit": "fit (LM, Jacobian through resolve_frame)",
           "bound": "linearised Cramér–Rao draw (reads the truth: a reference)"}
 

@@ -254,3 +254,11 @@ def test_a_window_is_explained_to_its_noise_by_a_cost_near_its_expected_value():
     quiet = observe(draw_case(2, 10, 5, np.random.default_rng(3)), 0.0, 3, 0)
     assert explains_window(quiet, quiet.observed.size * 1e-6, 3.0, 1e-3)
     assert not explains_window(quiet, 10 * quiet.observed.size * 1e-6, 3.0, 1e-3)
+
+
+@pytest.mark.parametrize("setting, words", [({"gate": -1.0}, "refine.gate must be a number >= 0, got -1.0"),
+                                            ({"starts": 1.5}, "refine.starts must be a non-negative integer"),
+                                            ({"budget": 3}, "unknown refine setting 'budget'")])
+def test_a_bad_refine_setting_is_refused_by_name(setting, words):
+    with pytest.raises(ValueError, match=words.replace(".", r"\.")):
+        load_config("refine", **setting)
