@@ -4,11 +4,10 @@
 ``resolve_frame`` frame by frame backwards from frame H (velocities negated, restitution 1/e)
 and returns frames 0..H; it is differentiable in θ, contact times included.
 
-:func:`window_jacobian` gets the whole Jacobian (M, P), M = 2N(H+1) residuals, from ONE backward
-pass: the solver is batched over scenes, so M copies of the scene run side by side and copy k
-back-propagates only its own output k (the sum of the diagonal). On a 5-disk window (H = 10)
-that is 110 copies in ≈ 25 ms, one core, against ≈ 10 ms for a single scene's forward. The fit's
-starts run in lockstep, so their copies share the pass too.
+:func:`window_jacobian` gets the whole Jacobian (M, P), M = 2N(H+1) residuals, P = 5N+1, from ONE
+forward-mode run: the solver is batched over scenes, so P copies of the scene run side by side,
+copy j carrying the tangent of parameter j (``torch.autograd.forward_ad``). The fit's starts run
+in lockstep, and ``refine``'s windows side by side, so their copies share the run too.
 """
 from __future__ import annotations
 
@@ -16,6 +15,7 @@ from typing import Sequence
 
 import numpy as np
 import torch
+import torch.autograd.forward_ad as fwAD
 from torch import Tensor
 
 from pignn.physics.frame_solver import resolve_frame
@@ -94,8 +94,8 @@ class _Bodies:
 
 
 def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one backward pass; for a
-    stack θ (S, P) of starts, (S, M) and (S, M, P), all S × M copies in the same pass."""
+    """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one forward-mode run; for a
+    stack θ (S, P) of starts, (S, M) and (S, M, P), all S × P copies in the same run."""
     theta = np.asarray(theta, dtype=float)
     frames_flat, jac = stacked_jacobians([theta.reshape(-1, theta.shape[-1])], [radii], [box], dt, frames)[0]
     return (frames_flat[0], jac[0]) if theta.ndim == 1 else (frames_flat, jac)
@@ -103,14 +103,22 @@ def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames
 
 def stacked_jacobians(stacks: Sequence[np.ndarray], radii: Sequence, boxes: Sequence, dt: float, frames: int
                       ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(frames (S_k, M_k), Jacobians (S_k, M_k, P_k)) of each stack of θ (S_k, P_k) of a scene, every
-    scene's M_k copies a θ in ONE backward pass: copy i of a θ back-propagates only its residual i."""
-    copies, sizes = [], []
-    for stack, r in zip(stacks, radii):
-        m = 2 * len(r) * (frames + 1)
-        copies.append(torch.tensor(stack, dtype=torch.float64).repeat_interleave(m, dim=0).requires_grad_())
-        sizes.append((len(stack), m))
-    outs = stacked_frames(copies, radii, boxes, dt, frames)
-    outs = [out.reshape(s, m, m) for out, (s, m) in zip(outs, sizes)]  # θ, copy, residual
-    sum(out.diagonal(dim1=1, dim2=2).sum() for out in outs).backward()
-    return [(out[:, 0].detach().numpy(), c.grad.reshape(s, m, -1).numpy()) for out, c, (s, m) in zip(outs, copies, sizes)]
+    """(frames (S_k, M_k), Jacobians (S_k, M_k, P_k)) of each stack of θ (S_k, P_k) of a scene, from ONE
+    forward-mode run of the solver: each θ runs as P_k copies, copy j carrying the tangent of
+    parameter j. Forward mode, because a window has fewer parameters than residuals (26 against
+    110 for 5 disks, H = 10): 180 held-out windows take 0.48 s against 0.83 s with a copy per
+    residual and one backward pass (one thread)."""
+    duals, sizes = [], []
+    with torch.no_grad(), fwAD.dual_level():
+        for stack in stacks:
+            s, p = stack.shape
+            primal = torch.tensor(stack, dtype=torch.float64).repeat_interleave(p, dim=0)  # θ, copy
+            duals.append(fwAD.make_dual(primal, torch.eye(p, dtype=torch.float64).repeat(s, 1)))
+            sizes.append((s, p))
+        outs = stacked_frames(duals, radii, boxes, dt, frames)
+        out = []
+        for run, (s, p) in zip(outs, sizes):
+            primal, tangent = fwAD.unpack_dual(run)
+            flat, jac = primal.reshape(s, p, -1)[:, 0], tangent.reshape(s, p, -1).transpose(1, 2)  # (S, M), (S, M, P)
+            out.append((flat.numpy().copy(), jac.numpy().copy()))
+    return out
