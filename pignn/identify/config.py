@@ -21,10 +21,8 @@ class FitConfig:
     seed: int
 
     def __post_init__(self):
-        for name in ("screen", "starts", "iterations"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"identify: fit.{name} must be a positive integer, got {value!r}")
+        _require(self, "fit", ("screen", "starts", "iterations"), "a positive integer",
+                 lambda x: isinstance(x, int) and x >= 1)
         if not 0 <= self.tol < 1:
             raise ValueError(f"identify: fit.tol must lie in [0, 1), got {self.tol!r}")
 
@@ -43,14 +41,17 @@ class RefineConfig:
     seed: int
 
     def __post_init__(self):
-        for name in ("gate", "noise_floor", "retry"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
-                raise ValueError(f"identify: refine.{name} must be a number >= 0, got {value!r}")
-        for name in ("screen", "starts"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"identify: refine.{name} must be a non-negative integer, got {value!r}")
+        _require(self, "refine", ("gate", "noise_floor", "retry"), "a number >= 0",
+                 lambda x: isinstance(x, (int, float)) and x >= 0)
+        _require(self, "refine", ("screen", "starts"), "a non-negative integer", lambda x: isinstance(x, int) and x >= 0)
+
+
+def _require(cfg, section: str, names: tuple, what: str, ok) -> None:
+    """Refuse the first setting of ``names`` that is a bool or fails ``ok``, naming it and ``what`` it must be."""
+    for name in names:
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not ok(value):
+            raise ValueError(f"identify: {section}.{name} must be {what}, got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ forecast accuracy 0.70 with θ at frame 0, 0.85 at frame H, from the same guesse
 is model minus observed frames (m).
 
 Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration takes the Jacobian through
-the differentiable frame solver (``solver_model.window_jacobian``: one batched forward-mode run),
+the differentiable frame solver (``solver_model.stacked_jacobians``: one batched run, forward or reverse mode),
 then tries damped Gauss–Newton steps, each costed by one run of the exact NumPy engine (≈ 1 ms;
 the two agree to ~1e-9 m on these windows), until one lowers the cost. The cost
 is not convex in the masses and contact times, so several seeded starts are run and the lowest
@@ -107,7 +107,7 @@ def refine(obs: Observation, theta: np.ndarray, iterations: int, tol: float = 0.
 
 def refine_many(observations: list[Observation], thetas: list[np.ndarray], iterations: int, tol: float = 0.0
                 ) -> list[FitResult]:
-    """:func:`refine` of many windows side by side: per iteration, one forward-mode run of the frame
+    """:func:`refine` of many windows side by side: per iteration, one batched run of the frame
     solver gives every window's Jacobian, and each round of damped trial steps is costed by one
     batched run of the solver (the per-operation cost of a run is paid once for the whole batch, not
     once a window). The end point of each is costed and its contacts read by the exact engine; its
@@ -183,7 +183,7 @@ def _by_window(observations: list[Observation]) -> dict[tuple[int, float], list[
 
 
 def _jacobians(runs: list["_Run"]) -> list[np.ndarray]:
-    """The Jacobian (M, P) at each run's θ, all runs (one window length) in one forward-mode run."""
+    """The Jacobian (M, P) at each run's θ, all runs (one window length) in one batched run."""
     obs = [run.problem.obs for run in runs]
     out = stacked_jacobians([run.theta[None] for run in runs], [o.radii for o in obs], [o.box for o in obs],
                             obs[0].dt, obs[0].window)

@@ -5,9 +5,11 @@
 and returns frames 0..H; it is differentiable in θ, contact times included.
 
 :func:`window_jacobian` gets the whole Jacobian (M, P), M = 2N(H+1) residuals, P = 5N+1, from ONE
-forward-mode run: the solver is batched over scenes, so P copies of the scene run side by side,
-copy j carrying the tangent of parameter j (``torch.autograd.forward_ad``). The fit's starts run
-in lockstep, and ``refine``'s windows side by side, so their copies share the run too.
+run: the solver is batched over scenes, so copies of the scene run side by side, either M of them
+each back-propagating only its own residual (reverse mode) or P each carrying the tangent of one
+parameter (forward mode, ``torch.autograd.forward_ad``); :func:`stacked_jacobians` picks by batch
+size. The fit's starts run in lockstep, and ``refine``'s windows side by side, so their copies
+share the run too.
 """
 from __future__ import annotations
 
@@ -19,6 +21,11 @@ import torch.autograd.forward_ad as fwAD
 from torch import Tensor
 
 from pignn.physics.frame_solver import resolve_frame
+
+# Forward mode from this many bodies in the reverse run (copies × bodies). One thread, best of 3
+# (reverse / forward time): 1 window of 5 disks (550 bodies) 0.70; 8 starts of 2 disks (704) 0.59;
+# 8 starts of 5 disks (4,400) 1.25; 60 held-out windows (16,720) 1.26; 180 (50,160) 1.93.
+FORWARD_MIN_BODIES = 2_000
 
 
 def pack(pos, vel, log_mass, restitution) -> np.ndarray:
@@ -101,23 +108,44 @@ def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames
     return (frames_flat[0], jac[0]) if theta.ndim == 1 else (frames_flat, jac)
 
 
-def stacked_jacobians(stacks: Sequence[np.ndarray], radii: Sequence, boxes: Sequence, dt: float, frames: int
-                      ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(frames (S_k, M_k), Jacobians (S_k, M_k, P_k)) of each stack of θ (S_k, P_k) of a scene, from ONE
-    forward-mode run of the solver: each θ runs as P_k copies, copy j carrying the tangent of
-    parameter j. Forward mode, because a window has fewer parameters than residuals (26 against
-    110 for 5 disks, H = 10): 180 held-out windows take 0.48 s against 0.83 s with a copy per
-    residual and one backward pass (one thread)."""
-    duals, sizes = [], []
+def stacked_jacobians(stacks: Sequence[np.ndarray], radii: Sequence, boxes: Sequence, dt: float, frames: int,
+                      mode: str | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(frames (S_k, M_k), Jacobians (S_k, M_k, P_k)) of each stack of θ (S_k, P_k) of a scene, all in ONE
+    run of the solver. ``mode`` "reverse": each θ runs as M_k copies and copy i back-propagates only
+    its residual i; "forward": as P_k copies, copy j carrying the tangent of parameter j. A window
+    has fewer parameters than residuals (26 against 110 for 5 disks, H = 10), so forward mode runs
+    a quarter of the bodies but twice the operations on each: it wins once the batch is big enough
+    for arithmetic, not per-operation overhead, to dominate. None: forward from FORWARD_MIN_BODIES
+    bodies in the reverse run (copies × bodies), else reverse."""
+    if mode is None:
+        bodies = sum(len(stack) * 2 * len(r) * (frames + 1) * len(r) for stack, r in zip(stacks, radii))
+        mode = "forward" if bodies >= FORWARD_MIN_BODIES else "reverse"
+    if mode not in ("forward", "reverse"):
+        raise ValueError(f"mode must be forward or reverse, got {mode!r}")
+    return (_forward_jacobians if mode == "forward" else _reverse_jacobians)(stacks, radii, boxes, dt, frames)
+
+
+def _reverse_jacobians(stacks, radii, boxes, dt, frames) -> list[tuple[np.ndarray, np.ndarray]]:
+    copies, sizes = [], []
+    for stack, r in zip(stacks, radii):
+        m = 2 * len(r) * (frames + 1)
+        copies.append(torch.tensor(stack, dtype=torch.float64).repeat_interleave(m, dim=0).requires_grad_())
+        sizes.append((len(stack), m))
+    outs = stacked_frames(copies, radii, boxes, dt, frames)
+    outs = [out.reshape(s, m, m) for out, (s, m) in zip(outs, sizes)]  # θ, copy, residual
+    sum(out.diagonal(dim1=1, dim2=2).sum() for out in outs).backward()
+    return [(out[:, 0].detach().numpy(), c.grad.reshape(s, m, -1).numpy()) for out, c, (s, m) in zip(outs, copies, sizes)]
+
+
+def _forward_jacobians(stacks, radii, boxes, dt, frames) -> list[tuple[np.ndarray, np.ndarray]]:
+    duals, sizes, out = [], [], []
     with torch.no_grad(), fwAD.dual_level():
         for stack in stacks:
             s, p = stack.shape
             primal = torch.tensor(stack, dtype=torch.float64).repeat_interleave(p, dim=0)  # θ, copy
             duals.append(fwAD.make_dual(primal, torch.eye(p, dtype=torch.float64).repeat(s, 1)))
             sizes.append((s, p))
-        outs = stacked_frames(duals, radii, boxes, dt, frames)
-        out = []
-        for run, (s, p) in zip(outs, sizes):
+        for run, (s, p) in zip(stacked_frames(duals, radii, boxes, dt, frames), sizes):
             primal, tangent = fwAD.unpack_dual(run)
             flat, jac = primal.reshape(s, p, -1)[:, 0], tangent.reshape(s, p, -1).transpose(1, 2)  # (S, M), (S, M, P)
             out.append((flat.numpy().copy(), jac.numpy().copy()))

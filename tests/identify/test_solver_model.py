@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from pignn.identify.events import contact_groups, run_logged
-from pignn.identify.solver_model import pack, window_frames, window_jacobian
+from pignn.identify.solver_model import pack, stacked_jacobians, window_frames, window_jacobian
 
 DT, FRAMES = 0.1, 10
 # a chain: 0 hits 1 (frame 4), 1 then hits 2 (frame 6); 2 then meets the xmax wall (frame 10)
@@ -78,3 +78,15 @@ def test_backward_run_with_inverse_restitution_recovers_frame_zero(forward):
                                    CHAIN["box"], DT, FRAMES)
     assert np.abs(back[::-1] - frames).max() < 1e-10
     assert np.abs(-back_vel[-1] - CHAIN["vel"]).max() < 1e-10
+
+
+def test_forward_and_reverse_mode_give_the_same_jacobian(forward):
+    theta = theta_at_h(forward)
+    stacks = [np.stack([theta, theta + 1e-3])]
+    args = ([CHAIN["radii"]], [CHAIN["box"]], DT, FRAMES)
+    (f_frames, f_jac), = stacked_jacobians(stacks, *args, mode="forward")
+    (r_frames, r_jac), = stacked_jacobians(stacks, *args, mode="reverse")
+    assert f_jac.shape == r_jac.shape == (2, 2 * 3 * (FRAMES + 1), 16)
+    assert np.abs(f_frames - r_frames).max() < 1e-12 and np.abs(f_jac - r_jac).max() < 1e-9
+    with pytest.raises(ValueError, match="mode must be forward or reverse, got 'sideways'"):
+        stacked_jacobians(stacks, *args, mode="sideways")
