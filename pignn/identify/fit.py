@@ -9,8 +9,8 @@ forecast accuracy 0.70 with θ at frame 0, 0.85 at frame H, from the same guesse
 is model minus observed frames (m).
 
 Levenberg–Marquardt (Marquardt's diagonal scaling): each iteration takes the Jacobian through
-the differentiable frame solver (``solver_model.stacked_jacobians``: one batched run, forward or reverse mode),
-then tries damped Gauss–Newton steps, each costed by one run of the exact NumPy engine (≈ 1 ms;
+the differentiable frame solver (``solver_model.stacked_jacobians``: one batched run, forward or
+reverse mode), then tries damped Gauss–Newton steps, each costed by one run of the exact NumPy engine (≈ 1 ms;
 the two agree to ~1e-9 m on these windows), until one lowers the cost. The cost
 is not convex in the masses and contact times, so several seeded starts are run and the lowest
 cost kept (``FitConfig``: screen, starts and iterations are the budget). The starts are the
