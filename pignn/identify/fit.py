@@ -147,8 +147,7 @@ def screened_restarts(observations: list[Observation], thetas: list[np.ndarray],
     for problem, theta in zip(problems, thetas):
         obs = problem.obs
         _, _, log_m, e = unpack(theta, obs.n)
-        g = [(log_m, e), contact_guess(obs), (np.log(obs.radii**2), E_GUESS)]
-        guesses.append(g + [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(screen)])
+        guesses.append([(log_m, e)] + _guesses(obs, screen, rng))
     forward = [None] * len(observations)
     for (frames, dt), group in _by_window(observations).items():
         firsts = [first_line_state(observations[k]) for k in group]
@@ -172,6 +171,13 @@ def screened_restarts(observations: list[Observation], thetas: list[np.ndarray],
         cost = np.array([next(costs) for _ in cands])
         out.append([cands[k] for k in np.argsort(cost, kind="stable")[:starts] if np.isfinite(cost[k])])
     return out
+
+
+def _guesses(obs: Observation, screen: int, rng: np.random.Generator) -> list[tuple[np.ndarray, float]]:
+    """The (log m, e) guesses a screen tries: the contact-seeded one, m ∝ r² with e = E_GUESS, and
+    ``screen`` draws (log m ~ U(LOG_MASS_DRAW), e ~ U(E_START)) from ``rng``."""
+    guesses = [contact_guess(obs), (np.log(obs.radii**2), E_GUESS)]
+    return guesses + [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(screen)]
 
 
 def _by_window(observations: list[Observation]) -> dict[tuple[int, float], list[int]]:
@@ -263,10 +269,7 @@ def _starts(problem: "_Problem", cfg: FitConfig) -> list[np.ndarray]:
     obs = problem.obs
     pos_h, vel_h = last_line_state(obs)
     pos_0, vel_0 = first_line_state(obs)
-    log_m, e = contact_guess(obs)
-    rng = np.random.default_rng(cfg.seed)
-    guesses = [(log_m, e), (np.log(obs.radii**2), E_GUESS)]
-    guesses += [(rng.uniform(*LOG_MASS_DRAW, obs.n), rng.uniform(*E_START)) for _ in range(cfg.screen)]
+    guesses = _guesses(obs, cfg.screen, np.random.default_rng(cfg.seed))
     thetas = []
     for lm, ee in guesses:
         thetas.append(problem.clip(pack(pos_h, vel_h, lm, ee)))

@@ -101,8 +101,9 @@ class _Bodies:
 
 
 def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one forward-mode run; for a
-    stack θ (S, P) of starts, (S, M) and (S, M, P), all S × P copies in the same run."""
+    """Frames 0..H flattened (M,) and their Jacobian (M, P) at θ (P,), from one run of
+    :func:`stacked_jacobians`; for a stack θ (S, P) of starts, (S, M) and (S, M, P), all copies in
+    the same run."""
     theta = np.asarray(theta, dtype=float)
     frames_flat, jac = stacked_jacobians([theta.reshape(-1, theta.shape[-1])], [radii], [box], dt, frames)[0]
     return (frames_flat[0], jac[0]) if theta.ndim == 1 else (frames_flat, jac)
