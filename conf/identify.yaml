@@ -8,6 +8,10 @@ fit:
   iterations: 25  # Levenberg–Marquardt iterations per start (each: one Jacobian, a few engine runs)
   tol: 1.0e-10  # stop a start when its cost falls by less than this share in one iteration
   seed: 0  # the starts' random stream
+learned:  # method=learned
+  rotations: 8  # each pass's output averaged over the window turned by 2πk/8 (exactly equivariant to those
+  # turns); dev draw seed=2000, learned guess at σ = 0 / 0.005 / 0.01 / 0.02: 0.946 / 0.897 / 0.826 / 0.716
+  # with 8, 0.938 / 0.888 / 0.822 / 0.716 with 4, 0.927 / 0.895 / 0.822 / 0.705 with 1
 refine:  # refine=K of method=learned: K LM iterations from the learned guess, every window side by side
   gate: 3.0  # the refined guess is kept where its cost is at most gate · M σ̂² (the noise's expected cost: M
   # residuals, σ̂ the window's noise), else the learned guess stands; dev draw seed=2000, K = 5, no restarts:

@@ -46,6 +46,17 @@ class RefineConfig:
         _require(self, "refine", ("screen", "starts"), "a non-negative integer", lambda x: isinstance(x, int) and x >= 0)
 
 
+@dataclass(frozen=True)
+class LearnedConfig:
+    """How ``method=learned`` reads a window: each pass's output averaged over the window turned by
+    2πk / ``rotations``, k = 0 .. rotations − 1 (1: one look)."""
+
+    rotations: int
+
+    def __post_init__(self):
+        _require(self, "learned", ("rotations",), "a positive integer", lambda x: isinstance(x, int) and x >= 1)
+
+
 def _require(cfg, section: str, names: tuple, what: str, ok) -> None:
     """Refuse the first setting of ``names`` that is a bool or fails ``ok``, naming it and ``what`` it must be."""
     for name in names:
@@ -71,9 +82,9 @@ class SuiteConfig:
 
 
 def load(section: str, **overrides):
-    """``FitConfig``, ``RefineConfig`` or ``SuiteConfig`` from the YAML, with ``overrides`` (unknown keys
-    refused)."""
-    cls = {"fit": FitConfig, "refine": RefineConfig, "suite": SuiteConfig}[section]
+    """``FitConfig``, ``LearnedConfig``, ``RefineConfig`` or ``SuiteConfig`` from the YAML, with
+    ``overrides`` (unknown keys refused)."""
+    cls = {"fit": FitConfig, "learned": LearnedConfig, "refine": RefineConfig, "suite": SuiteConfig}[section]
     values = yaml.safe_load(CONFIG_FILE.read_text())[section]
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(overrides) - names)

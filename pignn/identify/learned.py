@@ -100,16 +100,18 @@ def ship_checkpoint(src, dst=PRETRAINED) -> Path:
 
 
 @torch.no_grad()
-def run_passes(passes, observations: list[Observation]) -> tuple[list[WindowFeatures], list[tuple] | None]:
+def run_passes(passes, observations: list[Observation], rotations: int = 1
+               ) -> tuple[list[WindowFeatures], list[tuple] | None]:
     """The features each window shows the last of ``passes``, and that pass's output per window
     (θ (5N+1,), log-m standard deviation (N,), e standard deviation); (the first features, None)
-    when there are no passes. One batched network call per pass."""
+    when there are no passes. One batched network call per pass, each averaged over ``rotations``
+    turns of the windows (``_corrected``; training builds its windows from one look)."""
     feats = [window_features(obs) for obs in observations]
     thetas = None
     for k, net in enumerate(passes):
         if k:
             feats = features_around(observations, feats, thetas)
-        thetas = _corrected(net, feats)
+        thetas = _corrected(net, feats, rotations)
     return feats, thetas
 
 
@@ -121,19 +123,29 @@ def features_around(observations: list[Observation], feats: list[WindowFeatures]
             for obs, f, (theta, _, _) in zip(observations, feats, thetas)]
 
 
-def learned_thetas(passes, observations: list[Observation]) -> list[tuple]:
-    """Per window (θ (5N+1,), log-m standard deviation (N,), e standard deviation) after every pass."""
+def learned_thetas(passes, observations: list[Observation], rotations: int | None = None) -> list[tuple]:
+    """Per window (θ (5N+1,), log-m standard deviation (N,), e standard deviation) after every pass,
+    each pass averaged over ``rotations`` turns of the window (None: ``learned.rotations`` of
+    ``conf/identify.yaml``)."""
     if not len(passes):
         raise ValueError("an identifier needs at least one pass")
-    return run_passes(passes, observations)[1]
+    return run_passes(passes, observations, rotations if rotations is not None else load_config("learned").rotations)[1]
 
 
-def _corrected(net: IdentifyNet, feats: list[WindowFeatures]) -> list[tuple]:
-    """One pass over a batch: each window's base corrected by the network."""
-    batch = Batch.from_data_list([as_graph(f) for f in feats])
-    x, edge_attr = network_inputs(batch)
+def _corrected(net: IdentifyNet, feats: list[WindowFeatures], rotations: int = 1) -> list[tuple]:
+    """One pass over a batch: each window's base corrected by the network. With ``rotations`` R > 1
+    the network reads every window turned by 2πk/R (k < R; its training saw every turn), all in one
+    call, and each output is turned back before they are averaged: the corrections are then exactly
+    equivariant to those turns, and less noisy than one look's."""
+    graphs = [as_graph(f) for f in feats]
+    batch = Batch.from_data_list(graphs * rotations)
+    turns = _turns(rotations).repeat_interleave(len(graphs), dim=0)  # (R·B, 2, 2), look k is block k
+    x, edge_attr = network_inputs(batch, turns if rotations > 1 else None)
     out = net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
-    out = {k: v.double().numpy() for k, v in out.items()}
+    state = out["state"].view(-1, 2, 2)  # (R·N, [Δp, Δv], xy) in each look's frame
+    state = torch.einsum("nji,ncj->nci", turns[batch.batch], state).reshape(rotations, -1, 4)
+    looks = {"state": state, **{k: out[k].view(rotations, -1) for k in ("log_m", "log_m_var", "e", "e_var")}}
+    out = {k: v.mean(0).double().numpy() for k, v in looks.items()}
     thetas, start = [], 0
     for k, f in enumerate(feats):
         rows = slice(start, start + len(f.base_pos))
@@ -146,10 +158,19 @@ def _corrected(net: IdentifyNet, feats: list[WindowFeatures]) -> list[tuple]:
     return thetas
 
 
+def _turns(rotations: int) -> torch.Tensor:
+    """(R, 2, 2) rotations by 2πk/R, k = 0 .. R − 1 (float32, as the network reads)."""
+    a = torch.arange(rotations, dtype=torch.float64) * (2 * np.pi / rotations)
+    c, s = torch.cos(a), torch.sin(a)
+    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2).float()
+
+
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,
-                      net: nn.ModuleList | None = None, tol: float = 0.0, refine_cfg: RefineConfig | None = None
-                      ) -> list[Estimate]:
-    """The learned estimate of each window; ``net``: the passes of ``load_identifier``, when already loaded.
+                      net: nn.ModuleList | None = None, tol: float = 0.0, refine_cfg: RefineConfig | None = None,
+                      rotations: int | None = None) -> list[Estimate]:
+    """The learned estimate of each window; ``net``: the passes of ``load_identifier``, when already loaded;
+    each pass averaged over ``rotations`` turns of the window (None: ``conf/identify.yaml``'s
+    ``learned.rotations``).
 
     ``refine_iterations`` > 0: then refined by LM from it, all windows side by side. Where the refined
     guess stays above ``retry`` times the noise's expected cost (another local minimum), screened
@@ -158,7 +179,7 @@ def learned_estimates(observations: list[Observation], steps: int, checkpoint=No
     ``refine`` section when None)."""
     net = net if net is not None else load_identifier(checkpoint)
     learned = [(_checked(obs, theta), log_std, e_std)
-               for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations))]
+               for obs, (theta, log_std, e_std) in zip(observations, learned_thetas(net, observations, rotations))]
     if not refine_iterations:
         return [from_theta(obs, run[0], run[2], steps, log_std, e_std)
                 for obs, (run, log_std, e_std) in zip(observations, learned)]

@@ -23,7 +23,7 @@ from .observation import Observation
 
 REACH_FRAMES = 0.6  # a pair "touched" if its smallest gap ≤ this × (|v_i| + |v_j|) dt + NOISE_GATE σ
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top
-MAD_TO_SIGMA = 1.4826  # median absolute deviation → σ of a Gaussian
+RAYLEIGH_MEDIAN = float(np.sqrt(2.0 * np.log(2.0)))  # median length of a 2D unit-variance Gaussian
 E_RANGE = (0.05, 1.0)  # a read-off e is clipped into this range
 E_GUESS = 0.75  # e when no contact shows it: the middle of the e the issue asks for, [0.5, 1]
 KINK_GATE = 4.0  # a second difference above this many of its noise σ's is a velocity change
@@ -46,12 +46,14 @@ class SeenContact:
 
 
 def noise_level(obs: Observation) -> float:
-    """σ (m): the given one, else estimated from second differences (6σ² each on straight motion;
-    the median ignores the few frames with a contact)."""
+    """σ (m): the given one, else estimated from the lengths of second differences: on straight motion
+    each is 2D Gaussian with 6σ² per axis, so its length has the Rayleigh median √6 σ √(2 ln 2). The
+    median ignores the few frames with a contact, and lengths (not components) keep the estimate, and
+    every threshold on it, the same for the window turned."""
     if obs.noise is not None:
         return obs.noise
-    d2 = np.diff(obs.observed, n=2, axis=0)
-    return float(MAD_TO_SIGMA * np.median(np.abs(d2)) / np.sqrt(6.0))
+    d2 = np.linalg.norm(np.diff(obs.observed, n=2, axis=0), axis=-1)
+    return float(np.median(d2) / (np.sqrt(6.0) * RAYLEIGH_MEDIAN)) if d2.size else 0.0
 
 
 def seen_contacts(obs: Observation) -> list[SeenContact]:

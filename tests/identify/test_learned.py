@@ -262,3 +262,35 @@ def test_a_window_is_explained_to_its_noise_by_a_cost_near_its_expected_value():
 def test_a_bad_refine_setting_is_refused_by_name(setting, words):
     with pytest.raises(ValueError, match=words.replace(".", r"\.")):
         load_config("refine", **setting)
+
+
+@pytest.mark.parametrize("setting, words", [({"rotations": 0}, "learned.rotations must be a positive integer, got 0"),
+                                            ({"rotations": 2.0}, "learned.rotations must be a positive integer")])
+def test_a_bad_learned_setting_is_refused_by_name(setting, words):
+    with pytest.raises(ValueError, match=words.replace(".", r"\.")):
+        load_config("learned", **setting)
+
+
+def turned(obs: Observation, angle: float) -> Observation:
+    """The same free-space window seen turned by ``angle`` about the origin."""
+    c, s = math.cos(angle), math.sin(angle)
+    return Observation.from_dict({"radii": obs.radii.tolist(), "noise": obs.noise,
+                                  "observed": (obs.observed @ np.array([[c, s], [-s, c]])).tolist()})
+
+
+def test_the_averaged_look_turns_with_the_window_and_a_single_look_does_not():
+    """With R looks the learned guess is equivariant to a turn by 2π/R: the state at frame H turns with
+    the window, masses and e stay (to the network's float32 round-off). One look is only as
+    equivariant as training made it."""
+    obs = observe(draw_case(3, 10, 5, np.random.default_rng(11)), 0.005, 11, 0)
+    rotations, angle = 8, 2 * math.pi / 8
+    turn = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    net = load_identifier()
+    gaps = {}
+    for r in (1, rotations):
+        (a, _, _), (b, _, _) = learned_thetas(net, [obs, turned(obs, angle)], rotations=r)
+        n = obs.n
+        pa, va, pb, vb = (x[: 4 * n].reshape(2, n, 2)[k] for x in (a, b) for k in (0, 1))
+        gaps[r] = max(np.abs(pa @ turn.T - pb).max(), np.abs(va @ turn.T - vb).max(), np.abs(a[4 * n:] - b[4 * n:]).max())
+    assert gaps[rotations] < 1e-5, gaps
+    assert gaps[1] > 10 * gaps[rotations], gaps
