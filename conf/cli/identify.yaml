@@ -11,6 +11,7 @@ steps: null        # frames to forecast past frame H (40)
 method: null       # learned (the default) | fit
 checkpoint: null   # method=learned: an identify checkpoint (pignn/pretrained/identify.ckpt)
 refine: null       # method=learned: Levenberg–Marquardt iterations from the learned guess (0)
+rotations: null    # method=learned: each pass averaged over the window turned by 2πk/K (conf/identify.yaml: 8)
 screen: null       # method=fit: guesses costed
 starts: null       # method=fit: the best guesses LM starts from
 iterations: null   # method=fit: LM iterations per start

@@ -1,5 +1,5 @@
 """usage: python -m pignn.identify observed=O.json|O.jsonl out=F.json|F.jsonl [steps=40] [method=learned|fit]
-                               [checkpoint=PATH] [refine=K] [screen=K] [starts=K] [iterations=K]
+                               [checkpoint=PATH] [refine=K] [rotations=K] [screen=K] [starts=K] [iterations=K]
 
 Infer each observed scene's masses and restitution from noisy positions, then forecast (DESIGN §7).
 
@@ -9,10 +9,11 @@ Infer each observed scene's masses and restitution from noisy positions, then fo
                nothing collided), "group", "identified", "positions" [steps+1][N][2], "velocities",
                "mass_log_std", "restitution_std"}, frame 0 being the estimated state at frame H
   steps=       frames to forecast past frame H (default 40)
-  method=      learned (default): one network pass reads every window (amortised), the exact engine
+  method=      learned (default): the network's passes read every window (amortised), the exact engine
                forecasts; fit: least squares through the exact engine from its own screened starts
   checkpoint=  method=learned: an identify checkpoint (default: pignn/pretrained/identify.ckpt)
   refine=      method=learned: this many Levenberg–Marquardt iterations from the learned guess (default 0)
+  rotations=   method=learned: each pass averaged over the window turned by 2πk/K (default: conf/identify.yaml, 8)
   screen=, starts=, iterations=   method=fit: the fit's budget (default: conf/identify.yaml)
 
 Every observation is checked before anything runs: bad input exits with status 2 and one line
@@ -41,6 +42,7 @@ def main(args: dict) -> None:
     options = {"method": values.choice("method", args["method"], METHODS),
                "checkpoint": values.path("checkpoint", args["checkpoint"]),
                "refine": values.non_negative_int("refine", args["refine"]),
+               "rotations": values.positive_int("rotations", args["rotations"]),
                **{k: values.positive_int(k, args[k]) for k in COUNTS}}
     if out.is_dir():
         raise ValueError(f"out={out}: is a directory")

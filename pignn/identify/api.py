@@ -14,14 +14,16 @@ BATCH = 256  # windows per network pass: bounds memory on a long .jsonl, costs n
 
 
 def identify(observation, steps: int = 40, method: str = "learned", progress: bool = False,
-             checkpoint=None, refine: int = 0, **fit_settings) -> Estimate | list[Estimate]:
+             checkpoint=None, refine: int = 0, rotations: int | None = None, **fit_settings
+             ) -> Estimate | list[Estimate]:
     """Masses, restitution and a forecast of ``steps`` frames from observed positions.
 
     ``observation``: an :class:`Observation`, a dict in the file format, a ``.json``/``.jsonl``
     path, or a list of these (then a list of estimates comes back, in order). ``method="learned"``
     (the default) reads the window with the network of ``checkpoint`` (default: the shipped
-    ``pretrained/identify.ckpt``), then ``refine`` Levenberg–Marquardt iterations from its guess
-    (0: none). ``method="fit"`` runs the full fit. ``fit_settings`` override the fit's budget of
+    ``pretrained/identify.ckpt``), each pass averaged over ``rotations`` turns of the window (default:
+    ``learned.rotations`` of ``conf/identify.yaml``), then ``refine`` Levenberg–Marquardt iterations
+    from its guess (0: none). ``method="fit"`` runs the full fit. ``fit_settings`` override the fit's budget of
     ``conf/identify.yaml`` (``screen``, ``starts``, ``iterations``, ``tol``, ``seed``).
     Bad input raises ``ValueError`` naming the source, the frame or body and the field.
     """
@@ -31,8 +33,11 @@ def identify(observation, steps: int = 40, method: str = "learned", progress: bo
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if isinstance(refine, bool) or not isinstance(refine, int) or refine < 0:
         raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
-    if method == "fit" and (refine or checkpoint is not None):
-        raise ValueError("refine= and checkpoint= belong to method=learned (method=fit starts from its own screen)")
+    if rotations is not None and (isinstance(rotations, bool) or not isinstance(rotations, int) or rotations < 1):
+        raise ValueError(f"rotations must be a positive integer, got {rotations!r}")
+    if method == "fit" and (refine or checkpoint is not None or rotations is not None):
+        raise ValueError("refine=, rotations= and checkpoint= belong to method=learned "
+                         "(method=fit starts from its own screen)")
     budget = sorted(set(fit_settings) & {"screen", "starts", "iterations"})
     if method == "learned" and budget:
         raise ValueError(f"{budget[0]}= is the budget of method=fit (method=learned: refine=K iterations)")
@@ -47,7 +52,7 @@ def identify(observation, steps: int = 40, method: str = "learned", progress: bo
         net = load_identifier(checkpoint)  # a bad checkpoint is refused before any window is read
         estimates = [est for k in tqdm(range(0, len(observations), BATCH), unit="batch", disable=not progress)
                      for est in learned_estimates(observations[k:k + BATCH], steps, refine_iterations=refine,
-                                                  net=net, tol=cfg.tol)]
+                                                  net=net, tol=cfg.tol, rotations=rotations)]
     else:
         estimates = [from_fit(obs, fit(obs, cfg), steps)
                      for obs in tqdm(observations, unit="scene", disable=not progress)]

@@ -101,6 +101,10 @@ def test_bad_checkpoint_raises_in_the_api(tmp_path):
         identify(TINY, method="fit", refine=2)
     with pytest.raises(ValueError, match="refine"):
         identify(TINY, refine=-1)
+    with pytest.raises(ValueError, match="rotations must be a positive integer, got 0"):
+        identify(TINY, rotations=0)
+    with pytest.raises(ValueError, match="method=learned"):
+        identify(TINY, method="fit", rotations=4)
 
 
 def test_the_shipped_checkpoint_is_small():

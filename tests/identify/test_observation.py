@@ -114,6 +114,8 @@ def test_cli_refuses_in_one_line_and_writes_nothing(tmp_path, capsys, case):
     (["observed={src}", "out={out}", "checkpoint={src}"], ["checkpoint=", "not an identify checkpoint"]),
     (["observed={src}", "out={out}", "method=fit", "refine=3"], ["refine=", "method=learned"]),
     (["observed={src}", "out={out}", "refine=-1"], ["refine=-1"]),
+    (["observed={src}", "out={out}", "rotations=0"], ["rotations=0"]),
+    (["observed={src}", "out={out}", "method=fit", "rotations=4"], ["rotations=", "method=learned"]),
     (["observed={src}", "out={out}", "starts=2"], ["starts=", "method=fit"]),
     (["observed={src}", "out={out}", "colour=red"], ["unknown key 'colour'", "observed, out, steps"]),
     (["observed={src}", "out={out}", "fit.starts=2"], ["unknown key 'fit'"]),
