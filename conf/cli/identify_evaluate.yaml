@@ -12,6 +12,7 @@ out: null          # also write the table (markdown) here
 figures: null      # also draw the figures into this folder
 checkpoint: null   # the identify checkpoint of the learned rows
 refine: null       # LM iterations of the learned_refine row
+rotations: null    # the learned rows' looks a pass (conf/identify.yaml)
 screen: null       # the fit row's budget
 starts: null
 iterations: null

@@ -1,5 +1,5 @@
 """usage: python -m pignn.identify.evaluate [scenes=K] [seed=S] [methods=[naive,...,bound]] [out=R.md]
-                                        [figures=DIR] [checkpoint=PATH] [refine=K]
+                                        [figures=DIR] [checkpoint=PATH] [refine=K] [rotations=K]
                                         [screen=K] [starts=K] [iterations=K]
 
 The table of issue 18 on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
@@ -17,6 +17,7 @@ scene of a σ in one batched call, timed as the best of 3 runs; the others run o
             in e against σ, and (with the learned row) forecast.gif: one 3-disk scene at σ = 0.01 m
   checkpoint=  the identify checkpoint of the learned rows (default: pignn/pretrained/identify.ckpt)
   refine=   LM iterations of the learned_refine row (default DEFAULT_REFINE = 5)
+  rotations=   the learned rows' looks a pass (default: conf/identify.yaml's learned.rotations)
   screen=, starts=, iterations=   the fit row's budget (default: conf/identify.yaml)
 
 Arguments follow Hydra's override grammar (conf/cli/identify_evaluate.yaml); no run folder is written.
@@ -70,7 +71,8 @@ def _run_method(method: str, observations, cases, steps: int, cfg, learned: dict
         from .learned import learned_estimates
 
         k = learned["refine"] if method == "learned_refine" else 0
-        return learned_estimates(observations, steps, refine_iterations=k, net=learned["net"], tol=cfg.tol)
+        return learned_estimates(observations, steps, refine_iterations=k, net=learned["net"], tol=cfg.tol,
+                                 rotations=learned["rotations"])
     from tqdm import tqdm
 
     pairs = list(zip(observations, cases))
@@ -79,14 +81,15 @@ def _run_method(method: str, observations, cases, steps: int, cfg, learned: dict
 
 
 def evaluate(methods=METHODS, scenes: int | None = None, progress: bool = False, seed: int | None = None,
-             rows: dict | None = None, checkpoint=None, refine: int = DEFAULT_REFINE, **fit_settings) -> dict:
+             rows: dict | None = None, checkpoint=None, refine: int = DEFAULT_REFINE, rotations: int | None = None,
+             **fit_settings) -> dict:
     """{method: {σ: {accuracy, e_error, pairs_within_5pct, seconds_per_scene}}} on the held-out suite
     (or, with ``seed``, another draw of it: tune there, report on the held-out one). A ``rows`` dict
     is filled with the per-case scores, {method: {σ: [row, ...]}}, for the figures."""
     changes = {k: v for k, v in (("scenes_per_count", scenes), ("seed", seed)) if v is not None}
     suite_cfg = load("suite", **changes)
     fit_cfg = load("fit", **fit_settings)
-    learned = {"refine": refine, "net": None}
+    learned = {"refine": refine, "net": None, "rotations": rotations}
     if any(m in BATCHED for m in methods):
         from .learned import load_identifier
 
@@ -140,14 +143,16 @@ def _methods(value) -> tuple:
 
 @command("pignn.identify.evaluate", "identify_evaluate", usage=__doc__)
 def main(args: dict) -> None:
-    counts = {k: values.positive_int(k, args[k]) for k in ("scenes", "refine", "screen", "starts", "iterations")}
+    counts = {k: values.positive_int(k, args[k]) for k in ("scenes", "refine", "rotations", "screen", "starts",
+                                                           "iterations")}
     methods, seed = _methods(args["methods"]), values.integer("seed", args["seed"])
     out, figures, checkpoint = (values.path(k, args[k]) for k in ("out", "figures", "checkpoint"))
     torch.set_num_threads(1)  # small tensors: threads only add contention
     budget = {k: counts[k] for k in ("screen", "starts", "iterations") if counts[k] is not None}
     refine = DEFAULT_REFINE if counts["refine"] is None else counts["refine"]
     rows: dict = {}
-    table = evaluate(methods, counts["scenes"], sys.stderr.isatty(), seed, rows, checkpoint, refine, **budget)
+    table = evaluate(methods, counts["scenes"], sys.stderr.isatty(), seed, rows, checkpoint, refine,
+                     counts["rotations"], **budget)
     text = markdown(table)
     print(text)
     if out is not None:
