@@ -160,9 +160,13 @@ def _corrected(net: IdentifyNet, feats: list[WindowFeatures], rotations: int = 1
 
 def _turns(rotations: int) -> torch.Tensor:
     """(R, 2, 2) rotations by 2πk/R, k = 0 .. R − 1 (float32, as the network reads)."""
-    a = torch.arange(rotations, dtype=torch.float64) * (2 * np.pi / rotations)
-    c, s = torch.cos(a), torch.sin(a)
-    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2).float()
+    return rotation_matrices(torch.arange(rotations, dtype=torch.float64) * (2 * np.pi / rotations)).float()
+
+
+def rotation_matrices(angle: torch.Tensor) -> torch.Tensor:
+    """(B, 2, 2) rotations by ``angle`` (B,), in its dtype: what :func:`network_inputs` turns a graph by."""
+    c, s = angle.cos(), angle.sin()
+    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
 
 
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,

@@ -52,8 +52,12 @@ def noise_level(obs: Observation) -> float:
     every threshold on it, the same for the window turned."""
     if obs.noise is not None:
         return obs.noise
-    d2 = np.linalg.norm(np.diff(obs.observed, n=2, axis=0), axis=-1)
-    return float(np.median(d2) / (np.sqrt(6.0) * RAYLEIGH_MEDIAN)) if d2.size else 0.0
+    return float(np.median(_bends(obs)) / (np.sqrt(6.0) * RAYLEIGH_MEDIAN))
+
+
+def _bends(obs: Observation) -> np.ndarray:
+    """(H−1, N): |p(k+1) − 2p(k) + p(k−1)| at frames 1..H−1 (never empty: an observation has H ≥ 3)."""
+    return np.linalg.norm(np.diff(obs.observed, n=2, axis=0), axis=-1)
 
 
 def seen_contacts(obs: Observation) -> list[SeenContact]:
@@ -78,9 +82,8 @@ def kinks(obs: Observation) -> np.ndarray:
     """(H+1, N) bools: frame k where body i's velocity visibly changes, |p(k+1) − 2p(k) + p(k−1)| above
     KINK_GATE times its noise (√6 σ) or above KINK_FLOOR; a contact in (k−1, k+1) makes one. It catches
     the contacts the gap test misses (a pair that touches twice, a gap test fooled by a fast neighbour)."""
-    d2 = np.linalg.norm(np.diff(obs.observed, n=2, axis=0), axis=-1)  # (H−1, N), frames 1..H−1
     out = np.zeros((obs.window + 1, obs.n), dtype=bool)
-    out[1:-1] = d2 > max(KINK_GATE * np.sqrt(6.0) * noise_level(obs), KINK_FLOOR)
+    out[1:-1] = _bends(obs) > max(KINK_GATE * np.sqrt(6.0) * noise_level(obs), KINK_FLOOR)
     return out
 
 

@@ -25,7 +25,7 @@ from pignn.reports.report import write_metrics_json
 from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
 from .fit import E_BOUNDS
-from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, load_identifier, network_inputs
+from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, load_identifier, network_inputs, rotation_matrices
 from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import H_RANGE
 from .score import MASS_RATIO_TOL
@@ -91,9 +91,7 @@ class IdentifyModule(L.LightningModule):
 
 def _random_rotations(graphs: int, device) -> torch.Tensor:
     """(B, 2, 2) rotations by uniform angles, half of them mirrored (a mirrored scene is as physical)."""
-    angle = torch.rand(graphs, device=device) * 2 * math.pi
-    c, s = angle.cos(), angle.sin()
-    rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
+    rot = rotation_matrices(torch.rand(graphs, device=device) * 2 * math.pi)
     mirror = torch.where(torch.rand(graphs, device=device) < 0.5, -1.0, 1.0)
     rot[:, :, 1] *= mirror[:, None]
     return rot
