@@ -4,3 +4,4 @@ energy: 0.1
 momentum: 0.1
 collision: 1.0
 noise: 0.0               # std of input-state noise (m) added to training windows
+augment: false           # turn each free-space training window by a random angle about the origin, half of them mirrored (physics/symmetry.py)

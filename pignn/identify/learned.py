@@ -22,6 +22,7 @@ from torch import nn
 from torch_geometric.data import Batch, Data
 
 from ..model.checkpoint import SCHEMA_VERSION
+from ..physics.symmetry import rotation_matrices
 from .estimate import Estimate, from_fit, from_theta
 from .features import WindowFeatures, window_features
 from .config import RefineConfig
@@ -161,12 +162,6 @@ def _corrected(net: IdentifyNet, feats: list[WindowFeatures], rotations: int = 1
 def _turns(rotations: int) -> torch.Tensor:
     """(R, 2, 2) rotations by 2πk/R, k = 0 .. R − 1 (float32, as the network reads)."""
     return rotation_matrices(torch.arange(rotations, dtype=torch.float64) * (2 * np.pi / rotations)).float()
-
-
-def rotation_matrices(angle: torch.Tensor) -> torch.Tensor:
-    """(B, 2, 2) rotations by ``angle`` (B,), in its dtype: what :func:`network_inputs` turns a graph by."""
-    c, s = angle.cos(), angle.sin()
-    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
 
 
 def learned_estimates(observations: list[Observation], steps: int, checkpoint=None, refine_iterations: int = 0,

@@ -22,10 +22,12 @@ from torch_geometric.utils import scatter
 
 from pignn.reports.report import write_metrics_json
 
+from ..physics.symmetry import random_turns
+
 from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
 from .fit import E_BOUNDS
-from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, load_identifier, network_inputs, rotation_matrices
+from .learned import CHECKPOINT_KIND, SCHEMA_VERSION, load_identifier, network_inputs
 from .network import POS_SCALE, VEL_SCALE, IdentifyNet
 from .observation import H_RANGE
 from .score import MASS_RATIO_TOL
@@ -52,7 +54,7 @@ class IdentifyModule(L.LightningModule):
         checkpoint["pignn"] = {"schema": SCHEMA_VERSION, "kind": "identify"}  # model/checkpoint.py's schema entry
 
     def _step(self, batch, stage: str) -> torch.Tensor:
-        rotation = _random_rotations(batch.num_graphs, self.device) if stage == "train" else None
+        rotation = random_turns(batch.num_graphs, device=self.device) if stage == "train" else None
         x, edge_attr = network_inputs(batch, rotation)
         out = self.net(x, batch.edge_index, edge_attr, batch.batch, batch.num_graphs)
         terms, errors = _loss_terms(out, batch, rotation, *(self.cfg["loss"][unit] for unit in UNITS))
@@ -87,14 +89,6 @@ class IdentifyModule(L.LightningModule):
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(int(steps), 1),
                                                            eta_min=self.cfg["lr"] * self.cfg["min_lr_ratio"])
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
-
-
-def _random_rotations(graphs: int, device) -> torch.Tensor:
-    """(B, 2, 2) rotations by uniform angles, half of them mirrored (a mirrored scene is as physical)."""
-    rot = rotation_matrices(torch.rand(graphs, device=device) * 2 * math.pi)
-    mirror = torch.where(torch.rand(graphs, device=device) < 0.5, -1.0, 1.0)
-    rot[:, :, 1] *= mirror[:, None]
-    return rot
 
 
 def _loss_terms(out: dict, batch, rotation, velocity_unit: float, mass_unit: float, restitution_unit: float

@@ -1,6 +1,7 @@
 """The LightningModule: one ``_step`` for train/val/test, rollout metrics each validation epoch."""
 from __future__ import annotations
 
+import copy
 import logging
 import math
 
@@ -13,6 +14,7 @@ from ..data.datamodule import epoch_seed
 from ..model.checkpoint import load_weights, schema_entry, simulator_from_config
 from ..model.simulator import State
 from ..physics.contact_kernel import kinetic_energy, momentum_scale
+from ..physics.symmetry import random_turns, turned
 from . import losses
 
 log = logging.getLogger(__name__)
@@ -43,12 +45,15 @@ class PIGNNModule(L.LightningModule):
             self.sim.fit_normaliser(normaliser_states)
         self.weights = {"pred": 1.0, **{term: cfg["loss"][term] for term in losses.WEIGHTED_TERMS}}
         self.noise = float(cfg["loss"]["noise"])
+        self.augment = bool(cfg["loss"].get("augment", False))  # runs from before the key: off
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
         self.history: dict = {}
 
     # --- the shared step ------------------------------------------------------------
     def _step(self, batch, stage: str):
+        if stage == "train" and self.augment:
+            batch = self._turned(batch)
         state = state_of(batch, 0)
         if stage == "train" and self.noise > 0:
             noise = torch.randn(state.pos.shape, generator=self._noise_gen, dtype=state.pos.dtype)
@@ -76,6 +81,17 @@ class PIGNNModule(L.LightningModule):
         self.log(f"{stage}/loss", loss.float(), batch_size=batch.num_graphs, prog_bar=True,
                  on_step=stage == "train", on_epoch=True, sync_dist=True)
         return loss.float()
+
+    def _turned(self, batch):
+        """A copy of the batch with each free-space window turned about the origin, half of them
+        mirrored: another trajectory of the same laws (a window in a box keeps its walls' axes)."""
+        turn = random_turns(batch.num_graphs, self._noise_gen, device=batch.pos.device, dtype=batch.pos.dtype)
+        free = ~torch.isfinite(batch.box).all(1)
+        turn[~free] = torch.eye(2, dtype=turn.dtype, device=turn.device)
+        batch = copy.copy(batch)
+        batch.pos = turned(batch.pos, turn, batch.batch)
+        batch.vel = turned(batch.vel, turn, batch.batch)
+        return batch
 
     def _check_finite(self, terms: dict) -> None:
         """One host sync for all loss terms; the term is looked up only once one is not finite."""
