@@ -6,7 +6,8 @@
 # at half stage 3's lr. Only loss weights and schedule change: the model and its inference are the paper's.
 # 10 epochs, ~2.5 min each with threads=1 on this 2-core machine beside one other job. Stages 5 to 9
 # run it again from the last one's best epoch with loss.energy=loss.momentum=1, 2, 4, 8, then 16, and
-# trainer.max_epochs=12, 12, 8, 8, then 8 (README, "The paper's model as written"); paper.ckpt is stage 9.
+# trainer.max_epochs=12, 12, 8, 8, then 8; stage 10 once more at 16 with data.n_train=20000
+# trainer.max_epochs=6 (README, "The paper's model as written"); paper.ckpt is stage 10.
 defaults:
   - paper_model_rollout
   - _self_
