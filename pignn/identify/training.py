@@ -20,10 +20,8 @@ from torch.nn.functional import huber_loss
 from torch_geometric.loader import DataLoader
 from torch_geometric.utils import scatter
 
-from pignn.reports.report import write_metrics_json
-
 from ..physics.symmetry import random_turns
-
+from ..reports.report import write_metrics_json
 from .dataset import cached_split
 from .features import EDGE_SCALAR, EDGE_VEC, NODE_SCALAR, NODE_VEC
 from .fit import E_BOUNDS
