@@ -19,3 +19,6 @@ early_stopping:
 lr_monitor:
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: epoch
+weight_averaging: null             # off; {_target_: pignn.training.callbacks.EMAWeightAveraging, decay: D} validates,
+                                   # checkpoints and tests an exponential moving average of the weights
+                                   # (conf/experiment/paper_model_average.yaml)

@@ -43,6 +43,9 @@ EXPERIMENTS = {
     # its fourth: the same data and windows, the energy and momentum terms weighed up
     "paper_model_conserve": lambda c: c["model"]["decoder"] == "node" and c["data"]["unroll"] == 2
                                       and min(c["loss"]["energy"], c["loss"]["momentum"]) >= 0.5,
+    # its eleventh stage: the same recipe, the weights it keeps an exponential moving average
+    "paper_model_average": lambda c: c["model"]["decoder"] == "node" and c["loss"]["energy"] == 16
+                                     and c["callbacks"]["weight_averaging"]["_target_"].endswith("EMAWeightAveraging"),
     "ablation_frame": lambda c: c["model"]["kinematics"] == "frame" and c["model"]["prior"] is False
                                 and c["model"]["impulse_form"] == "polar",
     "shipped": lambda c: c["data"]["engine"] == "exact" and len(c["data"]["mixture"]) >= 4
