@@ -167,8 +167,12 @@ def without_correction(model: PretrainedModel) -> PretrainedModel:
 
 def export_checkpoint(src, dst, correction: bool | None = None) -> Path:
     """Strip a training checkpoint to what inference needs (config + simulator weights); ``correction``
-    (None: as trained) sets whether the exported model runs its learned correction by default."""
-    cfg, state = read_checkpoint(src)
+    (None: as trained) sets whether the exported model runs its learned correction by default.
+
+    ``src`` may be a list of checkpoints of one architecture: their weights are averaged uniformly
+    (a model soup: fine-tunes of one start lie in one basin, and their mean is smoother than each;
+    the README's paper model), the config is the first one's."""
+    cfg, state = averaged_checkpoint(src) if isinstance(src, (list, tuple)) else read_checkpoint(src)
     if correction is not None:
         cfg["model"]["correction"] = bool(correction)
     dst = Path(dst)
@@ -178,3 +182,21 @@ def export_checkpoint(src, dst, correction: bool | None = None) -> Path:
                 "state_dict": {f"sim.{k}": v for k, v in state.items()}}, tmp)
     tmp.replace(dst)
     return dst
+
+
+def averaged_checkpoint(sources) -> tuple[dict, dict]:
+    """(config of the first, uniform average of the simulator weights) of checkpoints that share one
+    architecture (the same model and graph config, the same weight names and shapes); ValueError if not."""
+    if not sources:
+        raise ValueError("averaging checkpoints: no checkpoint given")
+    read = [read_checkpoint(path) for path in sources]
+    cfg, first = read[0]
+    for path, (other_cfg, state) in zip(sources[1:], read[1:]):
+        same = all(other_cfg.get(k) == cfg.get(k) for k in ("model", "graph")) and state.keys() == first.keys() \
+            and all(state[k].shape == first[k].shape for k in first)
+        if not same:
+            raise ValueError(f"{path}: another architecture than {sources[0]} (model, graph or weights differ): "
+                             "only checkpoints of one model can be averaged")
+    # integer buffers (counters, indices) are the first checkpoint's; floating weights are averaged
+    return cfg, {k: (torch.stack([s[k].double() for _, s in read]).mean(0).to(v.dtype)
+                     if torch.is_floating_point(v) else v) for k, v in first.items()}

@@ -102,3 +102,29 @@ def test_the_old_keyword_still_works_and_warns():
 def test_the_shipped_identify_checkpoint_is_refused_as_a_simulator():
     with pytest.raises(ValueError, match="an identify checkpoint"):
         load_model(SHIPPED.parent / "identify.ckpt")
+
+
+def test_averaging_checkpoints_gives_the_mean_of_their_weights(tmp_path):
+    # two "fine-tunes" of paper.ckpt: its weights shifted by +d and -d, whose mean is paper.ckpt again
+    src = SHIPPED.parent / "paper.ckpt"
+    ckpt = torch.load(src, weights_only=True)
+    for sign, name in ((1.0, "plus.ckpt"), (-1.0, "minus.ckpt")):
+        shifted = {**ckpt, "state_dict": {k: v + sign * 0.01 * (1 + torch.arange(v.numel()).reshape(v.shape) % 7)
+                                          if torch.is_floating_point(v) else v for k, v in ckpt["state_dict"].items()}}
+        torch.save(shifted, tmp_path / name)
+    mean = export_checkpoint([tmp_path / "plus.ckpt", tmp_path / "minus.ckpt"], tmp_path / "mean.ckpt")
+    _, averaged = read_checkpoint(mean)
+    _, original = read_checkpoint(src)
+    assert max((averaged[k].double() - original[k].double()).abs().max().item() for k in original) < 1e-6
+    assert all(averaged[k].dtype == original[k].dtype for k in original)
+    _, plus = read_checkpoint(tmp_path / "plus.ckpt")
+    assert max((plus[k] - original[k]).abs().max().item() for k in original
+               if torch.is_floating_point(original[k])) > 0.05  # the shift was there
+
+
+def test_checkpoints_of_two_architectures_are_not_averaged(tmp_path):
+    with pytest.raises(ValueError, match="another architecture than .*only checkpoints of one model can be averaged"):
+        export_checkpoint([SHIPPED.parent / "paper.ckpt", SHIPPED], tmp_path / "mixed.ckpt")
+    assert not (tmp_path / "mixed.ckpt").exists()
+    with pytest.raises(ValueError, match="no checkpoint given"):
+        export_checkpoint([], tmp_path / "none.ckpt")
