@@ -1,12 +1,11 @@
 # @package _global_
 # python -m pignn.train +experiment=paper_model_average init_from=STAGE10.ckpt threads=1
-# Stage 11 of pignn/pretrained/paper.ckpt: stage 10's data, windows and loss weights (paper_model_conserve
-# with loss.energy = loss.momentum = 16 on 20,000 scenes), and the weights it validates, checkpoints and
-# ships are an exponential moving average of the trained ones (Lightning's EMAWeightAveraging, tested as it is checkpointed; decay 0.9995
-# ≈ the last 2,000 steps, about an epoch). A uniform average of three fine-tunes of stage 10 (a one-off
-# check on dev draws) raised compliance 0.576 -> 0.612 at the same accuracy: the per-node Δv of the
-# trained weights jitters from step to step, and a free body's jitter is energy drift over a rollout.
-# Only the schedule changes: the model and its inference are the paper's.
+# A stage after stage 10 of pignn/pretrained/paper.ckpt (README, "The paper's model as written"):
+# stage 10's data, windows and loss weights (paper_model_conserve with loss.energy = loss.momentum = 16
+# on 20,000 scenes), and the weights it validates, checkpoints and tests are an exponential moving
+# average of the trained ones (pignn.training.callbacks.EMAWeightAveraging, Lightning's, tested as it
+# is checkpointed; decay 0.9995: about the last 2,000 steps). Only the schedule changes: the model and
+# its inference are the paper's. ~8.5 min an epoch with threads=1 beside one other job.
 defaults:
   - paper_model_conserve
   - _self_
