@@ -38,8 +38,8 @@ FLOORS = {
     # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
     # the paper's own model (+experiment=paper_model, paper_model_finetune, paper_model_rollout, then
-    # paper_model_conserve seven times, the last on 20,000 scenes, and the weight average of that stage
-    # with two fine-tunes of it, README): measured 0.7557, 0.534, 0.4723, 0.1275, 0.5955
+    # paper_model_conserve seven times, the last on 20,000 scenes, weight averages of that stage with
+    # fine-tunes of it, README): measured 0.7507, 0.5295, 0.473, 0.1318, 0.5945
     "paper.ckpt": {"aimed": 0.745, "box": 0.525, "pileup_10": 0.46, "crowded_box": 0.115, "inelastic": 0.58},
     # +experiment=ablation_frame (no event loop): measured 0.9186, 0.8655, 0.7067, 0.2425, 0.6318
     "learned.ckpt": {"aimed": 0.905, "box": 0.855, "pileup_10": 0.695, "crowded_box": 0.23, "inelastic": 0.62},
