@@ -8,8 +8,15 @@ model_checkpoint:
   auto_insert_metric_name: false   # no '=' in the name: Hydra overrides choke on it
   monitor: val/accuracy
   mode: max
-  save_last: true                  # last.ckpt: what ckpt_path= resumes from
+  save_last: false                 # Lightning >= 2.6 writes last.ckpt only when a best one is written
   save_top_k: 1                    # best-epochNNN.ckpt: what the run tests and reports
+last_checkpoint:                   # last.ckpt after every validation: what ckpt_path= resumes from
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: null
+  filename: last
+  monitor: null                    # no monitor, top 1: each epoch's replaces the one before
+  save_top_k: 1
+  enable_version_counter: false
 early_stopping:
   _target_: pignn.training.callbacks.ResumableEarlyStopping   # Lightning's, but a resumed run takes this patience
   monitor: val/accuracy

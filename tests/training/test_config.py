@@ -116,10 +116,12 @@ def test_callbacks_and_logger_are_built_from_config(tmp_path):
 
     cfg = compose(["callbacks.early_stopping.patience=3", "callbacks.lr_monitor=null"])
     callbacks = built_from_specs(cfg["callbacks"], dirpath=str(tmp_path / "checkpoints"))
-    assert [type(c) for c in callbacks] == [ModelCheckpoint, ResumableEarlyStopping]
-    assert callbacks[0].dirpath == str(tmp_path / "checkpoints") and callbacks[0].monitor == "val/accuracy"
-    assert callbacks[1].patience == 3
-    assert isinstance(built_from_specs(compose()["callbacks"])[2], LearningRateMonitor)
+    assert [type(c) for c in callbacks] == [ModelCheckpoint, ModelCheckpoint, ResumableEarlyStopping]
+    best, last = callbacks[:2]  # the best epoch (what the run tests), and every epoch's last.ckpt
+    assert best.dirpath == last.dirpath == str(tmp_path / "checkpoints") and best.monitor == "val/accuracy"
+    assert last.monitor is None and last.filename == "last" and not best.save_last
+    assert callbacks[2].patience == 3
+    assert isinstance(built_from_specs(compose()["callbacks"])[3], LearningRateMonitor)
     (logger,) = built_from_specs(cfg["logger"], save_dir=str(tmp_path))
     assert isinstance(logger, TensorBoardLogger) and Path(logger.log_dir) == tmp_path / "tensorboard"
 
@@ -134,7 +136,8 @@ def test_a_resumed_run_takes_the_configured_patience_and_keeps_its_counters():
     saved = EarlyStopping(monitor="val/accuracy", mode="max", patience=3)
     saved.wait_count, saved.best_score = 3, saved.best_score.new_tensor(0.91)
     (resumed,) = built_from_specs(compose(["callbacks.early_stopping.patience=20", "callbacks.lr_monitor=null",
-                                 "callbacks.model_checkpoint=null"])["callbacks"])
+                                 "callbacks.model_checkpoint=null",
+                                 "callbacks.last_checkpoint=null"])["callbacks"])
     resumed.load_state_dict(saved.state_dict())
     assert resumed.patience == 20 and resumed.wait_count == 3 and float(resumed.best_score) == pytest.approx(0.91)
     plain = EarlyStopping(monitor="val/accuracy", mode="max", patience=20)

@@ -118,6 +118,19 @@ def test_one_epoch_extended_to_two_matches_two_epochs(uninterrupted):
     _same_metrics(want, got)
 
 
+def test_last_checkpoint_is_the_last_epoch_when_the_best_is_earlier(tmp_path):
+    """last.ckpt holds the last epoch, not the best one: Lightning >= 2.6 writes save_last only along
+    with a new best, so a run killed after an epoch that did not improve would resume from the best
+    epoch and lose the rest. At lr 1e-30 no epoch beats epoch 0 (a tie is not better)."""
+    run_dir = tmp_path / "run"
+    run.train(_cfg(tmp_path, "trainer.max_epochs=3", "optim.lr=1e-30"), run_dir)
+    ckpts = run_dir / "checkpoints"
+    assert sorted(p.name for p in ckpts.iterdir()) == ["best-epoch000.ckpt", "last.ckpt"]
+    last = torch.load(ckpts / "last.ckpt", map_location="cpu", weights_only=False)
+    assert (last["epoch"], last["global_step"]) == (2, 3 * torch.load(
+        ckpts / "best-epoch000.ckpt", map_location="cpu", weights_only=False)["global_step"])
+
+
 def test_folder_with_a_checkpoint_says_how_to_resume(tmp_path):
     last = tmp_path / "run" / "checkpoints" / "last.ckpt"
     last.parent.mkdir(parents=True)
