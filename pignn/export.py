@@ -29,14 +29,14 @@ SUFFIXES = (".ckpt",)
 def main(args: dict) -> None:
     from pignn.model.checkpoint import export_checkpoint
 
-    sources, out = _checked_inputs(args)
-    written = export_checkpoint(sources if len(sources) > 1 else sources[0], out,
-                                correction=values.boolean("correction", args["correction"]))
+    sources, out, correction = _checked_inputs(args)
+    written = export_checkpoint(sources if len(sources) > 1 else sources[0], out, correction=correction)
     what = f"the average of {len(sources)} checkpoints" if len(sources) > 1 else str(sources[0])
     print(f"pignn.export: {what} -> {written}")
 
 
-def _checked_inputs(args: dict) -> tuple[list[Path], Path]:
+def _checked_inputs(args: dict) -> tuple[list[Path], Path, bool | None]:
+    """Everything that can be refused, refused before a checkpoint is read."""
     given = args["checkpoint"]
     names = given if isinstance(given, list) else [given]
     if not names:
@@ -47,7 +47,7 @@ def _checked_inputs(args: dict) -> tuple[list[Path], Path]:
         raise ValueError(f"out={out}: is a directory")
     if any(src.exists() and out.exists() and src.resolve() == out.resolve() for src in sources):
         raise ValueError(f"out={out}: is one of the checkpoints read")
-    return sources, out
+    return sources, out, values.boolean("correction", args["correction"])
 
 
 if __name__ == "__main__":
