@@ -6,9 +6,9 @@
 # average of the trained ones (pignn.training.callbacks.EMAWeightAveraging, Lightning's, tested as it
 # is checkpointed; decay 0.9995: about the last 2,000 steps). Only the schedule changes: the model and
 # its inference are the paper's. ~8.5 min an epoch with threads=1 beside one other job.
-# Stages 14, 16, 17 and 18 of the README run it from the stage before them with
-# data.n_train=50000 data.quiet_share=0.05 and optim.lr=5e-5 (14), 2.5e-5 (16, 17) or 1.5e-5 (18);
-# paper.ckpt is stage 18's second epoch (trainer.max_epochs=3).
+# Stages 14, 16, 17, 18 and 19 of the README run it from the stage before them with
+# data.n_train=50000 data.quiet_share=0.05 and optim.lr=5e-5 (14), 2.5e-5 (16, 17), 1.5e-5 (18) or
+# 1e-5 with loss.noise=0.005 seed=2 (19); paper.ckpt is stage 19's last epoch (trainer.max_epochs=3).
 defaults:
   - paper_model_conserve
   - _self_

@@ -7,7 +7,7 @@
 # 10 epochs, ~2.5 min each with threads=1 on this 2-core machine beside one other job. Stages 5 to 9
 # run it again from the last one's best epoch with loss.energy=loss.momentum=1, 2, 4, 8, then 16, and
 # trainer.max_epochs=12, 12, 8, 8, then 8; stage 10 once more at 16 with data.n_train=20000
-# trainer.max_epochs=6; paper.ckpt (stage 18) is a low-lr fine-tune of weight averages of later
+# trainer.max_epochs=6; paper.ckpt (stage 19) is a low-lr fine-tune of weight averages of later
 # fine-tunes of stage 10 (README, "The paper's model as written").
 defaults:
   - paper_model_rollout

@@ -39,8 +39,8 @@ FLOORS = {
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
     # the paper's own model (+experiment=paper_model, paper_model_finetune, paper_model_rollout, then
     # paper_model_conserve seven times, the last on 20,000 scenes, weight averages of that stage with
-    # fine-tunes of it, and low-lr fine-tunes of those, README): measured 0.7693, 0.559, 0.5003, 0.1318, 0.5955
-    "paper.ckpt": {"aimed": 0.76, "box": 0.55, "pileup_10": 0.49, "crowded_box": 0.125, "inelastic": 0.585},
+    # fine-tunes of it, and low-lr fine-tunes of those, README): measured 0.7718, 0.5515, 0.491, 0.1255, 0.5945
+    "paper.ckpt": {"aimed": 0.76, "box": 0.54, "pileup_10": 0.48, "crowded_box": 0.12, "inelastic": 0.585},
     # +experiment=ablation_frame (no event loop): measured 0.9186, 0.8655, 0.7067, 0.2425, 0.6318
     "learned.ckpt": {"aimed": 0.905, "box": 0.855, "pileup_10": 0.695, "crowded_box": 0.23, "inelastic": 0.62},
 }

@@ -11,8 +11,8 @@ HEAD_ON = Scene([[-2.0, 0.0], [2.0, 0.0]], [[1.5, 0.0], [-1.5, 0.0]], [1.0, 1.0]
 
 
 # the largest |x - x_true| at t = 5 s, in radii: the impulse model holds the DESIGN §6 tolerance (0.5 r); the
-# paper's per-node Δv leaves the disks a little slower after the contact: measured 0.41 r (they leave at
-# 1.46 and 1.47 m/s instead of 1.5 and 1.5)
+# paper's per-node Δv leaves the disks a little slower after the contact: measured 0.35 r (they leave at
+# 1.47 and 1.48 m/s instead of 1.5 and 1.5)
 BOUNCE_TOL = {"paper.ckpt": 1.0, "learned.ckpt": 0.5}
 
 
