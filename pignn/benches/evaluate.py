@@ -27,7 +27,7 @@ from ..reports.report import markdown_table, write_metrics_json, write_report
 log = logging.getLogger(__name__)
 CHAOS_OFFSET = 1e-6  # m: the perturbation that defines the chaos floor
 NUDGE_TRIES = 20  # a nudge that makes disks overlap is re-drawn this often before the scene is kept as is
-SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "compliance", "energy_rate", "momentum_error_max",
+SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "accuracy_se", "compliance", "energy_rate", "momentum_error_max",
                  "penetration_max", "valid_time", "chaos_floor_accuracy", "chaos_floor_valid_time",
                  "baseline_scenes", "baseline_model_accuracy", "pymunk100_accuracy", "pymunk1000_accuracy",
                  "n_diverged")

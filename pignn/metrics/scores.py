@@ -13,6 +13,9 @@ For a scene with truth P(k), V(k) and prediction P̂(k), V̂(k), k = 1..T:
 - ``energy_rate`` / ``momentum_rate``: share of scene-frames with ε ≤ CONSERVATION_TOL;
   ``compliance``: share with ε_E ≤ CONSERVATION_TOL, ε_P ≤ CONSERVATION_TOL and
   δ ≤ PENETRATION_TOL. Frame shares and means of ε and δ are pooled over scene-frames.
+- ``accuracy_se`` / ``compliance_se`` (of the whole set, not per group): the standard error of
+  ``accuracy`` / ``compliance`` with the scenes as the sampled units (:func:`pooled_share_se`): how far another draw of as many scenes
+  from the same generator would move the pooled share, one standard deviation.
 - ``valid_time``: k* / T, k* the first frame (1-based) at which any body's
   err > VALID_TAU r; T / T = 1.0 when no frame fails. A failure at frame 7 of 10
   gives 0.7, a failure at frame 1 gives 1/T. Averaged over scenes.
@@ -27,6 +30,7 @@ so :func:`aggregate` and :class:`RolloutMetrics` run the same reduction.
 """
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -153,6 +157,18 @@ def _reduce(rows: np.ndarray) -> dict[str, float]:
     return {k: int(v) if k in _COUNT_KEYS else float(v) for k, v in out.items()}
 
 
+def pooled_share_se(hits: np.ndarray, counts: np.ndarray) -> float:
+    """Standard error of the pooled share Σ hits / Σ counts over S scenes, each scene one sampled
+    unit (its body-frames are not independent: one bad contact spoils a scene's rest). The delta
+    method for a ratio of sums, with the S / (S − 1) correction; it matches a bootstrap over scenes
+    to the third decimal on the aimed suite. NaN for fewer than two scenes."""
+    total = float(counts.sum())
+    if len(hits) < 2 or total <= 0:
+        return math.nan  # the one NaN object, so that two results of one set compare equal
+    share = float(hits.sum()) / total
+    return float(np.sqrt(len(hits) / (len(hits) - 1) * np.sum((hits - share * counts) ** 2)) / total)
+
+
 def _groups(rows: np.ndarray) -> dict[str, np.ndarray]:
     """Key suffix -> boolean row mask: '' (all), '_{n}body', '_elastic'/'_inelastic', '_free'/'_box'."""
     n = rows[:, STAT_KEYS.index("n_bodies")].astype(int)
@@ -172,6 +188,9 @@ def reduce_stats(rows) -> dict[str, float]:
     out = {}
     for suffix, mask in _groups(rows).items():
         out.update({k + suffix: v for k, v in _reduce(rows[mask]).items()})
+    col = {k: rows[:, i] for i, k in enumerate(STAT_KEYS)}  # the standard errors: of the whole set only
+    out["accuracy_se"] = pooled_share_se(col[f"hits@{HEADLINE_TAU}"], col["body_frames"])
+    out["compliance_se"] = pooled_share_se(col["compliant"], col["frames"])
     return out
 
 

@@ -9,7 +9,7 @@ import torch
 
 from pignn.benches.baselines import constant_velocity, constant_velocity_batch
 from pignn.metrics.scores import (ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, RolloutMetrics,
-                                aggregate, errors_from_arrays, scene_errors, valid_time)
+                                aggregate, errors_from_arrays, pooled_share_se, scene_errors, valid_time)
 from pignn.physics.scene import Scene, Trajectory, is_elastic
 
 
@@ -115,6 +115,26 @@ def test_accuracy_pools_body_frames_not_scenes():
     assert m["accuracy"] == pytest.approx(2 / 6)  # 2 good bodies of 6, not the scene mean 0.5
     assert m["accuracy_2body"] == 1.0 and m["accuracy_4body"] == 0.0
     assert m["valid_time"] == pytest.approx((1.0 + 0.1) / 2)  # scene mean
+
+
+def test_standard_error_of_a_pooled_share_by_hand_and_against_a_bootstrap():
+    # two scenes of one body-frame, one hit: share 1/2, SE = sqrt(2/1 · (1/4 + 1/4)) / 2 = 1/2
+    assert pooled_share_se(np.array([1.0, 0.0]), np.array([1.0, 1.0])) == pytest.approx(0.5)
+    assert pooled_share_se(np.array([3.0, 6.0]), np.array([5.0, 10.0])) == 0.0  # every scene at the same share
+    assert np.isnan(pooled_share_se(np.array([1.0]), np.array([2.0])))  # one scene: no spread to see
+    rng = np.random.default_rng(0)
+    counts = rng.integers(50, 250, 200).astype(float)
+    hits = rng.binomial(counts.astype(int), rng.uniform(0.3, 1.0, 200)).astype(float)
+    boot = [hits[k].sum() / counts[k].sum() for k in (rng.integers(0, 200, 200) for _ in range(4000))]
+    assert pooled_share_se(hits, counts) == pytest.approx(np.std(boot), rel=0.06)
+
+
+def test_aggregate_reports_the_standard_errors_over_scenes():
+    good, bad = two_apart(), two_apart()
+    tg = constant_velocity(good)
+    m = aggregate([good, bad], [tg, tg], [copy(tg), copy(tg, dpos=10.0)])
+    assert m["accuracy"] == 0.5 and m["accuracy_se"] == pytest.approx(0.5)  # scene shares 1 and 0
+    assert m["compliance_se"] == 0.0  # both scenes compliant on every frame (positions do not enter it)
 
 
 def random_set(seed=0, n_scenes=9, steps=8):
