@@ -14,8 +14,9 @@ For a scene with truth P(k), V(k) and prediction P̂(k), V̂(k), k = 1..T:
   ``compliance``: share with ε_E ≤ CONSERVATION_TOL, ε_P ≤ CONSERVATION_TOL and
   δ ≤ PENETRATION_TOL. Frame shares and means of ε and δ are pooled over scene-frames.
 - ``accuracy_se`` / ``compliance_se`` (of the whole set, not per group): the standard error of
-  ``accuracy`` / ``compliance`` with the scenes as the sampled units (:func:`pooled_share_se`): how far another draw of as many scenes
-  from the same generator would move the pooled share, one standard deviation.
+  ``accuracy`` / ``compliance`` with the scenes as the sampled units (:func:`pooled_share_se`): how
+  far another draw of as many scenes from the same generator would move the pooled share, one
+  standard deviation.
 - ``valid_time``: k* / T, k* the first frame (1-based) at which any body's
   err > VALID_TAU r; T / T = 1.0 when no frame fails. A failure at frame 7 of 10
   gives 0.7, a failure at frame 1 gives 1/T. Averaged over scenes.
@@ -188,9 +189,9 @@ def reduce_stats(rows) -> dict[str, float]:
     out = {}
     for suffix, mask in _groups(rows).items():
         out.update({k + suffix: v for k, v in _reduce(rows[mask]).items()})
-    col = {k: rows[:, i] for i, k in enumerate(STAT_KEYS)}  # the standard errors: of the whole set only
-    out["accuracy_se"] = pooled_share_se(col[f"hits@{HEADLINE_TAU}"], col["body_frames"])
-    out["compliance_se"] = pooled_share_se(col["compliant"], col["frames"])
+    at = STAT_KEYS.index  # the standard errors: of the whole set only
+    out["accuracy_se"] = pooled_share_se(rows[:, at(f"hits@{HEADLINE_TAU}")], rows[:, at("body_frames")])
+    out["compliance_se"] = pooled_share_se(rows[:, at("compliant")], rows[:, at("frames")])
     return out
 
 

@@ -12,7 +12,8 @@ from ..metrics.scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENE
 from ..physics.scene import atomic_write_text
 
 # accuracy_se and compliance_se are of the whole set only: the other rows show '—'
-ACCURACY_COLUMNS = (("n_scenes", "accuracy", "accuracy_se") + tuple(f"accuracy@{t}" for t in ACCURACY_TAUS if t != HEADLINE_TAU)
+ACCURACY_COLUMNS = (("n_scenes", "accuracy", "accuracy_se")
+                    + tuple(f"accuracy@{t}" for t in ACCURACY_TAUS if t != HEADLINE_TAU)
                     + ("ade_over_r", "fde_over_r", "valid_time", "n_diverged"))
 PHYSICS_COLUMNS = ("n_scenes", "compliance", "compliance_se", "energy_rate", "energy_error", "energy_error_max",
                    "momentum_rate", "momentum_error", "momentum_error_max", "penetration_mean",
