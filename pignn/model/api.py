@@ -80,7 +80,7 @@ class PretrainedModel:
             out.extend(self._rollout_chunk(scenes[k:k + ROLLOUT_CHUNK], steps))
         return out
 
-    @torch.no_grad()
+    @torch.inference_mode()  # the trajectories leave as NumPy: no autograd bookkeeping at all
     def _rollout_chunk(self, scenes: list[Scene], steps: int | None) -> list[Trajectory]:
         want = [s.steps if steps is None else steps for s in scenes]
         state = state_from_scenes(scenes, self.device)

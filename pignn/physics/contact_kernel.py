@@ -23,7 +23,11 @@ def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
     0 for pairs already touching or overlapping and approaching; the discriminant
     ``|dv|² σ² − (dp × dv)²`` has no cancellation, so grazing hits are decided to round-off.
     Every branch is finite, so gradients through dp, dv and sigma are NaN-free (for dp ≠ 0).
+    Under ``torch.inference_mode`` (no gradient can be asked) the guards are left out: the same
+    values, bit for bit, in about half the torch calls (``test_kernel_fast_paths.py``).
     """
+    if torch.is_inference_mode_enabled():
+        return _contact_time_unguarded(dp, dv, sigma)
     dist = torch.hypot(dp[:, 0], dp[:, 1])
     b = dot(dp, dv)
     a = dot(dv, dv)
@@ -38,11 +42,31 @@ def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
     return torch.where(hit, t, torch.full_like(t, torch.inf))
 
 
+def _contact_time_unguarded(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
+    """:func:`contact_time` without the guards a gradient needs: a branch ``torch.where`` leaves
+    out may hold inf or NaN here, and the values it keeps are the same operations on the same
+    numbers (the event loop calls this once an iteration: per-call overhead is its cost)."""
+    dx, dy = dp.unbind(1)
+    ux, uy = dv.unbind(1)
+    dist = torch.hypot(dx, dy)
+    b = dx * ux + dy * uy
+    cross = dx * uy - dy * ux
+    disc = (ux * ux + uy * uy) * sigma**2 - cross**2
+    c = (dist - sigma) * (dist + sigma)
+    hit = (b < -APPROACH_TOL * dist) & ((disc >= 0) | (c <= 0))
+    t = torch.where(c <= 0, 0.0, c / (disc.clamp_min(0.0).sqrt() - b))
+    return torch.where(hit, t, torch.inf)
+
+
 def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
     """Time (s) until each disk touches each wall of its box, (M, 4) for xmin, ymin, xmax, ymax;
     inf where it does not move at that wall or has no box (NaN row). pos, vel (M, 2); radius (M,);
     box (M, 4), each body's box row."""
     lo, hi = box[:, :2] + radius[:, None], box[:, 2:] - radius[:, None]
+    if torch.is_inference_mode_enabled():  # no gradient: no guard against 1/0 in a branch left out
+        t = torch.cat([torch.where(vel < -APPROACH_TOL, ((lo - pos) / vel).clamp_min(0.0), torch.inf),
+                       torch.where(vel > APPROACH_TOL, ((hi - pos) / vel).clamp_min(0.0), torch.inf)], dim=1)
+        return torch.where(torch.isnan(t), torch.inf, t)
     inf = torch.full_like(pos, torch.inf)
     to_lo, to_hi = vel < -APPROACH_TOL, vel > APPROACH_TOL
     moving = torch.where(to_lo | to_hi, vel, torch.ones_like(vel))  # no 1/0 in a branch left out

@@ -128,7 +128,7 @@ class EventLoop:
         before; returns the units that stopped at a contact (U,)."""
         left = self.span - self.clock
         has = self.active & (t_next <= left)
-        step = torch.where(has, t_next, left) * self.active  # t_next is inf only where has is False
+        step = torch.where(has, t_next, torch.where(self.active, left, 0.0))  # t_next is inf only where has is False
         self.p = self.p + self.v * step.index_select(0, self.unit)[:, None]
         self.clock = torch.where(has, self.clock + t_next, torch.where(self.active, self.span, self.clock))
         return has
@@ -160,7 +160,7 @@ class EventLoop:
         t_k = t_abs.index_select(0, self.pair_unit.index_select(0, k))
         self.impulse = self.impulse.index_add(0, k, jp)
         self.shift = self.shift.index_add(0, k, -t_k[:, None] * jp)
-        self.time[k] = torch.minimum(self.time[k], t_k.detach())
+        self.time.scatter_reduce_(0, k, t_k.detach(), "amin")  # no gradient: a first contact time is a record
         if len(body):
             jw, t_w = jv[len(k):], t_abs[self.unit[body]]
             self.v = self.v.index_add(0, body, jw / self.m[body, None])

@@ -132,8 +132,11 @@ def dot(a: Tensor, b: Tensor) -> Tensor:
 
 
 def safe_norm(x: Tensor) -> Tensor:
-    """|x| over the last axis, with a zero (not NaN) gradient at x = 0."""
+    """|x| over the last axis, with a zero (not NaN) gradient at x = 0 (under ``torch.inference_mode``,
+    where no gradient can be asked, the plain root: the same values)."""
     sq = dot(x, x)
+    if torch.is_inference_mode_enabled():
+        return sq.sqrt()
     pos = sq > 0
     return torch.where(pos, torch.where(pos, sq, torch.ones_like(sq)).sqrt(), torch.zeros_like(sq))
 
