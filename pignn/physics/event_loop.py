@@ -156,10 +156,10 @@ class EventLoop:
         jv = self.response(Contacts(normal, rel_vel, m_first, m_second, e, first, second,
                                     self.unit_scene.index_select(0, second_unit)))
         jp, m_i, m_j = jv[: len(k)], m_first[: len(k), None], m_second[: len(k), None]
-        self.v = v.index_add(0, ik, -jp / m_i).index_add(0, jk, jp / m_j)
+        self.v = v.index_add(0, ik, jp / m_i, alpha=-1).index_add(0, jk, jp / m_j)
         t_k = t_abs.index_select(0, self.pair_unit.index_select(0, k))
         self.impulse = self.impulse.index_add(0, k, jp)
-        self.shift = self.shift.index_add(0, k, -t_k[:, None] * jp)
+        self.shift = self.shift.index_add(0, k, t_k[:, None] * jp, alpha=-1)
         self.time.scatter_reduce_(0, k, t_k.detach(), "amin")  # no gradient: a first contact time is a record
         if len(body):
             jw, t_w = jv[len(k):], t_abs[self.unit[body]]
@@ -167,7 +167,7 @@ class EventLoop:
             self.wall_impulse = self.wall_impulse.index_put((body, side), jw, accumulate=True)
             self.wall_shift = self.wall_shift.index_put((body, side), -t_w[:, None] * jw, accumulate=True)
             self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_w.detach())
-        self.count.index_add_(0, second_unit, torch.ones_like(second))
+        self.count += has  # each stopped unit fired exactly one contact: the earliest is a pair or a wall
         moved = torch.cat([ik, second])
         self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach().index_select(0, moved)), "amax")
 

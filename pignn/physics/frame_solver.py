@@ -175,8 +175,9 @@ class _Frame:
         (twice the last: crowding changes slowly), whose biggest cluster has at most CLUSTER_BODIES
         bodies (or one tick), and its links, wall bodies and cluster labels."""
         ticks = min(WINDOWS_PER_FRAME - tick, longest) if self.split else WINDOWS_PER_FRAME
+        gaps = self._gaps(p)  # the same for every span tried from here
         while True:
-            units = self._units(p, self.dt * ticks / WINDOWS_PER_FRAME)
+            units = self._units(p, self.dt * ticks / WINDOWS_PER_FRAME, gaps)
             if ticks == 1 or not self.split or int(torch.bincount(units[3]).max()) <= CLUSTER_BODIES:
                 return ticks, units
             ticks //= 2
@@ -192,10 +193,13 @@ class _Frame:
             # a response that adds energy (a learned one may) can pass √(2E/m): then only the peak counts
             raised = torch.where(peak < self.limit, torch.minimum(RAISE_SPEEDS * peak, self.limit), RAISE_SPEEDS * peak)
             self.bound = torch.where(over, raised, self.bound)
-            self.re_solved[self.batch[over]] = True
             self.pairs = self._candidates(p, t0, over.nonzero().flatten())
-            fresh, redo = self._solve_units(p, v, t0, span, over, self._units(p, span))
-            window = window.spliced(fresh, redo, self.n)
+            fresh_units = self._units(p, span)
+            if _links_nothing_new(units, fresh_units):
+                continue  # the window was solved on the links the raised bounds give: it stands
+            self.re_solved[self.batch[over]] = True
+            fresh, redo = self._solve_units(p, v, t0, span, over, fresh_units)
+            window, units = window.spliced(fresh, redo, self.n), fresh_units
 
     @torch.no_grad()  # which pairs to watch is a discrete choice: no gradient
     def _candidates(self, p: Tensor, t0: float, raised: Tensor | None = None) -> Tensor:
@@ -219,24 +223,35 @@ class _Frame:
         return pairs[:, _gap(p, self.r, pairs) <= budget.index_select(0, pairs[0]) + budget.index_select(0, pairs[1])]
 
     @torch.no_grad()
-    def _links(self, p: Tensor, span: float) -> tuple[Tensor, Tensor]:
+    def _gaps(self, p: Tensor) -> tuple[Tensor, Tensor | None] | None:
+        """Big scenes: the surface gap of every candidate pair (P,) and each body's room to its
+        nearest wall (N,) (None in free space) at ``p``; small scenes: None (every candidate links)."""
+        if not self.split:
+            return None
+        p = p.detach()
+        room = None if self.box is None else (  # NaN rows (free space) compare False below
+            torch.minimum(p - self.box[:, :2], self.box[:, 2:] - p).min(1).values - self.r)
+        return _gap(p, self.r, self.pairs), room
+
+    @torch.no_grad()
+    def _links(self, span: float, gaps) -> tuple[Tensor, Tensor]:
         """The window's links (2, L) (candidate pairs that may touch within ``span``) and the bodies
         that may reach a wall in it (N,) bool; for small scenes every candidate and boxed body."""
-        boxed = (torch.zeros(self.n, dtype=torch.bool, device=p.device) if self.box is None
+        boxed = (torch.zeros(self.n, dtype=torch.bool, device=self.r.device) if self.box is None
                  else torch.isfinite(self.box[:, 0]))
         if not self.split:
             return self.pairs, boxed
-        p, reach, (i, j) = p.detach(), self.bound * span, self.pairs
-        links = self.pairs[:, _gap(p, self.r, self.pairs) <= reach.index_select(0, i) + reach.index_select(0, j)]
-        if self.box is not None:  # NaN rows (free space) compare False
-            room = torch.minimum(p - self.box[:, :2], self.box[:, 2:] - p).min(1).values - self.r
+        (gap, room), reach, (i, j) = gaps, self.bound * span, self.pairs
+        links = self.pairs[:, gap <= reach.index_select(0, i) + reach.index_select(0, j)]
+        if room is not None:
             boxed = boxed & (room <= reach)
         return links, boxed
 
-    def _units(self, p: Tensor, span: float) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    def _units(self, p: Tensor, span: float, gaps=None) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """The window's links, the bodies that may reach a wall, the bodies in the loop (N,) bool and
-        each body's unit label (N,): its cluster (big scenes) or its scene (small ones)."""
-        links, walls = self._links(p, span)
+        each body's unit label (N,): its cluster (big scenes) or its scene (small ones). ``gaps``:
+        :meth:`_gaps` at p, when the caller has them."""
+        links, walls = self._links(span, self._gaps(p) if gaps is None else gaps)
         if not self.split:
             return links, walls, torch.ones(self.n, dtype=torch.bool, device=p.device), self.batch
         involved = walls.clone()
@@ -294,6 +309,13 @@ class _Frame:
         capped[self.batch[rep[torch.cat([w.unit_capped for w in ws])]]] = True
         return FrameEvents(p, v, torch.stack([pi, pj]), p_imp, p_shift, p_time, wb, side, w_imp, w_shift, w_time,
                            count, capped, self.re_solved)
+
+
+def _links_nothing_new(solved: tuple, raised: tuple) -> bool:
+    """Did raising some bounds link no new pair and bring no new body within reach of a wall?
+    Bounds only grow, so the raised links and wall bodies hold the solved ones: equal counts mean
+    equal sets, and the loop already saw every contact the raised bounds allow."""
+    return solved[0].shape[1] == raised[0].shape[1] and int(solved[1].sum()) == int(raised[1].sum())
 
 
 def _gap(p: Tensor, r: Tensor, pairs: Tensor) -> Tensor:

@@ -126,8 +126,10 @@ def candidate_pairs(pos: Tensor, batch: Tensor, reach: float | None) -> Tensor:
 def dot(a: Tensor, b: Tensor) -> Tensor:
     """Σ a b over the last axis. For 2-vectors it is written out: torch's reduction over an axis
     of length 2 costs about 4× two products and an add, which give the same value, bit for bit."""
-    if a.shape[-1] == 2 and b.shape[-1] == 2:
-        return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    if a.shape[-1] == 2 and b.shape[-1] == 2:  # unbind: one call for both components
+        a0, a1 = a.unbind(-1)
+        b0, b1 = (a0, a1) if b is a else b.unbind(-1)
+        return a0 * b0 + a1 * b1
     return (a * b).sum(-1)
 
 

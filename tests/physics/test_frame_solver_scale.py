@@ -113,6 +113,32 @@ def test_the_re_solve_is_local():
     assert redone and max(redone) <= 5  # the chain's five disks, not the scene's 405
 
 
+def test_an_overrun_that_links_nothing_new_is_not_solved_again():
+    """A heavy disk hits a light one far from the crowd: the light one leaves at ~2× the heavy one's
+    speed, past its bound, but its raised bound links no new pair (the pair that kicked it was
+    linked already), so the window stands as solved, and agrees with the exact engine."""
+    rng = np.random.default_rng(1)
+    crowd = lattice_scene(400, 0.05, rng, radius=(0.2, 0.4), velocity_sigma=0.3)
+    pair_p = np.array([[0.0, 0.0], [0.41, 0.0]]) + [1000.0, 1000.0]
+    pair_v = np.array([[3.0, 0.0], [0.0, 0.0]])
+    scene = Scene(np.r_[crowd.positions, pair_p], np.r_[crowd.velocities, pair_v],
+                  np.r_[crowd.masses, [1000.0, 0.001]], np.r_[crowd.radii, [0.2] * 2])
+    verdicts = []
+    original = fs._links_nothing_new
+
+    def spy(solved, raised):
+        verdicts.append(original(solved, raised))
+        return verdicts[-1]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fs, "_links_nothing_new", spy)
+        out = _one_frame(scene)
+    _agrees_with_exact(scene, out)
+    assert verdicts == [True]  # one overrun, and nothing new within its reach
+    assert out.re_solved.tolist() == [False]
+    assert float(out.vel[-1].norm()) > 5.0  # the last disk leaves well past 2 × the scene's rms speed
+
+
 def test_the_event_cap_raises_for_the_engine_naming_scene_and_frame(monkeypatch):
     chain = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]],
                   [1.0, 1.0, 1.0], [0.5, 0.5, 0.5], source="chain.json")
@@ -157,10 +183,11 @@ def test_gradcheck_through_windows_clusters_and_a_re_solve(monkeypatch):
     """The big-scene path keeps the gradient: the chain of test_frame_solver_grad with a wall, cut
     into windows and clusters, and a body kicked past its speed bound (so a cluster is re-solved)."""
     monkeypatch.setattr(fs, "SPLIT_MIN_BODIES", 0)
-    pos = torch.tensor([[0.0, 0.0], [0.62, 0.03], [1.25, -0.02], [4.55, 0.3]], dtype=torch.float64)
+    # the chain's last disk, kicked past its bound, reaches disk 3 (out of its first reach), which then hits a wall
+    pos = torch.tensor([[0.0, 0.0], [0.62, 0.03], [1.25, -0.02], [2.2, 0.0]], dtype=torch.float64)
     vel = torch.tensor([[3.0, 0.2], [0.0, 0.0], [0.0, 0.1], [2.0, -1.0]], dtype=torch.float64)
     radius = torch.full((4,), 0.3, dtype=torch.float64)
-    box = torch.tensor([[-5.0, -5.0, 5.0, 5.0]], dtype=torch.float64)
+    box = torch.tensor([[-5.0, -5.0, 2.7, 5.0]], dtype=torch.float64)
     batch = torch.zeros(4, dtype=torch.long)
 
     def f(p, v, log_m, e):
@@ -170,6 +197,6 @@ def test_gradcheck_through_windows_clusters_and_a_re_solve(monkeypatch):
     log_m = torch.tensor([2.0, 0.0, -2.0, 0.0], dtype=torch.float64)  # heavy → light → lighter: speeds grow
     e = torch.tensor(0.8, dtype=torch.float64)
     out = fs.resolve_frame(pos, vel, log_m.exp(), radius, e.expand(4), batch, box, 0.1, 1)
-    assert out.re_solved.tolist() == [True] and len(out.wall_body) == 1 and out.pairs.shape[1] == 2
+    assert out.re_solved.tolist() == [True] and len(out.wall_body) == 1 and out.pairs.shape[1] == 3
     inputs = (pos.requires_grad_(), vel.requires_grad_(), log_m.requires_grad_(), e.requires_grad_())
     assert torch.autograd.gradcheck(f, inputs, eps=1e-7, atol=1e-6)
