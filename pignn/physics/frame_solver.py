@@ -194,10 +194,11 @@ class _Frame:
             raised = torch.where(peak < self.limit, torch.minimum(RAISE_SPEEDS * peak, self.limit), RAISE_SPEEDS * peak)
             self.bound = torch.where(over, raised, self.bound)
             self.pairs = self._candidates(p, t0, over.nonzero().flatten())
-            fresh_units = self._units(p, span)
-            if _links_nothing_new(units, fresh_units):
+            links = self._links(span, self._gaps(p))
+            if _links_nothing_new(units, links):
                 continue  # the window was solved on the links the raised bounds give: it stands
             self.re_solved[self.batch[over]] = True
+            fresh_units = self._clustered(*links)
             fresh, redo = self._solve_units(p, v, t0, span, over, fresh_units)
             window, units = window.spliced(fresh, redo, self.n), fresh_units
 
@@ -207,20 +208,22 @@ class _Frame:
         ``raised`` (bodies whose bound just grew), the current pairs and those of the raised bodies,
         found in the frame's k-d tree (a body x is within bound_x × t0 of where the tree saw it)."""
         p, budget = p.detach(), self.bound * (self.dt - t0)
+        within = lambda pairs: pairs[:, _gap(p, self.r, pairs) <= budget.index_select(0, pairs[0])
+                                     + budget.index_select(0, pairs[1])]
         if raised is not None and self.tree is not None:
+            # only pairs of a raised body are new; the current ones still hold (bounds only grow)
             top = self.bound.max()
             reach = self.r[raised] + self.r.max() + (self.bound[raised] + top) * (self.dt - t0) + top * t0
-            extra = self.tree.partners(raised, p[raised], reach)
-            keys = torch.unique(torch.cat([self.pairs[0] * self.n + self.pairs[1], extra[0] * self.n + extra[1]]))
-            pairs = torch.stack([keys // self.n, keys % self.n])
-        else:
-            reach = float(2.0 * self.r.max() + 2.0 * budget.max()) if self.n else 0.0
-            if self.split:  # the tree is kept for the re-solves' local queries
-                self.tree = BodyTree(p, self.batch, reach)
-                pairs = self.tree.pairs(reach)
-            else:
-                pairs = candidate_pairs(p, self.batch, reach)
-        return pairs[:, _gap(p, self.r, pairs) <= budget.index_select(0, pairs[0]) + budget.index_select(0, pairs[1])]
+            extra = within(self.tree.partners(raised, p[raised], reach))
+            keys = _merged_keys(self.pairs[0] * self.n + self.pairs[1], extra[0] * self.n + extra[1])
+            return torch.stack([keys // self.n, keys % self.n])
+        reach = float(2.0 * self.r.max() + 2.0 * budget.max()) if self.n else 0.0
+        if not self.split:
+            return within(candidate_pairs(p, self.batch, reach))
+        self.tree = BodyTree(p, self.batch, reach)  # kept for the re-solves' local queries
+        pairs = within(self.tree.pairs(reach, ordered=False))  # sorted once filtered: far fewer to sort
+        keys = (pairs[0] * self.n + pairs[1]).sort().values
+        return torch.stack([keys // self.n, keys % self.n])
 
     @torch.no_grad()
     def _gaps(self, p: Tensor) -> tuple[Tensor, Tensor | None] | None:
@@ -251,9 +254,12 @@ class _Frame:
         """The window's links, the bodies that may reach a wall, the bodies in the loop (N,) bool and
         each body's unit label (N,): its cluster (big scenes) or its scene (small ones). ``gaps``:
         :meth:`_gaps` at p, when the caller has them."""
-        links, walls = self._links(span, self._gaps(p) if gaps is None else gaps)
+        return self._clustered(*self._links(span, self._gaps(p) if gaps is None else gaps))
+
+    def _clustered(self, links: Tensor, walls: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """:meth:`_units` from the window's links and wall bodies."""
         if not self.split:
-            return links, walls, torch.ones(self.n, dtype=torch.bool, device=p.device), self.batch
+            return links, walls, torch.ones(self.n, dtype=torch.bool, device=links.device), self.batch
         involved = walls.clone()
         involved[links.flatten()] = True
         return links, walls, involved, clusters(self.n, links)
@@ -311,7 +317,21 @@ class _Frame:
                            count, capped, self.re_solved)
 
 
-def _links_nothing_new(solved: tuple, raised: tuple) -> bool:
+def _merged_keys(keys: Tensor, new: Tensor) -> Tensor:
+    """Two ascending key lists (K,) and (k,), k small, merged ascending without repeats, in
+    O(K log k): the raised bodies' few pairs slotted into the frame's many, with no sort of them all."""
+    if len(keys):
+        at = torch.searchsorted(keys, new)
+        new = new[keys[at.clamp_max(len(keys) - 1)] != new]
+    if not len(new):
+        return keys
+    out = keys.new_empty(len(keys) + len(new))
+    out[torch.arange(len(keys), device=keys.device) + torch.searchsorted(new, keys)] = keys
+    out[torch.searchsorted(keys, new) + torch.arange(len(new), device=new.device)] = new
+    return out
+
+
+def _links_nothing_new(solved: tuple, raised: tuple) -> bool:  # (links, wall bodies, ...) each
     """Did raising some bounds link no new pair and bring no new body within reach of a wall?
     Bounds only grow, so the raised links and wall bodies hold the solved ones: equal counts mean
     equal sets, and the loop already saw every contact the raised bounds allow."""

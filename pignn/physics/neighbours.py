@@ -72,6 +72,7 @@ class BodyTree:
         p = pos.detach().cpu().double().numpy()
         self.scene, self.device, self.n = batch.cpu().numpy(), pos.device, len(p)
         nb = int(self.scene.max()) + 1
+        self.one_scene = bool((self.scene == self.scene[0]).all())
         lo = np.full((nb, 2), np.inf)
         hi = np.full((nb, 2), -np.inf)
         np.minimum.at(lo, self.scene, p)
@@ -81,10 +82,11 @@ class BodyTree:
         self.offset[:, 0] += self.scene * spacing
         self.tree = cKDTree(p + self.offset)
 
-    def pairs(self, reach: float) -> Tensor:
-        """Unordered pairs within ``reach`` (same scene only); (2, P), i < j, sorted."""
+    def pairs(self, reach: float, ordered: bool = True) -> Tensor:
+        """Unordered pairs within ``reach`` (same scene only); (2, P), i < j, sorted (``ordered=False``:
+        in the tree's order, for a caller that filters them first and sorts what is left)."""
         pairs = self.tree.query_pairs(reach + REACH_SLACK * (1.0 + reach), output_type="ndarray").reshape(-1, 2)
-        return self._pairs(pairs[:, 0], pairs[:, 1])
+        return self._pairs(pairs[:, 0], pairs[:, 1], ordered)
 
     def partners(self, bodies: Tensor, points: Tensor, reach: Tensor) -> Tensor:
         """Pairs (2, P), i < j, sorted, of each of ``bodies`` (K,) with every body of its scene whose
@@ -100,11 +102,13 @@ class BodyTree:
         key = np.unique(np.minimum(i, j)[keep] * self.n + np.maximum(i, j)[keep])
         return self._pairs(key // self.n, key % self.n)
 
-    def _pairs(self, i, j) -> Tensor:
-        keep = self.scene[i] == self.scene[j]
-        i = torch.as_tensor(np.ascontiguousarray(i[keep]), dtype=torch.long, device=self.device)
-        j = torch.as_tensor(np.ascontiguousarray(j[keep]), dtype=torch.long, device=self.device)
-        return _canonical(i, j, self.n)
+    def _pairs(self, i, j, ordered: bool = True) -> Tensor:
+        if not self.one_scene:  # drop the pairs across scenes
+            keep = self.scene[i] == self.scene[j]
+            i, j = i[keep], j[keep]
+        i = torch.as_tensor(np.ascontiguousarray(i), dtype=torch.long, device=self.device)
+        j = torch.as_tensor(np.ascontiguousarray(j), dtype=torch.long, device=self.device)
+        return _canonical(i, j, self.n) if ordered else torch.stack([torch.minimum(i, j), torch.maximum(i, j)])
 
 
 def _kdtree_pairs(pos: Tensor, batch: Tensor, reach: float) -> Tensor:

@@ -200,3 +200,13 @@ def test_gradcheck_through_windows_clusters_and_a_re_solve(monkeypatch):
     assert out.re_solved.tolist() == [True] and len(out.wall_body) == 1 and out.pairs.shape[1] == 3
     inputs = (pos.requires_grad_(), vel.requires_grad_(), log_m.requires_grad_(), e.requires_grad_())
     assert torch.autograd.gradcheck(f, inputs, eps=1e-7, atol=1e-6)
+
+
+def test_a_raised_bodys_pairs_merge_into_the_frames_in_order():
+    """``_merged_keys`` (the re-solve's candidate update) is the sorted union, with no repeats."""
+    rng = np.random.default_rng(2)
+    for _ in range(500):
+        a = np.unique(rng.integers(0, 200, rng.integers(0, 60)))
+        b = np.unique(rng.integers(0, 200, rng.integers(0, 10)))
+        out = fs._merged_keys(torch.tensor(a, dtype=torch.long), torch.tensor(b, dtype=torch.long))
+        np.testing.assert_array_equal(out.numpy(), np.union1d(a, b))
