@@ -78,9 +78,12 @@ class EventLoop:
         self.count = torch.zeros(u, dtype=torch.long, device=dev)
         self.peak = safe_norm(v.detach())
         self.active = torch.ones(u, dtype=torch.bool, device=dev)
-        self.ap = torch.arange(npair, device=dev)
-        # the working set's pairs, ends, σ and unit, gathered once and filtered as units finish
-        self.wi, self.wj, self.w_sigma, self.w_unit = self.i, self.j, self.sigma, self.pair_unit
+        # the working set: per pair its index, ends and unit (one (4, P) table, so that one gather
+        # serves all four) and σ, filtered as units finish
+        self.w = torch.stack([torch.arange(npair, device=dev), self.i, self.j, self.pair_unit])
+        self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
+        self.w_sigma = self.sigma
+        self.no_time = torch.full((u,), torch.inf, dtype=f64, device=dev)
         self.ab = walls
         self.running = u
 
@@ -105,8 +108,8 @@ class EventLoop:
             return
         self.running = stopped
         keep = has.index_select(0, self.w_unit).nonzero().squeeze(1)
-        self.ap, self.wi, self.wj, self.w_sigma, self.w_unit = (
-            x.index_select(0, keep) for x in (self.ap, self.wi, self.wj, self.w_sigma, self.w_unit))
+        self.w, self.w_sigma = self.w.index_select(1, keep), self.w_sigma.index_select(0, keep)
+        self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
         self.ab = self.ab[has.index_select(0, self.unit.index_select(0, self.ab))]
 
     def _next_times(self) -> tuple[Tensor, Tensor, Tensor]:
@@ -115,8 +118,7 @@ class EventLoop:
         p, v, wi, wj, ab = self.p, self.v, self.wi, self.wj, self.ab
         dp = p.index_select(0, wj) - p.index_select(0, wi)
         tp = contact_time(dp, v.index_select(0, wj) - v.index_select(0, wi), self.w_sigma)
-        t_next = torch.full((self.u,), torch.inf, dtype=p.dtype, device=p.device)
-        t_next = t_next.scatter_reduce(0, self.w_unit, tp, "amin")
+        t_next = self.no_time.scatter_reduce(0, self.w_unit, tp, "amin")  # out of place: no_time stays inf
         if not len(ab):
             return t_next, tp, p.new_zeros(0, 4)
         tw = wall_time(p.index_select(0, ab), v.index_select(0, ab), self.r.index_select(0, ab),
@@ -139,49 +141,51 @@ class EventLoop:
         two of them and the updates never collide."""
         w_unit = self.w_unit
         at = _first_per_unit(tp == t_next.index_select(0, w_unit), w_unit, has)  # in the working set
-        k, ik, jk = self.ap.index_select(0, at), self.wi.index_select(0, at), self.wj.index_select(0, at)
-        body, side = self._walls_to_fire(has, stopped, k, t_next, tw)
+        k, ik, jk, uk = self.w.index_select(1, at).unbind(0)
+        body, side = self._walls_to_fire(has, stopped, uk, t_next, tw)
         t_abs = self.t0 + self.clock
         p, v = self.p, self.v
         dp = p.index_select(0, jk) - p.index_select(0, ik)
         normal = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
         rel_vel = v.index_select(0, jk) - v.index_select(0, ik)
-        first, second, m_first, e = ik, jk, self.m.index_select(0, ik), self.e_pair.index_select(0, k)
+        first, second, m_first, e, unit = ik, jk, self.m.index_select(0, ik), self.e_pair.index_select(0, k), uk
         if len(body):  # walls are rare: the concatenation only when a unit has one
+            m_body, unit_body = self.m.index_select(0, body), self.unit.index_select(0, body)
             first, second = torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body])
-            normal, rel_vel = torch.cat([normal, self.normals[side]]), torch.cat([rel_vel, self.v[body]])
-            m_first = torch.cat([m_first, torch.full_like(self.m[body], torch.inf)])
-            e = torch.cat([e, self.e[body]])
-        second_unit, m_second = self.unit.index_select(0, second), self.m.index_select(0, second)
+            normal = torch.cat([normal, self.normals.index_select(0, side)])
+            rel_vel = torch.cat([rel_vel, v.index_select(0, body)])
+            m_first = torch.cat([m_first, torch.full_like(m_body, torch.inf)])
+            e, unit = torch.cat([e, self.e.index_select(0, body)]), torch.cat([uk, unit_body])
+        m_second = self.m.index_select(0, second)
         jv = self.response(Contacts(normal, rel_vel, m_first, m_second, e, first, second,
-                                    self.unit_scene.index_select(0, second_unit)))
+                                    self.unit_scene.index_select(0, unit)))
         jp, m_i, m_j = jv[: len(k)], m_first[: len(k), None], m_second[: len(k), None]
         self.v = v.index_add(0, ik, jp / m_i, alpha=-1).index_add(0, jk, jp / m_j)
-        t_k = t_abs.index_select(0, self.pair_unit.index_select(0, k))
+        t_k = t_abs.index_select(0, uk)
         self.impulse = self.impulse.index_add(0, k, jp)
         self.shift = self.shift.index_add(0, k, t_k[:, None] * jp, alpha=-1)
         self.time.scatter_reduce_(0, k, t_k.detach(), "amin")  # no gradient: a first contact time is a record
         if len(body):
-            jw, t_w = jv[len(k):], t_abs[self.unit[body]]
-            self.v = self.v.index_add(0, body, jw / self.m[body, None])
+            jw, t_w = jv[len(k):], t_abs.index_select(0, unit_body)
+            self.v = self.v.index_add(0, body, jw / m_body[:, None])
             self.wall_impulse = self.wall_impulse.index_put((body, side), jw, accumulate=True)
             self.wall_shift = self.wall_shift.index_put((body, side), -t_w[:, None] * jw, accumulate=True)
-            self.wall_t[body, side] = torch.minimum(self.wall_t[body, side], t_w.detach())
+            self.wall_t.view(-1).scatter_reduce_(0, body * 4 + side, t_w.detach(), "amin")
         self.count += has  # each stopped unit fired exactly one contact: the earliest is a pair or a wall
         moved = torch.cat([ik, second])
         self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach().index_select(0, moved)), "amax")
 
-    def _walls_to_fire(self, has: Tensor, stopped: int, k: Tensor, t_next: Tensor, tw: Tensor
+    def _walls_to_fire(self, has: Tensor, stopped: int, pair_units: Tensor, t_next: Tensor, tw: Tensor
                        ) -> tuple[Tensor, Tensor]:
-        """Body and side (W,) of the earliest wall contact of each stopped unit that has no pair at t_next."""
+        """Body and side (W,) of the earliest wall contact of each stopped unit that has no pair at
+        t_next (``pair_units``: the units that fire a pair)."""
         ab = self.ab
-        if not len(ab) or len(k) == stopped:
+        if not len(ab) or len(pair_units) == stopped:
             return ab[:0], ab[:0]
-        wall_units = has.clone()
-        wall_units[self.pair_unit[k]] = False
-        flat_unit = self.unit[ab].repeat_interleave(4)
-        chosen = _first_per_unit(tw.flatten() == t_next[flat_unit], flat_unit, wall_units)
-        return ab[chosen // 4], chosen % 4
+        wall_units = has.index_fill(0, pair_units, False)
+        flat_unit = self.unit.index_select(0, ab).repeat_interleave(4)
+        chosen = _first_per_unit(tw.flatten() == t_next.index_select(0, flat_unit), flat_unit, wall_units)
+        return ab.index_select(0, chosen // 4), chosen % 4
 
     def _result(self) -> LoopResult:
         return LoopResult(self.p, self.v, self.impulse, self.shift, self.time, self.wall_impulse,
