@@ -152,7 +152,7 @@ def screened_restarts(observations: list[Observation], thetas: list[np.ndarray],
     for (frames, dt), group in _by_window(observations).items():
         firsts = [first_line_state(observations[k]) for k in group]
         stacks = [torch.tensor(np.stack([pack(p0, v0, lm, ee) for lm, ee in guesses[k]])) for k, (p0, v0) in zip(group, firsts)]
-        with torch.no_grad():
+        with torch.inference_mode():  # numbers only: no autograd bookkeeping, the kernel's unguarded paths
             states = forward_states(stacks, [observations[k].radii for k in group],
                                     [observations[k].box for k in group], dt, frames)
         for k, state in zip(group, states):
@@ -211,7 +211,7 @@ def _solver_residuals(trials: list[tuple[_Problem, np.ndarray]]) -> list:
     out = [None] * len(trials)
     for (frames, dt), group in _by_window([problem.obs for problem, _ in entries]).items():
         members = [entries[g] for g in group]
-        with torch.no_grad():
+        with torch.inference_mode():  # numbers only (the Jacobian runs are apart, in forward mode)
             runs = stacked_frames([torch.tensor(np.stack([trials[k][1] for k in ks])) for _, ks in members],
                                   [problem.obs.radii for problem, _ in members],
                                   [problem.obs.box for problem, _ in members], dt, frames)

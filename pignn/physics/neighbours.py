@@ -20,6 +20,7 @@ from torch import Tensor
 
 DENSE_MAX_BODIES = 48  # bodies per scene up to which the dense all-pairs search is used
 DENSE_MAX_PAIRS = 4_000_000  # and at most this many candidate pairs in the batch
+FEW_LINKS = 128  # pairs up to which :func:`clusters` walks them in Python instead of calling SciPy
 REACH_SLACK = 1e-9  # m; widens the k-d tree search so round-off never drops a pair
 
 
@@ -73,10 +74,14 @@ class BodyTree:
         self.scene, self.device, self.n = batch.cpu().numpy(), pos.device, len(p)
         nb = int(self.scene.max()) + 1
         self.one_scene = bool((self.scene == self.scene[0]).all())
-        lo = np.full((nb, 2), np.inf)
-        hi = np.full((nb, 2), -np.inf)
-        np.minimum.at(lo, self.scene, p)
-        np.maximum.at(hi, self.scene, p)
+        if self.one_scene:  # one big scene: its bounds without ufunc.at (~0.3 ms at 1,000 bodies)
+            lo, hi = p.min(0, keepdims=True), p.max(0, keepdims=True)
+            self.scene = np.zeros(len(p), dtype=np.int64)
+        else:
+            lo = np.full((nb, 2), np.inf)
+            hi = np.full((nb, 2), -np.inf)
+            np.minimum.at(lo, self.scene, p)
+            np.maximum.at(hi, self.scene, p)
         spacing = float((hi[:, 0] - lo[:, 0]).max()) + 2.0 * reach + 1.0
         self.offset = -lo[self.scene]
         self.offset[:, 0] += self.scene * spacing
@@ -156,6 +161,8 @@ def clusters(n: int, pairs: Tensor) -> Tensor:
     names a body of the same component with an index no larger, so ``label[label]`` is one too;
     at the fixed point every pair has one label.
     """
+    if pairs.device.type == "cpu" and pairs.shape[1] <= FEW_LINKS:
+        return _clusters_few(n, pairs)
     if pairs.device.type == "cpu":
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import connected_components
@@ -170,6 +177,28 @@ def clusters(n: int, pairs: Tensor) -> Tensor:
         graph = csr_matrix((np.ones(len(i)), columns, indptr), shape=(n, n))
         return torch.from_numpy(connected_components(graph, directed=False)[1].astype(np.int64))
     return _clusters_torch(n, pairs)
+
+
+def _clusters_few(n: int, pairs: Tensor) -> Tensor:
+    """:func:`clusters` for a few pairs (a sparse scene's window): union–find over the pairs in
+    Python, each component labelled by its lowest body; a body in no pair keeps its own index.
+    Building a sparse matrix for SciPy costs more than the whole walk at these sizes."""
+    parent: dict[int, int] = {}
+
+    def root(x: int) -> int:
+        while parent.get(x, x) != x:
+            parent[x] = x = parent.get(parent[x], parent[x])  # path halving
+        return x
+
+    for a, b in zip(*pairs.tolist()):
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    label = torch.arange(n, device=pairs.device)
+    if parent:
+        bodies = list(parent)
+        label[torch.tensor(bodies)] = torch.tensor([root(k) for k in bodies])
+    return label
 
 
 def _clusters_torch(n: int, pairs: Tensor) -> Tensor:

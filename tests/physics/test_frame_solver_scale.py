@@ -179,6 +179,25 @@ def test_clusters_on_the_cpu_and_in_torch_agree():
     assert (a[pairs[0]] == a[pairs[1]]).all() and (b[pairs[0].numpy()] == b[pairs[1].numpy()]).all()
 
 
+def test_a_few_links_are_clustered_in_python_as_scipy_would():
+    """Up to FEW_LINKS pairs, ``clusters`` walks them in Python (union–find): the same partition as
+    SciPy's, each component labelled by a body of it, on random graphs with chains and cycles."""
+    from pignn.physics import neighbours as nb
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        n, links = int(rng.integers(2, 300)), int(rng.integers(0, nb.FEW_LINKS + 1))
+        i, j = rng.integers(0, n, links), rng.integers(0, n, links)
+        keep = i != j
+        pairs = torch.tensor(np.stack([np.minimum(i, j)[keep], np.maximum(i, j)[keep]])).reshape(2, -1)
+        few = nb.clusters(n, pairs).numpy()
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(nb, "FEW_LINKS", -1)  # force SciPy
+            ref = nb.clusters(n, pairs).numpy()
+        assert len(set(zip(few.tolist(), ref.tolist()))) == len(np.unique(few)) == len(np.unique(ref))
+        assert (few[few] == few).all()  # each label is a body of its own component
+
+
 def test_gradcheck_through_windows_clusters_and_a_re_solve(monkeypatch):
     """The big-scene path keeps the gradient: the chain of test_frame_solver_grad with a wall, cut
     into windows and clusters, and a body kicked past its speed bound (so a cluster is re-solved)."""
