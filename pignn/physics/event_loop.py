@@ -17,6 +17,7 @@ the same rows, bit for bit (measured here on the crowded-box bench).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import torch
@@ -65,7 +66,8 @@ class EventLoop:
         self.t0, self.span, self.response, self.max_iterations = t0, span, response, max_iterations
         u = self.u = len(unit_scene)
         self.i, self.j = pairs
-        self.sigma, self.e_pair, self.pair_unit = r[self.i] + r[self.j], e[self.i], unit[self.i]
+        self.sigma = r.index_select(0, self.i) + r.index_select(0, self.j)
+        self.e_pair, self.pair_unit = e.index_select(0, self.i), unit.index_select(0, self.i)
         npair = pairs.shape[1]
         self.impulse = torch.zeros(npair, 2, dtype=f64, device=dev)
         self.shift = torch.zeros_like(self.impulse)
@@ -73,7 +75,7 @@ class EventLoop:
         self.wall_impulse = torch.zeros(n, 4, 2, dtype=f64, device=dev)
         self.wall_shift = torch.zeros_like(self.wall_impulse)
         self.wall_t = torch.full((n, 4), torch.inf, dtype=f64, device=dev)
-        self.normals = torch.tensor(WALL_NORMALS, dtype=f64, device=dev)
+        self.normals = _wall_normals(f64, dev, torch.is_inference_mode_enabled())
         self.clock = torch.zeros(u, dtype=f64, device=dev)
         self.count = torch.zeros(u, dtype=torch.long, device=dev)
         self.peak = safe_norm(v.detach())
@@ -190,6 +192,13 @@ class EventLoop:
     def _result(self) -> LoopResult:
         return LoopResult(self.p, self.v, self.impulse, self.shift, self.time, self.wall_impulse,
                           self.wall_shift, self.wall_t, self.count, self.active.clone(), self.peak)
+
+
+@functools.cache
+def _wall_normals(dtype: torch.dtype, device: torch.device, inference: bool) -> Tensor:
+    """WALL_NORMALS as a (4, 2) tensor, made once per dtype, device and mode (never written to; an
+    inference-mode tensor is kept apart from the one autograd may see)."""
+    return torch.tensor(WALL_NORMALS, dtype=dtype, device=device)
 
 
 def _first_per_unit(is_next: Tensor, unit: Tensor, wanted: Tensor) -> Tensor:

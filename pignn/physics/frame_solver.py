@@ -278,15 +278,16 @@ class _Frame:
             return self._window_of(loop.run(), p, v, span, None, links, rep), involved
         mask = involved if over is None else torch.isin(label, label[over])
         bodies = mask.nonzero().flatten()
-        _, unit = torch.unique(label[bodies], return_inverse=True)
+        _, unit = torch.unique(label.index_select(0, bodies), return_inverse=True)
         rep = torch.full((int(unit.max()) + 1 if len(unit) else 0,), self.n, dtype=torch.long, device=p.device)
         rep = rep.scatter_reduce(0, unit, bodies, "amin")
         local = torch.full((self.n,), -1, dtype=torch.long, device=p.device)
         local[bodies] = torch.arange(len(bodies), device=p.device)
-        inside = links[:, mask[links[0]]]  # a link never leaves its unit
+        inside = links[:, mask.index_select(0, links[0])]  # a link never leaves its unit
         wall_bodies = local[(walls & mask).nonzero().flatten()]
-        loop = EventLoop(p[bodies], v[bodies], self.m[bodies], self.r[bodies], self.e[bodies], unit, self.batch[rep],
-                         None if self.box is None else self.box[bodies], local[inside], wall_bodies,
+        rows = lambda x: None if x is None else x.index_select(0, bodies)
+        loop = EventLoop(rows(p), rows(v), rows(self.m), rows(self.r), rows(self.e), unit, self.batch.index_select(0, rep),
+                         rows(self.box), local.index_select(0, inside.flatten()).view(2, -1), wall_bodies,
                          t0, span, _in_batch_ids(self.response, bodies), MAX_EVENTS_PER_FRAME)
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
 
