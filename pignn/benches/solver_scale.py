@@ -5,7 +5,7 @@ block, ``seed``, ``threads``) and writes ``solver_scale.md``, ``solver_scale.jso
 ``solver_scale.png``. Scenes: a jittered lattice (``pignn.data.lattice``), r U[0.2, 0.4] m,
 m U[0.5, 5] kg, v N(0, 1) m/s per axis, at packing 0.3 in the box that just encloses it
 (*crowded*) or at packing 0.05 in free space (*sparse*). What is measured, per engine and scene,
-each in a forked child (``measuring.in_child``) after a one-frame warm-up there:
+each in a forked child (``measuring.in_child``) after a one-frame warm-up there on the same scenes:
 
 - ``seconds``: wall time of ``frames`` frames, best of ``repeats`` (one run past ``long_s``);
 - ``peak_mb``: the child's peak resident memory (VmHWM), the interpreter and torch included;
@@ -70,7 +70,7 @@ def measure(engine: str, scenes: list[Scene], truths: list, sc: dict) -> dict:
 
     def work():
         run = _runner(engine, sc)
-        run([issue_scene(50, "crowded", sc, 1)], 1)  # warm-up: lazy imports and first kernels
+        run(scenes, 1)  # warm-up on the scenes measured: their own code paths, lazy imports, first kernels
         best, trajs = math.inf, None
         for _ in range(repeats):
             t0 = time.perf_counter()

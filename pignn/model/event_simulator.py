@@ -56,7 +56,7 @@ class EventSimulator(LearnedSimulator):
         context = LazyContext(self, g, len(state.pos))
         response = lambda contacts: self.decoder(contacts, context.covering(contacts))
         ev = resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch,
-                           state.box, self.dt, state.num_scenes, response=response)
+                           state.box, self.dt, state.num_scenes, response=response, neighbours=state.neighbours)
         pos, vel = clamp_to_box(ev.pos, state), ev.vel  # no safety net reads e (DESIGN §4)
         # edge_index: the graph's body-body edges (what message passing ran on, and what the collision
         # loss checks for overlap); pairs: the ones that touched inside the frame

@@ -93,7 +93,8 @@ def frame_graph(spec: SimulatorSpec, s: State) -> FrameGraph:
 @torch.no_grad()
 def solved_frame(spec: SimulatorSpec, s: State) -> FrameEvents:
     """Every contact of the frame, chains included, from the frame solver (the prior)."""
-    return resolve_frame(s.pos, s.vel, s.mass, s.radius, s.restitution, s.batch, s.box, spec.dt, s.num_scenes)
+    return resolve_frame(s.pos, s.vel, s.mass, s.radius, s.restitution, s.batch, s.box, spec.dt, s.num_scenes,
+                         neighbours=s.neighbours)
 
 
 @torch.no_grad()  # integer outputs: the float tests inside need no autograd graph

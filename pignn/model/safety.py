@@ -12,6 +12,7 @@ from typing import Callable
 import torch
 from torch import Tensor
 
+from ..physics.neighbours import NeighbourList
 from .state import State, StepOutput
 
 DIVERGE_FACTOR = 100.0  # a scene whose speed exceeds this × its initial max speed has diverged
@@ -31,7 +32,7 @@ def guarded_rollout(step: Callable[[State], StepOutput], state: State, steps: in
     vmax = vmax.scatter_reduce(0, state.batch, speed0, "amax")
     limit = DIVERGE_FACTOR * torch.maximum(vmax, vel_scale.to(vmax))
     diverged = torch.zeros(b, dtype=torch.bool, device=speed0.device)
-    cur = replace(state, pos=state.pos.double(), vel=state.vel.double())
+    cur = replace(state, pos=state.pos.double(), vel=state.vel.double(), neighbours=NeighbourList())
     ps, vs = [cur.pos], [cur.vel]
     for _ in range(steps):
         out = step(cur)

@@ -1,16 +1,19 @@
 """What a learned simulator reads and writes for one frame: a batch of scenes, and its predicted next frame."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from torch import Tensor
+
+from ..physics.neighbours import NeighbourList
 
 
 @dataclass
 class State:
     """A batch of scenes at one frame. pos, vel (N, 2) float64; mass, radius, restitution (N,)
     float64 (restitution: the scene's e per body); batch (N,) long; box (B, 4) float64 with
-    NaN rows for free-space scenes, or None when no scene has a box."""
+    NaN rows for free-space scenes, or None when no scene has a box. ``neighbours``: the frame
+    solver's neighbour list a rollout keeps from frame to frame (``physics.neighbours``), or None."""
 
     pos: Tensor
     vel: Tensor
@@ -19,6 +22,7 @@ class State:
     restitution: Tensor
     batch: Tensor
     box: Tensor | None = None
+    neighbours: NeighbourList | None = field(default=None, compare=False, repr=False)
 
     @property
     def num_scenes(self) -> int:

@@ -21,6 +21,8 @@ one response call; a body linked to nothing and far from every wall just flies. 
 takes its frame in one window, a crowded one in ~10::
 
     candidates = pairs with gap ≤ (s_i + s_j) × frame        (k-d tree for big scenes, kept)
+                 (a rollout keeps the tree's pairs within a longer reach from frame to frame:
+                  a Verlet list, queried again once bodies drift past its skin)
     for each window: link, cluster, EventLoop over the clusters (small scenes: over scenes)
                      a body faster than its bound at any event → raise its bound, re-solve its cluster
 
@@ -50,7 +52,7 @@ from torch import Tensor
 from .contact_kernel import Contacts, eq4_response, kinetic_energy  # noqa: F401 (Contacts: the response's API)
 from .event_loop import EventLoop, LoopResult
 from .frame_windows import Window, merged
-from .neighbours import BodyTree, candidate_pairs, clusters, safe_norm
+from .neighbours import BodyTree, NeighbourList, candidate_pairs, clusters, safe_norm
 
 MAX_EVENTS_PER_FRAME = 20_000  # loop iterations of one window; past it see ``on_cap``
 SKIN_SPEEDS = 2.0  # extra speed bound, in the scene's top speed: one hit at most doubles a speed
@@ -58,6 +60,7 @@ SPLIT_SKIN_RMS = 2.0  # the same for big scenes, in the scene's rms speed (the t
 SPLIT_MIN_BODIES = 64  # bodies; a bigger scene is cut into windows and clusters
 WINDOWS_PER_FRAME = 16  # a big scene's shortest window is dt / this (measured: 8–32 differ by noise)
 CLUSTER_BODIES = 64  # a window is halved until no cluster has more bodies (fewer events per unit)
+LIST_FRAMES = 2.0  # a kept neighbour list's skin, in frames of the fastest body's flight (both ends)
 SPEED_TOL = 1e-12  # relative; an impulse's round-off is no overrun
 RAISE_SPEEDS = 2.0  # an overrun body's new bound, in its peak speed
 ON_CAP = ("warn", "raise", "flag")
@@ -104,7 +107,8 @@ class FrameEvents:
 
 def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restitution: Tensor,
                   batch: Tensor, box: Tensor | None, dt: float, num_scenes: int | None = None,
-                  response: Callable[[Contacts], Tensor] | None = None, on_cap: str = "warn") -> FrameEvents:
+                  response: Callable[[Contacts], Tensor] | None = None, on_cap: str = "warn",
+                  neighbours: NeighbourList | None = None) -> FrameEvents:
     """Every contact of the frame [0, dt] of each scene, in time order (see the module docstring).
 
     pos, vel (N, 2); mass, radius, restitution (N,) (restitution: the scene's e per body);
@@ -113,7 +117,8 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
     network here, so the kinematics (which contact, when, along which normal) stay exact.
     ``on_cap``: what a scene past ``MAX_EVENTS_PER_FRAME`` does: ``warn`` (one warning with the
     count; a model's prior), ``raise`` (:class:`FrameCapError` naming the scenes; an engine) or
-    ``flag`` (only ``capped``).
+    ``flag`` (only ``capped``). ``neighbours``: a :class:`NeighbourList` a rollout keeps from frame to
+    frame, so that a big scene's k-d tree is queried every few frames, not every one (the same result).
 
     Differentiable: out.pos and out.vel carry gradients w.r.t. pos, vel, mass and restitution
     (contact times included) and w.r.t. whatever the response computes; the discrete choices
@@ -125,7 +130,8 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
                                                       else int(batch.max()) + 1 if len(batch) else 0))
     box_rows = None if box is None else box.double()[batch]
     frame = _Frame(pos.double(), vel.double(), mass.double(), radius.double(), restitution.double(), batch,
-                   box_rows, dt, b, eq4_response if response is None else response)
+                   box_rows, dt, b, eq4_response if response is None else response,
+                   NeighbourList() if neighbours is None else neighbours)
     out = frame.solve()
     capped = out.capped.nonzero().flatten().tolist()
     if capped and on_cap == "raise":
@@ -140,7 +146,7 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
 class _Frame:
     """One frame of a batch: speed bounds, candidate pairs, windows; see the module docstring."""
 
-    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response):
+    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response, neighbours):
         self.p, self.v, self.m, self.r, self.e, self.batch, self.box = p, v, m, r, e, batch, box_rows
         self.dt, self.b, self.response, self.n = dt, b, response, len(p)
         speed = safe_norm(v.detach())
@@ -155,7 +161,7 @@ class _Frame:
             ref = zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS
         self.bound = torch.minimum(speed + ref[batch], self.limit)
         self.re_solved = torch.zeros(b, dtype=torch.bool, device=p.device)
-        self.tree: BodyTree | None = None
+        self.neighbours, self.tree, self.drift = neighbours, None, 0.0
         self.pairs = self._candidates(p, 0.0)
         self.windows: list[Window] = []
 
@@ -208,22 +214,25 @@ class _Frame:
     def _candidates(self, p: Tensor, t0: float, raised: Tensor | None = None) -> Tensor:
         """Pairs (2, P) that may touch within [t0, dt] while every body keeps within its bound; with
         ``raised`` (bodies whose bound just grew), the current pairs and those of the raised bodies,
-        found in the frame's k-d tree (a body x is within bound_x × t0 of where the tree saw it)."""
+        found in the k-d tree (a body x is within drift + bound_x × t0 of where the tree saw it)."""
         p, budget = p.detach(), self.bound * (self.dt - t0)
         within = lambda pairs: pairs[:, _gap(p, self.r, pairs) <= budget.index_select(0, pairs[0])
                                      + budget.index_select(0, pairs[1])]
         if raised is not None and self.tree is not None:
             # only pairs of a raised body are new; the current ones still hold (bounds only grow)
             top = self.bound.max()
-            reach = self.r[raised] + self.r.max() + (self.bound[raised] + top) * (self.dt - t0) + top * t0
+            reach = (self.r[raised] + self.r.max() + (self.bound[raised] + top) * (self.dt - t0) + top * t0
+                     + self.drift)
             extra = within(self.tree.partners(raised, p[raised], reach))
             keys = _merged_keys(self.pairs[0] * self.n + self.pairs[1], extra[0] * self.n + extra[1])
             return torch.stack([keys // self.n, keys % self.n])
         reach = float(2.0 * self.r.max() + 2.0 * budget.max()) if self.n else 0.0
         if not self.split:
             return within(candidate_pairs(p, self.batch, reach))
-        self.tree = BodyTree(p, self.batch, reach)  # kept for the re-solves' local queries
-        pairs = within(self.tree.pairs(reach, ordered=False))  # sorted once filtered: far fewer to sort
+        skin = 2.0 * LIST_FRAMES * float(safe_norm(self.v.detach()).max()) * self.dt
+        listed, self.drift = self.neighbours.pairs(p, self.batch, reach, skin)
+        self.tree = self.neighbours.tree  # kept for the re-solves' local queries
+        pairs = within(listed)  # sorted once filtered: far fewer to sort
         keys = (pairs[0] * self.n + pairs[1]).sort().values
         return torch.stack([keys // self.n, keys % self.n])
 

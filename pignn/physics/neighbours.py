@@ -116,6 +116,34 @@ class BodyTree:
         return _canonical(i, j, self.n) if ordered else torch.stack([torch.minimum(i, j), torch.maximum(i, j)])
 
 
+class NeighbourList:
+    """A big scene's candidate pairs kept from frame to frame (a Verlet list): the k-d tree's pairs
+    within a frame's reach plus a skin, queried again only when some body has drifted so far from
+    where the tree saw it that a pair left out could have come within the reach asked for.
+
+    A pair within ``reach`` now was within ``reach + 2 D`` when the tree was built, D the largest
+    drift of any body since; so the listed pairs (within R then) hold every such pair while
+    ``reach + 2 D <= R``. The solver filters them by each pair's own budget, so what it sees is
+    the same set, sorted the same, as from a tree built this frame: bit-identical results."""
+
+    def __init__(self):
+        self.tree: BodyTree | None = None
+        self.listed = self.origin = self.batch = None
+        self.reach = 0.0
+
+    def pairs(self, pos: Tensor, batch: Tensor, reach: float, skin: float) -> tuple[Tensor, float]:
+        """Pairs (2, P), i < j, in no order, a superset of those within ``reach`` at ``pos``, and the
+        drift D (m) of the tree the list came from (what a query of that tree must add to its reach)."""
+        if self.tree is not None and len(pos) == len(self.origin) and torch.equal(batch, self.batch):
+            drift = float(safe_norm(pos.detach() - self.origin).max()) if len(pos) else 0.0
+            if reach + 2.0 * drift <= self.reach:
+                return self.listed, drift
+        self.reach, self.origin, self.batch = reach + skin, pos.detach().clone(), batch
+        self.tree = BodyTree(pos, batch, self.reach)
+        self.listed = self.tree.pairs(self.reach, ordered=False)
+        return self.listed, 0.0
+
+
 def _kdtree_pairs(pos: Tensor, batch: Tensor, reach: float) -> Tensor:
     """Unordered pairs within ``reach`` (same scene only), from one k-d tree; (2, P)."""
     return BodyTree(pos, batch, reach).pairs(reach)

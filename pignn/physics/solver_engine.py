@@ -15,6 +15,7 @@ import torch
 
 from .exact import EventLimitError
 from .frame_solver import FrameCapError, resolve_frame
+from .neighbours import NeighbourList
 from .scene import Scene, Trajectory, stack_boxes, stack_scenes
 
 CHUNK = 4096  # scenes per batch: bounds memory for long .jsonl inputs
@@ -40,10 +41,11 @@ def _chunk(scenes: list[Scene], steps: list[int], first: int) -> list[Trajectory
     boxes = stack_boxes(scenes)
     box = None if boxes is None else torch.as_tensor(boxes)
     ps, vs, events = [pos], [vel], torch.zeros(len(scenes), dtype=torch.long)
+    neighbours = NeighbourList()  # a big scene's candidate pairs, kept from frame to frame
     for frame in range(1, max(steps) + 1):
         try:
             ev = resolve_frame(ps[-1], vs[-1], mass, radius, e, batch, box, scenes[0].dt, len(scenes),
-                               on_cap="raise")
+                               on_cap="raise", neighbours=neighbours)
         except FrameCapError as err:
             k = err.scenes[0]
             raise EventLimitError(f"frame solver: scene {first + k} ({scenes[k].source}), frame {frame}: more "

@@ -7,6 +7,7 @@ import torch
 
 from pignn.data.lattice import lattice_scene
 from pignn.physics import frame_solver as fs
+from pignn.physics import neighbours as nb
 from pignn.physics import simulate
 from pignn.physics.exact import EventLimitError, rollout
 from pignn.physics.scene import Scene
@@ -229,3 +230,90 @@ def test_a_raised_bodys_pairs_merge_into_the_frames_in_order():
         b = np.unique(rng.integers(0, 200, rng.integers(0, 10)))
         out = fs._merged_keys(torch.tensor(a, dtype=torch.long), torch.tensor(b, dtype=torch.long))
         np.testing.assert_array_equal(out.numpy(), np.union1d(a, b))
+
+
+def _fresh_tree_every_frame(scene, frames):
+    """The solver engine's rollout with no list kept: a new k-d tree for every frame."""
+    (pos, vel, mass, radius, restitution, batch, box), out = _batch([scene], [(scene.positions, scene.velocities)]), []
+    with torch.inference_mode():
+        for _ in range(frames):
+            ev = fs.resolve_frame(pos, vel, mass, radius, restitution, batch, box, 0.1, 1, on_cap="raise")
+            pos, vel = ev.pos, ev.vel
+            out.append(pos.numpy().copy())
+    return np.stack(out)
+
+
+def test_a_kept_neighbour_list_rolls_out_bit_for_bit_as_a_tree_a_frame(monkeypatch):
+    """The solver engine keeps a big scene's candidate pairs from frame to frame (a Verlet list with
+    a skin): the tree is queried every few frames, re-solves query it with the drift added, and the
+    rollout is the one a fresh tree every frame gives, bit for bit."""
+    scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
+    builds, drifted_queries = [], []
+    original_init, original_partners = nb.BodyTree.__init__, nb.BodyTree.partners
+
+    def counting_init(self, *args, **kw):
+        builds.append(1)
+        original_init(self, *args, **kw)
+
+    def spying_partners(self, bodies, points, reach):
+        drifted_queries.append(1)
+        return original_partners(self, bodies, points, reach)
+
+    monkeypatch.setattr(nb.BodyTree, "__init__", counting_init)
+    monkeypatch.setattr(nb.BodyTree, "partners", spying_partners)
+    (kept,) = simulate([scene], steps=10, engine="solver")
+    kept_builds, kept_queries = len(builds), len(drifted_queries)
+    builds.clear()
+    fresh = _fresh_tree_every_frame(scene, 10)
+    assert len(builds) == 10 and kept_builds <= 5  # one tree a frame against one every two or more
+    assert kept_queries > 0  # some re-solve asked a tree built frames before for an overrun body's partners
+    np.testing.assert_array_equal(kept.positions[1:], fresh)
+
+
+def test_a_neighbour_list_holds_every_pair_its_drift_can_bring_within_reach():
+    """Pairs within ``reach`` after the bodies drift are all in the list while reach + 2 × drift stays
+    within the listed reach; past it the list is built again, at the new positions."""
+    rng = np.random.default_rng(3)
+    batch = torch.zeros(400, dtype=torch.long)
+    pos = torch.as_tensor(rng.uniform(0, 20, (400, 2)))
+    within = lambda p, reach: {(i, j) for i, j in (torch.cdist(p, p) <= reach).nonzero().tolist() if i < j}
+    listed = nb.NeighbourList()
+    first, drift = listed.pairs(pos, batch, 1.0, skin=0.5)
+    assert drift == 0.0 and set(map(tuple, first.T.tolist())) == within(pos, 1.5)
+    for step in (0.1, 0.2):  # drift 0.1 and 0.2: 1.0 + 2 × drift ≤ 1.5, the list stands
+        moved = pos + torch.as_tensor(rng.normal(size=(400, 2)))
+        moved = pos + (moved - pos) / (moved - pos).norm(dim=1, keepdim=True) * step
+        again, drift = listed.pairs(moved, batch, 1.0, skin=0.5)
+        assert again is first and drift == pytest.approx(step)
+        assert within(moved, 1.0) <= set(map(tuple, again.T.tolist()))
+    far = pos.clone()
+    far[7] += 0.3  # 1.0 + 2 × 0.3 > 1.5: rebuilt around the new positions
+    rebuilt, drift = listed.pairs(far, batch, 1.0, skin=0.5)
+    assert drift == 0.0 and set(map(tuple, rebuilt.T.tolist())) == within(far, 1.5)
+
+
+def test_a_re_solve_asks_an_old_tree_for_partners_with_the_drift_added():
+    """An overrun body's partners come from a tree built frames before: a partner that has drifted
+    0.3 m closer since is found, as a tree built now finds it (without the drift it is missed: the
+    partner here is the scene's fastest and largest, so the query has no other slack)."""
+    rng = np.random.default_rng(2)
+    crowd = lattice_scene(100, 0.05, rng, radius=(0.2, 0.3), velocity_sigma=0.3)
+    a, b = crowd.n, crowd.n + 1
+    far = crowd.positions + [100.0, 0.0]
+    distance = 0.2 + 0.4 + (20.0 + 30.0) * 0.1 - 0.01  # r_a + r_b + (bound_a + bound_b) dt, just inside
+    now = np.r_[far, [[0.0, 0.0], [distance, 0.0]]]
+    then = np.r_[far, [[0.0, 0.0], [distance + 0.3, 0.0]]]
+    scene = Scene(now, np.r_[crowd.velocities, [[0.0, 0.0], [0.0, 0.0]]], np.r_[crowd.masses, [1.0, 1.0]],
+                  np.r_[crowd.radii, [0.2, 0.4]])
+    pos, vel, mass, radius, restitution, batch, _ = _batch([scene], [(scene.positions, scene.velocities)])
+    old = nb.NeighbourList()
+    old.pairs(torch.as_tensor(then), batch, 2.0, skin=5.0)
+    found = []
+    for listed in (old, nb.NeighbourList()):
+        frame = fs._Frame(pos, vel, mass, radius, restitution, batch, None, 0.1, 1, fs.eq4_response, listed)
+        frame.bound = frame.bound.clone()
+        frame.bound[a], frame.bound[b] = 20.0, 30.0  # a overran; b is the top speed
+        found.append(frame._candidates(pos, 0.0, torch.tensor([a])))
+        assert frame.drift == pytest.approx(0.3 if listed is old else 0.0)
+    assert [a, b] in found[0].T.tolist()
+    assert torch.equal(found[0], found[1])
