@@ -60,6 +60,7 @@ SPLIT_SKIN_RMS = 2.0  # the same for big scenes, in the scene's rms speed (the t
 SPLIT_MIN_BODIES = 64  # bodies; a bigger scene is cut into windows and clusters
 WINDOWS_PER_FRAME = 16  # a big scene's shortest window is dt / this (measured: 8–32 differ by noise)
 CLUSTER_BODIES = 64  # a window is halved until no cluster has more bodies (fewer events per unit)
+CROWDED_LINKS = 0.9  # links per body past which a span is halved without clustering (see _span)
 LIST_FRAMES = 2.0  # a kept neighbour list's skin, in frames of the fastest body's flight (both ends)
 SPEED_TOL = 1e-12  # relative; an impulse's round-off is no overrun
 RAISE_SPEEDS = 2.0  # an overrun body's new bound, in its peak speed
@@ -181,11 +182,19 @@ class _Frame:
     def _span(self, p: Tensor, tick: int, longest: int) -> tuple[int, tuple]:
         """The longest window from ``tick`` (in frame / WINDOWS_PER_FRAME), of at most ``longest`` ticks
         (twice the last: crowding changes slowly), whose biggest cluster has at most CLUSTER_BODIES
-        bodies (or one tick), and its links, wall bodies and cluster labels."""
+        bodies (or one tick), and its links, wall bodies and cluster labels. A span with more than
+        CROWDED_LINKS links a body is halved without clustering it: on the bench's crowded and sparse
+        scenes (1k–10k disks) every span that clustered within the limit had at most 0.71 links a
+        body and every one that did not at least 1.07; a span refused so costs its links only (clustering
+        them costs 2–3× as much: 260–580 µs at 1,000–3,000 crowded disks)."""
         ticks = min(WINDOWS_PER_FRAME - tick, longest) if self.split else WINDOWS_PER_FRAME
         gaps = self._gaps(p)  # the same for every span tried from here
         while True:
-            units = self._units(p, self.dt * ticks / WINDOWS_PER_FRAME, gaps)
+            links = self._links(self.dt * ticks / WINDOWS_PER_FRAME, gaps)
+            if ticks > 1 and self.split and links[0].shape[1] > CROWDED_LINKS * self.n:
+                ticks //= 2  # too crowded to cluster small: no need to find the clusters to see it
+                continue
+            units = self._clustered(*links)
             if ticks == 1 or not self.split or int(torch.bincount(units[3]).max()) <= CLUSTER_BODIES:
                 return ticks, units
             ticks //= 2

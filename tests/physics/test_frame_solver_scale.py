@@ -317,3 +317,32 @@ def test_a_re_solve_asks_an_old_tree_for_partners_with_the_drift_added():
         assert frame.drift == pytest.approx(0.3 if listed is old else 0.0)
     assert [a, b] in found[0].T.tolist()
     assert torch.equal(found[0], found[1])
+
+
+def test_spans_refused_by_their_link_count_are_those_clustering_refuses(monkeypatch):
+    """A crowded box: the spans halved for more than CROWDED_LINKS links a body, unclustered, are
+    spans whose clusters are too big; the windows, and so the frames, are those clustering alone picks."""
+    scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
+    original_span, original_clustered = fs._Frame._span, fs._Frame._clustered
+    runs = []
+    for limit in (fs.CROWDED_LINKS, float("inf")):
+        spans, clusterings = [], []
+
+        def span(self, *args):
+            ticks, units = original_span(self, *args)
+            spans.append(ticks)
+            return ticks, units
+
+        def clustered(self, *args):
+            clusterings.append(1)
+            return original_clustered(self, *args)
+
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(fs, "CROWDED_LINKS", limit)
+            mp.setattr(fs._Frame, "_span", span)
+            mp.setattr(fs._Frame, "_clustered", clustered)
+            (traj,) = simulate([scene], steps=5, engine="solver")
+        runs.append((spans, len(clusterings), traj))
+    (spans, clusterings, traj), (spans_alone, clusterings_alone, traj_alone) = runs
+    assert spans == spans_alone and clusterings < clusterings_alone  # the same windows, fewer clusterings
+    np.testing.assert_array_equal(traj.positions, traj_alone.positions)
