@@ -73,7 +73,7 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
     target_ratio: 1.5    # 1,000 sparse disks cost at most this × per body
     max_exponent: 1.2
     pymunk_substeps: 100
-    repeats: 3           # best of this many runs
+    repeats: 5           # best of this many runs (best of 3 once read pymunk-100 40 % slow at 1,000 crowded disks)
     long_s: 5.0          # s; one run past this is enough
 
 hydra:
