@@ -14,6 +14,8 @@ ever joins two scenes (``batch (N,)`` gives the scene of each body).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -22,6 +24,7 @@ DENSE_MAX_BODIES = 48  # bodies per scene up to which the dense all-pairs search
 DENSE_MAX_PAIRS = 4_000_000  # and at most this many candidate pairs in the batch
 FEW_LINKS = 128  # pairs up to which :func:`clusters` walks them in Python instead of calling SciPy
 REACH_SLACK = 1e-9  # m; widens the k-d tree search so round-off never drops a pair
+LIST_PAIRS = 8.0  # listed pairs a body past which a NeighbourList's skin shrinks (pairs grow as reach²)
 
 
 def as_directed(pairs: Tensor) -> Tensor:
@@ -124,7 +127,11 @@ class NeighbourList:
     A pair within ``reach`` now was within ``reach + 2 D`` when the tree was built, D the largest
     drift of any body since; so the listed pairs (within R then) hold every such pair while
     ``reach + 2 D <= R``. The solver filters them by each pair's own budget, so what it sees is
-    the same set, sorted the same, as from a tree built this frame: bit-identical results."""
+    the same set, sorted the same, as from a tree built this frame: bit-identical results.
+
+    Where the last list held more than ``LIST_PAIRS`` pairs a body (a crowded scene), the skin
+    shrinks so that the next one holds about that many: filtering a long list every frame costs
+    more there than the tree it saves (measured on the scale bench's crowded boxes)."""
 
     def __init__(self):
         self.tree: BodyTree | None = None
@@ -138,6 +145,8 @@ class NeighbourList:
             drift = float(safe_norm(pos.detach() - self.origin).max()) if len(pos) else 0.0
             if reach + 2.0 * drift <= self.reach:
                 return self.listed, drift
+        if self.tree is not None and len(self.listed[0]) > LIST_PAIRS * len(pos):  # crowded: a smaller skin
+            skin = min(skin, max(0.0, self.reach * math.sqrt(LIST_PAIRS * len(pos) / len(self.listed[0])) - reach))
         self.reach, self.origin, self.batch = reach + skin, pos.detach().clone(), batch
         self.tree = BodyTree(pos, batch, self.reach)
         self.listed = self.tree.pairs(self.reach, ordered=False)

@@ -261,6 +261,7 @@ def test_a_kept_neighbour_list_rolls_out_bit_for_bit_as_a_tree_a_frame(monkeypat
 
     monkeypatch.setattr(nb.BodyTree, "__init__", counting_init)
     monkeypatch.setattr(nb.BodyTree, "partners", spying_partners)
+    monkeypatch.setattr(nb, "LIST_PAIRS", float("inf"))  # keep the full skin in this crowded box
     (kept,) = simulate([scene], steps=10, engine="solver")
     kept_builds, kept_queries = len(builds), len(drifted_queries)
     builds.clear()
@@ -346,3 +347,19 @@ def test_spans_refused_by_their_link_count_are_those_clustering_refuses(monkeypa
     (spans, clusterings, traj), (spans_alone, clusterings_alone, traj_alone) = runs
     assert spans == spans_alone and clusterings < clusterings_alone  # the same windows, fewer clusterings
     np.testing.assert_array_equal(traj.positions, traj_alone.positions)
+
+
+def test_a_crowded_list_shrinks_its_skin_to_about_list_pairs_a_body():
+    """A list that came out with more than LIST_PAIRS pairs a body is built next with a skin that
+    brings it to about that many (pairs grow as the reach squared)."""
+    rng = np.random.default_rng(4)
+    batch = torch.zeros(2000, dtype=torch.long)
+    pos = torch.as_tensor(rng.uniform(0, 40, (2000, 2)))  # 1.25 bodies a m²
+    listed = nb.NeighbourList()
+    first, _ = listed.pairs(pos, batch, 1.0, skin=2.0)  # reach 3 m: ~18 pairs a body
+    assert first.shape[1] > 2 * nb.LIST_PAIRS * 2000
+    far = pos.clone()
+    far[0] += 2.0  # drifted past the skin: built again
+    again, drift = listed.pairs(far, batch, 1.0, skin=2.0)
+    assert drift == 0.0 and 1.0 < listed.reach < 3.0
+    assert 0.7 * nb.LIST_PAIRS * 2000 < again.shape[1] < 1.3 * nb.LIST_PAIRS * 2000
