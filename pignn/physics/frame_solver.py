@@ -27,8 +27,9 @@ takes its frame in one window, a crowded one in ~10::
                      a body faster than its bound at any event → raise its bound, re-solve its cluster
 
 The re-solve is local: an overrun body's bound becomes min(2 × its peak speed, √(2E/m)), its
-partners are added from the frame's k-d tree, the window's links are rebuilt from its start,
-and only the clusters that now hold an overrun body are solved again (the others cannot have
+partners are added from the k-d tree, the window's links and clusters are joined along the
+raised bodies' own pairs alone (bounds only grow: every other link stands, so this is the partition
+of linking every pair again, tested), and only the clusters that now hold an overrun body are solved again (the others cannot have
 been touched by it: their bodies stayed in bound). If the raised bounds link no new pair and bring
 no new body within reach of a wall, nothing is solved again: the loop already saw every contact
 those bounds allow. A window is accepted only when every body
@@ -211,11 +212,11 @@ class _Frame:
             raised = torch.where(peak < self.limit, torch.minimum(RAISE_SPEEDS * peak, self.limit), RAISE_SPEEDS * peak)
             self.bound = torch.where(over, raised, self.bound)
             self.pairs = self._candidates(p, t0, over.nonzero().flatten())
-            links = self._links(span, self._gaps(p))
+            links = self._raised_links(p, span, over, units)
             if _links_nothing_new(units, links):
                 continue  # the window was solved on the links the raised bounds give: it stands
             self.re_solved[self.batch[over]] = True
-            fresh_units = self._clustered(*links)
+            fresh_units = self._merged_units(units, *links)
             fresh, redo = self._solve_units(p, v, t0, span, over, fresh_units)
             window, units = window.spliced(fresh, redo, self.n), fresh_units
 
@@ -269,6 +270,34 @@ class _Frame:
         if room is not None:
             boxed = boxed & (room <= reach)
         return links, boxed
+
+    @torch.no_grad()
+    def _raised_links(self, p: Tensor, span: float, over: Tensor, units: tuple) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`_links` at ``p`` once the bounds of ``over`` (N,) bool have grown, from the window's
+        ``units`` and only the raised bodies' pairs and walls: bounds only grow, so every other link and
+        wall body stands. Returns the links (ascending keys), the wall bodies, and the raised bodies' own
+        links (2, K) (what :meth:`_merged_units` joins clusters along)."""
+        links, walls, n = units[0], units[1], self.n
+        if not self.split:  # a small scene links every candidate: the candidates are the links
+            return self._links(span, None) + (links[:, :0],)
+        pairs, reach = self.pairs, self.bound * span
+        mine = pairs[:, (over.index_select(0, pairs[0]) | over.index_select(0, pairs[1])).nonzero().squeeze(1)]
+        own = mine[:, _gap(p.detach(), self.r, mine) <= reach.index_select(0, mine[0]) + reach.index_select(0, mine[1])]
+        keys = _merged_keys(links[0] * n + links[1], own[0] * n + own[1])
+        if self.box is not None:
+            room = torch.minimum(p.detach() - self.box[:, :2], self.box[:, 2:] - p.detach()).min(1).values - self.r
+            walls = walls | (over & (room <= reach))  # NaN rows (free space) compare False
+        return torch.stack([keys // n, keys % n]), walls, own
+
+    def _merged_units(self, units: tuple, links: Tensor, walls: Tensor, own: Tensor) -> tuple:
+        """:meth:`_clustered` for :meth:`_raised_links`: the window's clusters joined along the raised
+        bodies' own links (the same partition as clustering every link again, from a few links)."""
+        if not self.split:
+            return self._clustered(links, walls)
+        _, _, involved, label = units
+        involved = involved | walls
+        involved[own.flatten()] = True
+        return links, walls, involved, clusters(self.n, label[own]).index_select(0, label)
 
     def _units(self, p: Tensor, span: float, gaps=None) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """The window's links, the bodies that may reach a wall, the bodies in the loop (N,) bool and

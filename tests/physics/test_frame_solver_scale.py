@@ -363,3 +363,37 @@ def test_a_crowded_list_shrinks_its_skin_to_about_list_pairs_a_body():
     again, drift = listed.pairs(far, batch, 1.0, skin=2.0)
     assert drift == 0.0 and 1.0 < listed.reach < 3.0
     assert 0.7 * nb.LIST_PAIRS * 2000 < again.shape[1] < 1.3 * nb.LIST_PAIRS * 2000
+
+
+def _same_partition(a: torch.Tensor, b: torch.Tensor) -> bool:
+    """Two labellings (N,) of the same bodies name the same clusters (up to renaming)."""
+    pairs = torch.unique(torch.stack([a, b]), dim=1)
+    return len(torch.unique(pairs[0])) == len(torch.unique(pairs[1])) == pairs.shape[1]
+
+
+def test_a_re_solve_links_and_clusters_from_the_raised_bodies_alone(monkeypatch):
+    """At every re-solve of a crowded box, the links, wall bodies and clusters joined from the raised
+    bodies' own pairs are those of linking and clustering every candidate again."""
+    scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
+    original = fs._Frame._merged_units
+    checked = []
+
+    def checking(self, units, links, walls, own):
+        merged = original(self, units, links, walls, own)
+        span = checking.span
+        again = self._clustered(*self._links(span, self._gaps(checking.p)))
+        assert torch.equal(merged[0], again[0]) and torch.equal(merged[1], again[1])
+        assert torch.equal(merged[2], again[2]) and _same_partition(merged[3], again[3])
+        checked.append(own.shape[1])
+        return merged
+
+    original_raised = fs._Frame._raised_links
+
+    def remember(self, p, span, over, units):
+        checking.p, checking.span = p, span
+        return original_raised(self, p, span, over, units)
+
+    monkeypatch.setattr(fs._Frame, "_raised_links", remember)
+    monkeypatch.setattr(fs._Frame, "_merged_units", checking)
+    simulate([scene], steps=10, engine="solver")
+    assert len(checked) >= 3 and max(checked) > 0  # re-solves that linked new pairs
