@@ -28,13 +28,13 @@ takes its frame in one window, a crowded one in ~10::
 
 The re-solve is local: an overrun body's bound becomes min(2 × its peak speed, √(2E/m)), its
 partners are added from the k-d tree, the window's links and clusters are joined along the
-raised bodies' own pairs alone (bounds only grow: every other link stands, so this is the partition
-of linking every pair again, tested), and only the clusters that now hold an overrun body are solved again (the others cannot have
-been touched by it: their bodies stayed in bound). If the raised bounds link no new pair and bring
-no new body within reach of a wall, nothing is solved again: the loop already saw every contact
-those bounds allow. A window is accepted only when every body
-kept within its bound, so no contact is ever missed; time order per body is exact because a
-unit's events are taken one at a time.
+raised bodies' own pairs alone (bounds only grow: every other link stands, so this is the
+partition of linking every pair again, tested), and only the clusters that now hold an overrun
+body are solved again (the others cannot have been touched by it: their bodies stayed in bound).
+If the raised bounds link no new pair and bring no new body within reach of a wall, nothing is
+solved again: the loop already saw every contact those bounds allow. A window is accepted only
+when every body kept within its bound, so no contact is ever missed; time order per body is exact
+because a unit's events are taken one at a time.
 
 The output keeps the per-contact bookkeeping the decoder needs: per pair (and per wall contact)
 the total impulse J and the position shift C = −Σ_k t_k J_k, so that p(dt) = p + v' dt + Σ ±C/m
