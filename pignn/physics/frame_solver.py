@@ -333,7 +333,8 @@ class _Frame:
         inside = links[:, mask.index_select(0, links[0])]  # a link never leaves its unit
         wall_bodies = local[(walls & mask).nonzero().flatten()]
         rows = lambda x: None if x is None else x.index_select(0, bodies)
-        loop = EventLoop(rows(p), rows(v), rows(self.m), rows(self.r), rows(self.e), unit, self.batch.index_select(0, rep),
+        loop = EventLoop(rows(p), rows(v), rows(self.m), rows(self.r), rows(self.e), unit,
+                         self.batch.index_select(0, rep),
                          rows(self.box), local.index_select(0, inside.flatten()).view(2, -1), wall_bodies,
                          t0, span, _in_batch_ids(self.response, bodies), MAX_EVENTS_PER_FRAME)
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
