@@ -252,10 +252,15 @@ class _Frame:
         nearest wall (N,) (None in free space) at ``p``; small scenes: None (every candidate links)."""
         if not self.split:
             return None
+        return _gap(p.detach(), self.r, self.pairs), self._room(p)
+
+    def _room(self, p: Tensor) -> Tensor | None:
+        """Each body's room to its nearest wall (N,) at ``p``; None in free space (NaN rows of a
+        batch's free scenes compare False wherever it is used)."""
+        if self.box is None:
+            return None
         p = p.detach()
-        room = None if self.box is None else (  # NaN rows (free space) compare False below
-            torch.minimum(p - self.box[:, :2], self.box[:, 2:] - p).min(1).values - self.r)
-        return _gap(p, self.r, self.pairs), room
+        return torch.minimum(p - self.box[:, :2], self.box[:, 2:] - p).min(1).values - self.r
 
     @torch.no_grad()
     def _links(self, span: float, gaps) -> tuple[Tensor, Tensor]:
@@ -282,11 +287,12 @@ class _Frame:
             return self._links(span, None) + (links[:, :0],)
         pairs, reach = self.pairs, self.bound * span
         mine = pairs[:, (over.index_select(0, pairs[0]) | over.index_select(0, pairs[1])).nonzero().squeeze(1)]
-        own = mine[:, _gap(p.detach(), self.r, mine) <= reach.index_select(0, mine[0]) + reach.index_select(0, mine[1])]
+        gap = _gap(p.detach(), self.r, mine)
+        own = mine[:, gap <= reach.index_select(0, mine[0]) + reach.index_select(0, mine[1])]
         keys = _merged_keys(links[0] * n + links[1], own[0] * n + own[1])
-        if self.box is not None:
-            room = torch.minimum(p.detach() - self.box[:, :2], self.box[:, 2:] - p.detach()).min(1).values - self.r
-            walls = walls | (over & (room <= reach))  # NaN rows (free space) compare False
+        room = self._room(p)
+        if room is not None:
+            walls = walls | (over & (room <= reach))
         return torch.stack([keys // n, keys % n]), walls, own
 
     def _merged_units(self, units: tuple, links: Tensor, walls: Tensor, own: Tensor) -> tuple:
