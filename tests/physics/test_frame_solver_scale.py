@@ -397,3 +397,21 @@ def test_a_re_solve_links_and_clusters_from_the_raised_bodies_alone(monkeypatch)
     monkeypatch.setattr(fs._Frame, "_merged_units", checking)
     simulate([scene], steps=10, engine="solver")
     assert len(checked) >= 3 and max(checked) > 0  # re-solves that linked new pairs
+
+
+def test_a_batch_of_a_big_box_and_a_big_free_scene_keeps_its_list_and_matches_the_exact_engine(monkeypatch):
+    """One batch, two big scenes: a crowded box and a sparse free scene (NaN box rows for the second,
+    which every wall test must read as no wall). The kept list, the local re-links and the windows
+    serve both, and each scene's ten frames match the exact engine's."""
+    scenes = [lattice_scene(300, 0.3, np.random.default_rng(8), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True),
+              lattice_scene(300, 0.05, np.random.default_rng(9), radius=(0.2, 0.4), velocity_sigma=1.0)]
+    builds = []
+    original = nb.BodyTree.__init__
+    monkeypatch.setattr(nb.BodyTree, "__init__", lambda self, *a, **k: (builds.append(1), original(self, *a, **k))[1])
+    monkeypatch.setattr(nb, "LIST_PAIRS", float("inf"))  # the full skin, so that the list is kept here
+    trajs = simulate(scenes, steps=10, engine="solver")
+    assert len(builds) < 10
+    for traj, scene in zip(trajs, scenes):
+        truth = rollout(scene, 10)
+        assert truth.collisions > 10
+        np.testing.assert_allclose(traj.positions, truth.positions, atol=1e-7, rtol=0)
