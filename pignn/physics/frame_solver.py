@@ -151,7 +151,7 @@ class _Frame:
     def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response, neighbours):
         self.p, self.v, self.m, self.r, self.e, self.batch, self.box = p, v, m, r, e, batch, box_rows
         self.dt, self.b, self.response, self.n = dt, b, response, len(p)
-        speed = safe_norm(v.detach())
+        speed = self.speed = safe_norm(v.detach())  # the kept list's skin reads its top too
         zeros = torch.zeros(b, dtype=p.dtype, device=p.device)
         energy = kinetic_energy(v.detach(), m.detach(), batch, b)
         self.limit = (2.0 * energy[batch] / m.detach()).sqrt()
@@ -239,7 +239,7 @@ class _Frame:
         reach = float(2.0 * self.r.max() + 2.0 * budget.max()) if self.n else 0.0
         if not self.split:
             return within(candidate_pairs(p, self.batch, reach))
-        skin = 2.0 * LIST_FRAMES * float(safe_norm(self.v.detach()).max()) * self.dt
+        skin = 2.0 * LIST_FRAMES * float(self.speed.max()) * self.dt
         listed, self.drift = self.neighbours.pairs(p, self.batch, reach, skin)
         self.tree = self.neighbours.tree  # kept for the re-solves' local queries
         pairs = within(listed)  # sorted once filtered: far fewer to sort

@@ -116,7 +116,7 @@ class BodyTree:
             i, j = i[keep], j[keep]
         i = torch.as_tensor(np.ascontiguousarray(i), dtype=torch.long, device=self.device)
         j = torch.as_tensor(np.ascontiguousarray(j), dtype=torch.long, device=self.device)
-        return _canonical(i, j, self.n) if ordered else torch.stack([torch.minimum(i, j), torch.maximum(i, j)])
+        return _canonical(i, j, self.n) if ordered else torch.stack([i, j])  # query_pairs gives i < j
 
 
 class NeighbourList:

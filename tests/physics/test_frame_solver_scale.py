@@ -232,6 +232,18 @@ def test_a_raised_bodys_pairs_merge_into_the_frames_in_order():
         np.testing.assert_array_equal(out.numpy(), np.union1d(a, b))
 
 
+def _counted_trees(monkeypatch) -> list:
+    """A list that gets one entry for every k-d tree built from now on."""
+    builds, original = [], nb.BodyTree.__init__
+
+    def counting(self, *args, **kw):
+        builds.append(1)
+        original(self, *args, **kw)
+
+    monkeypatch.setattr(nb.BodyTree, "__init__", counting)
+    return builds
+
+
 def _fresh_tree_every_frame(scene, frames):
     """The solver engine's rollout with no list kept: a new k-d tree for every frame."""
     (pos, vel, mass, radius, restitution, batch, box), out = _batch([scene], [(scene.positions, scene.velocities)]), []
@@ -248,18 +260,13 @@ def test_a_kept_neighbour_list_rolls_out_bit_for_bit_as_a_tree_a_frame(monkeypat
     a skin): the tree is queried every few frames, re-solves query it with the drift added, and the
     rollout is the one a fresh tree every frame gives, bit for bit."""
     scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
-    builds, drifted_queries = [], []
-    original_init, original_partners = nb.BodyTree.__init__, nb.BodyTree.partners
-
-    def counting_init(self, *args, **kw):
-        builds.append(1)
-        original_init(self, *args, **kw)
+    builds, drifted_queries = _counted_trees(monkeypatch), []
+    original_partners = nb.BodyTree.partners
 
     def spying_partners(self, bodies, points, reach):
         drifted_queries.append(1)
         return original_partners(self, bodies, points, reach)
 
-    monkeypatch.setattr(nb.BodyTree, "__init__", counting_init)
     monkeypatch.setattr(nb.BodyTree, "partners", spying_partners)
     monkeypatch.setattr(nb, "LIST_PAIRS", float("inf"))  # keep the full skin in this crowded box
     (kept,) = simulate([scene], steps=10, engine="solver")
@@ -405,9 +412,7 @@ def test_a_batch_of_a_big_box_and_a_big_free_scene_keeps_its_list_and_matches_th
     serve both, and each scene's ten frames match the exact engine's."""
     scenes = [lattice_scene(300, 0.3, np.random.default_rng(8), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True),
               lattice_scene(300, 0.05, np.random.default_rng(9), radius=(0.2, 0.4), velocity_sigma=1.0)]
-    builds = []
-    original = nb.BodyTree.__init__
-    monkeypatch.setattr(nb.BodyTree, "__init__", lambda self, *a, **k: (builds.append(1), original(self, *a, **k))[1])
+    builds = _counted_trees(monkeypatch)
     monkeypatch.setattr(nb, "LIST_PAIRS", float("inf"))  # the full skin, so that the list is kept here
     trajs = simulate(scenes, steps=10, engine="solver")
     assert len(builds) < 10
