@@ -312,15 +312,13 @@ class _Run:
     def proposals(self, levels: int) -> list[tuple[float, np.ndarray]]:
         """(λ, trial θ) of the damped Gauss–Newton step at λ, λ·up, ... (``levels`` of them), least damped
         first; a singular level is left out."""
-        out = []
-        for k in range(levels):
-            lam = self.lam * DAMPING_UP**k
-            try:
-                delta = -np.linalg.solve(self._a + lam * np.diag(self._scale), self._g)
-            except np.linalg.LinAlgError:
-                continue
-            out.append((lam, self.problem.clip(self.theta + delta)))
-        return out
+        lams = [self.lam * DAMPING_UP**k for k in range(levels)]
+        systems = self._a + np.multiply.outer(lams, np.diag(self._scale))
+        try:  # every level in one batched solve
+            deltas = -np.linalg.solve(systems, np.broadcast_to(self._g[:, None], (levels, len(self._g), 1)))[..., 0]
+        except np.linalg.LinAlgError:  # some level is singular: level by level, leaving it out
+            deltas = [_solved(a, self._g) for a in systems]
+        return [(lam, self.problem.clip(self.theta + d)) for lam, d in zip(lams, deltas) if d is not None]
 
     def accept(self, theta: np.ndarray, out: tuple, tol: float, lam: float) -> None:
         """Take the trial θ (residual and contacts ``out``) found at damping ``lam``."""
@@ -328,3 +326,11 @@ class _Run:
         self.done = self.cost - new_cost < tol * self.cost
         self.theta, self.r, self.contacts, self.cost = theta, out[0], out[1], new_cost
         self.lam = max(lam / DAMPING_DOWN, 1e-12)
+
+
+def _solved(a: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+    """−a⁻¹ g, the damped step, or None where a is singular."""
+    try:
+        return -np.linalg.solve(a, g)
+    except np.linalg.LinAlgError:
+        return None

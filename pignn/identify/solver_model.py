@@ -7,8 +7,7 @@ and returns frames 0..H; it is differentiable in θ, contact times included.
 :func:`window_jacobian` gets the whole Jacobian (M, P), M = 2N(H+1) residuals, P = 5N+1, from ONE
 run: the solver is batched over scenes, so copies of the scene run side by side, either M of them
 each back-propagating only its own residual (reverse mode) or P each carrying the tangent of one
-parameter (forward mode, ``torch.autograd.forward_ad``); :func:`stacked_jacobians` picks by batch
-size. The fit's starts run in lockstep, and ``refine``'s windows side by side, so their copies
+parameter (forward mode, ``torch.autograd.forward_ad``, the default). The fit's starts run in lockstep, and ``refine``'s windows side by side, so their copies
 share the run too.
 """
 from __future__ import annotations
@@ -22,10 +21,6 @@ from torch import Tensor
 
 from pignn.physics.frame_solver import resolve_frame
 
-# Forward mode from this many bodies in the reverse run (copies × bodies). One thread, best of 3
-# (reverse / forward time): 1 window of 5 disks (550 bodies) 0.70; 8 starts of 2 disks (704) 0.59;
-# 8 starts of 5 disks (4,400) 1.25; 60 held-out windows (16,720) 1.26; 180 (50,160) 1.93.
-FORWARD_MIN_BODIES = 2_000
 
 
 def pack(pos, vel, log_mass, restitution) -> np.ndarray:
@@ -72,14 +67,14 @@ class _Bodies:
 
     def __init__(self, thetas: Sequence[Tensor], radii: Sequence, boxes: Sequence, backwards: bool):
         pos, vel, mass, rest, rad, box_rows, self.shapes = [], [], [], [], [], [], []
-        sign = -1.0 if backwards else 1.0
         for theta, r, box in zip(thetas, radii, boxes):
             b, n = theta.shape[0], len(r)
             pos.append(theta[:, :2 * n].reshape(b * n, 2))
-            vel.append(sign * theta[:, 2 * n:4 * n].reshape(b * n, 2))
+            v = theta[:, 2 * n:4 * n].reshape(b * n, 2)
+            vel.append(v.neg() if backwards else v)
             mass.append(theta[:, 4 * n:5 * n].exp().reshape(-1))
             e = theta[:, 5 * n:]
-            rest.append((1.0 / e if backwards else e).expand(b, n).reshape(-1))
+            rest.append((e.reciprocal() if backwards else e).expand(b, n).reshape(-1))
             rad.append(torch.tensor(np.asarray(r), dtype=theta.dtype).repeat(b))
             row = torch.full((4,), torch.nan, dtype=theta.dtype) if box is None else torch.as_tensor(box, dtype=theta.dtype)
             box_rows.append(row.reshape(1, 4).expand(b, 4))  # NaN: free space
@@ -89,6 +84,12 @@ class _Bodies:
         self.batch = torch.repeat_interleave(torch.arange(self.scenes), counts)
         self.pos, self.vel, self.mass, self.rest, self.rad = (torch.cat(x) for x in (pos, vel, mass, rest, rad))
         self.boxes = None if all(box is None for box in boxes) else torch.cat(box_rows)
+        if fwAD.unpack_dual(self.pos).tangent is not None:
+            # forward mode: the constants get a zero tangent too. torch 2.13 gives a dual-by-plain operation
+            # (dual r_i + r_j beside plain radii) a ZeroTensor tangent, whose kernels run in Python:
+            # ~300 µs a call against ~7; with these, the forward Jacobians of 60 windows take 91 ms, not 194
+            self.rad, self.boxes = (None if x is None else fwAD.make_dual(x, torch.zeros_like(x))
+                                    for x in (self.rad, self.boxes))
 
     def step(self, dt: float) -> None:
         out = resolve_frame(self.pos, self.vel, self.mass, self.rad, self.rest, self.batch, self.boxes, dt, self.scenes)
@@ -110,17 +111,16 @@ def window_jacobian(theta: np.ndarray, radii: np.ndarray, box, dt: float, frames
 
 
 def stacked_jacobians(stacks: Sequence[np.ndarray], radii: Sequence, boxes: Sequence, dt: float, frames: int,
-                      mode: str | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+                      mode: str = "forward") -> list[tuple[np.ndarray, np.ndarray]]:
     """(frames (S_k, M_k), Jacobians (S_k, M_k, P_k)) of each stack of θ (S_k, P_k) of a scene, all in ONE
-    run of the solver. ``mode`` "reverse": each θ runs as M_k copies and copy i back-propagates only
-    its residual i; "forward": as P_k copies, copy j carrying the tangent of parameter j. A window
-    has fewer parameters than residuals (26 against 110 for 5 disks, H = 10), so forward mode runs
-    a quarter of the bodies but twice the operations on each: it wins once the batch is big enough
-    for arithmetic, not per-operation overhead, to dominate. None: forward from FORWARD_MIN_BODIES
-    bodies in the reverse run (copies × bodies), else reverse."""
-    if mode is None:
-        bodies = sum(len(stack) * 2 * len(r) * (frames + 1) * len(r) for stack, r in zip(stacks, radii))
-        mode = "forward" if bodies >= FORWARD_MIN_BODIES else "reverse"
+    run of the solver. ``mode`` "forward": each θ runs as P_k copies, copy j carrying the tangent of
+    parameter j; "reverse": as M_k copies, copy i back-propagating only its residual i (the same
+    numbers to round-off: a check). A window has fewer parameters than residuals (26 against 110 for
+    5 disks, H = 10), so forward mode runs a quarter of the bodies. One thread, best of 3, reverse /
+    forward time (dev draw seed=2000, σ = 0.01 m): one window of 2, 3, 5 disks 0.99, 1.03, 1.11; 8
+    starts of 2, 5 disks 1.07, 1.76; 60 windows 2.09. Forward mode pays off only because ``_Bodies``
+    gives the constants zero tangents and the kernel keeps off torch's slow path for dual-by-plain
+    arithmetic (``physics/event_loop.py``)."""
     if mode not in ("forward", "reverse"):
         raise ValueError(f"mode must be forward or reverse, got {mode!r}")
     return (_forward_jacobians if mode == "forward" else _reverse_jacobians)(stacks, radii, boxes, dt, frames)

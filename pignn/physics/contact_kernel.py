@@ -34,7 +34,7 @@ def contact_time(dp: Tensor, dv: Tensor, sigma: Tensor) -> Tensor:
     cross = dp[:, 0] * dv[:, 1] - dp[:, 1] * dv[:, 0]
     disc = a * sigma**2 - cross**2
     c = (dist - sigma) * (dist + sigma)
-    hit = (b < -APPROACH_TOL * dist) & ((disc >= 0) | (c <= 0))
+    hit = (b.detach() < -APPROACH_TOL * dist.detach()) & ((disc >= 0) | (c <= 0))  # a choice: no tangent
     # every branch torch.where leaves out still gets a finite value, so no NaN reaches a gradient
     root = torch.where(disc > 0, torch.where(disc > 0, disc, torch.ones_like(disc)).sqrt(), torch.zeros_like(disc))
     denom = torch.where(hit, root - b, torch.ones_like(b))
@@ -79,7 +79,7 @@ def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
 def pair_impulse(dp: Tensor, dv: Tensor, m_r: Tensor, restitution: Tensor) -> Tensor:
     """Paper eq. 4 at contact: the impulse on body j (−it on i), (P, 2); dp = p_j − p_i, dv = v_j − v_i."""
     n = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
-    return (-(1.0 + restitution) * m_r * dot(dv, n))[:, None] * n
+    return ((-1.0 - restitution) * m_r * dot(dv, n))[:, None] * n
 
 
 def closest_approach(dp: Tensor, dv: Tensor, dt: float) -> tuple[Tensor, Tensor]:
@@ -167,9 +167,9 @@ class Contacts:
     @property
     def reduced_mass(self) -> Tensor:
         """m_r = m₁m₂/(m₁+m₂), written so that a wall (m₁ = inf) gives m₂."""
-        return self.m_second / (1.0 + self.m_second / self.m_first)
+        return self.m_second / (1.0 - self.m_second / -self.m_first)  # 1 + m₂/m₁ (event_loop.py: forward mode)
 
 
 def eq4_response(c: Contacts) -> Tensor:
     """Paper eq. 4, J = −(1+e) m_r (u·n) n: the hard-disk answer, and the solver's default."""
-    return (-(1.0 + c.restitution) * c.reduced_mass * dot(c.rel_vel, c.normal))[:, None] * c.normal
+    return ((-1.0 - c.restitution) * c.reduced_mass * dot(c.rel_vel, c.normal))[:, None] * c.normal

@@ -14,6 +14,14 @@ many times as the busiest unit has events, and units leave the working set once 
 State updates are out of place, so autograd follows them through every event. Rows are gathered
 with ``index_select``: on the CPU torch's advanced indexing ``x[idx]`` costs about 3× as much for
 the same rows, bit for bit (measured here on the crowded-box bench).
+
+Forward mode (``torch.autograd.forward_ad``: the identify fit's Jacobians) has a slow path in torch
+2.13: an arithmetic operation between a dual tensor and one without a tangent, a Python scalar
+included (``t0 + clock``, ``1.0 + e``), gives the missing tangent as a ZeroTensor, whose kernels
+run through Python meta functions: ~300 µs a call against ~7. Only a scalar written first as a
+subtraction (``c - x``: ``rsub``, which takes it as a Scalar) stays in C++. So the kernel writes
+``t0 − (−clock)`` and ``−1 − e``, the same numbers bit for bit, and choices (which pair touches)
+compare detached values; callers in forward mode give constants (radii, box rows) zero tangents.
 """
 from __future__ import annotations
 
@@ -76,7 +84,7 @@ class EventLoop:
         self.wall_shift = torch.zeros_like(self.wall_impulse)
         self.wall_t = torch.full((n, 4), torch.inf, dtype=f64, device=dev)
         self.normals = _wall_normals(f64, dev, torch.is_inference_mode_enabled())
-        self.clock = torch.zeros(u, dtype=f64, device=dev)
+        self.clock, self.first_step = torch.zeros(u, dtype=f64, device=dev), True
         self.count = torch.zeros(u, dtype=torch.long, device=dev)
         self.peak = safe_norm(v.detach())
         self.active = torch.ones(u, dtype=torch.bool, device=dev)
@@ -134,7 +142,9 @@ class EventLoop:
         has = self.active & (t_next <= left)
         step = torch.where(has, t_next, torch.where(self.active, left, 0.0))  # t_next is inf only where has is False
         self.p = self.p + self.v * step.index_select(0, self.unit)[:, None]
-        self.clock = torch.where(has, self.clock + t_next, torch.where(self.active, self.span, self.clock))
+        # the clocks start at 0, so the first step sets them: no plain zeros in a sum (forward mode, above)
+        moved = t_next if self.first_step else self.clock + t_next
+        self.clock, self.first_step = torch.where(has, moved, torch.where(self.active, self.span, self.clock)), False
         return has
 
     def _fire(self, has: Tensor, stopped: int, t_next: Tensor, tp: Tensor, tw: Tensor) -> None:
@@ -145,7 +155,7 @@ class EventLoop:
         at = _first_per_unit(tp == t_next.index_select(0, w_unit), w_unit, has)  # in the working set
         k, ik, jk, uk = self.w.index_select(1, at).unbind(0)
         body, side = self._walls_to_fire(has, stopped, uk, t_next, tw)
-        t_abs = self.t0 + self.clock
+        t_abs = self.t0 - self.clock.neg()  # t0 + clock, bit for bit, off forward mode's slow path (module docstring)
         p, v = self.p, self.v
         dp = p.index_select(0, jk) - p.index_select(0, ik)
         normal = dp / safe_norm(dp).clamp_min(1e-300)[:, None]

@@ -149,7 +149,11 @@ class _Frame:
     """One frame of a batch: speed bounds, candidate pairs, windows; see the module docstring."""
 
     def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response, neighbours):
-        self.p, self.v, self.m, self.r, self.e, self.batch, self.box = p, v, m, r, e, batch, box_rows
+        self.p, self.v, self.m, self.e, self.batch = p, v, m, e, batch
+        # the loop reads r and the box rows as given (a forward-mode caller gives them zero tangents: see
+        # event_loop.py); which pairs and walls to watch is a choice, read off them detached
+        self.loop_r, self.loop_box = r, box_rows
+        self.r, self.box = r.detach(), None if box_rows is None else box_rows.detach()
         self.dt, self.b, self.response, self.n = dt, b, response, len(p)
         speed = self.speed = safe_norm(v.detach())  # the kept list's skin reads its top too
         zeros = torch.zeros(b, dtype=p.dtype, device=p.device)
@@ -326,8 +330,9 @@ class _Frame:
         if over is None and not self.split and self.n:  # a batch of small scenes: every body, no gathers
             rep = torch.full((self.b,), self.n, dtype=torch.long, device=p.device)
             rep = rep.scatter_reduce(0, self.batch, torch.arange(self.n, device=p.device), "amin").clamp_max(self.n - 1)
-            loop = EventLoop(p, v, self.m, self.r, self.e, self.batch, torch.arange(self.b, device=p.device), self.box,
-                             links, walls.nonzero().flatten(), t0, span, self.response, MAX_EVENTS_PER_FRAME)
+            loop = EventLoop(p, v, self.m, self.loop_r, self.e, self.batch, torch.arange(self.b, device=p.device),
+                             self.loop_box, links, walls.nonzero().flatten(), t0, span, self.response,
+                             MAX_EVENTS_PER_FRAME)
             return self._window_of(loop.run(), p, v, span, None, links, rep), involved
         mask = involved if over is None else torch.isin(label, label[over])
         bodies = mask.nonzero().flatten()
@@ -339,9 +344,9 @@ class _Frame:
         inside = links[:, mask.index_select(0, links[0])]  # a link never leaves its unit
         wall_bodies = local[(walls & mask).nonzero().flatten()]
         rows = lambda x: None if x is None else x.index_select(0, bodies)
-        loop = EventLoop(rows(p), rows(v), rows(self.m), rows(self.r), rows(self.e), unit,
+        loop = EventLoop(rows(p), rows(v), rows(self.m), rows(self.loop_r), rows(self.e), unit,
                          self.batch.index_select(0, rep),
-                         rows(self.box), local.index_select(0, inside.flatten()).view(2, -1), wall_bodies,
+                         rows(self.loop_box), local.index_select(0, inside.flatten()).view(2, -1), wall_bodies,
                          t0, span, _in_batch_ids(self.response, bodies), MAX_EVENTS_PER_FRAME)
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
 

@@ -90,3 +90,25 @@ def test_forward_and_reverse_mode_give_the_same_jacobian(forward):
     assert np.abs(f_frames - r_frames).max() < 1e-12 and np.abs(f_jac - r_jac).max() < 1e-9
     with pytest.raises(ValueError, match="mode must be forward or reverse, got 'sideways'"):
         stacked_jacobians(stacks, *args, mode="sideways")
+
+
+def test_forward_mode_keeps_off_torchs_python_kernels(forward):
+    # a dual-by-plain operation (a Python scalar, a radius without a tangent) sends torch 2.13 through
+    # ZeroTensor kernels written in Python (torch/_refs, torch/_prims): ~40× the cost of a call. The
+    # chain has pair and wall contacts, so every kernel of the loop runs here.
+    import sys
+
+    theta = theta_at_h(forward)
+    entered = []
+
+    def watch(frame, event, arg):
+        if event == "call" and any(part in frame.f_code.co_filename for part in ("torch/_refs", "torch/_prims")):
+            entered.append(f"{frame.f_code.co_filename}:{frame.f_code.co_name}")
+
+    stacked_jacobians([theta[None]], [CHAIN["radii"]], [CHAIN["box"]], DT, FRAMES)  # warm: lazy imports
+    sys.setprofile(watch)
+    try:
+        stacked_jacobians([theta[None]], [CHAIN["radii"]], [CHAIN["box"]], DT, FRAMES, mode="forward")
+    finally:
+        sys.setprofile(None)
+    assert not entered, entered[:5]
