@@ -77,12 +77,9 @@ class EventLoop:
         self.sigma = r.index_select(0, self.i) + r.index_select(0, self.j)
         self.e_pair, self.pair_unit = e.index_select(0, self.i), unit.index_select(0, self.i)
         npair = pairs.shape[1]
-        self.impulse = torch.zeros(npair, 2, dtype=f64, device=dev)
-        self.shift = torch.zeros_like(self.impulse)
-        self.time = torch.full((npair,), torch.inf, dtype=f64, device=dev)
-        self.wall_impulse = torch.zeros(n, 4, 2, dtype=f64, device=dev)
-        self.wall_shift = torch.zeros_like(self.wall_impulse)
-        self.wall_t = torch.full((n, 4), torch.inf, dtype=f64, device=dev)
+        self.npair, self.n = npair, n
+        self.fired: list[tuple] = []  # per iteration (pair index, impulse, time): summed once, in _result
+        self.walls_fired: list[tuple] = []  # the same for walls, keyed body · 4 + side
         self.normals = _wall_normals(f64, dev, torch.is_inference_mode_enabled())
         self.clock, self.first_step = torch.zeros(u, dtype=f64, device=dev), True
         self.count = torch.zeros(u, dtype=torch.long, device=dev)
@@ -173,16 +170,11 @@ class EventLoop:
                                     self.unit_scene.index_select(0, unit)))
         jp, m_i, m_j = jv[: len(k)], m_first[: len(k), None], m_second[: len(k), None]
         self.v = v.index_add(0, ik, jp / m_i, alpha=-1).index_add(0, jk, jp / m_j)
-        t_k = t_abs.index_select(0, uk)
-        self.impulse = self.impulse.index_add(0, k, jp)
-        self.shift = self.shift.index_add(0, k, t_k[:, None] * jp, alpha=-1)
-        self.time.scatter_reduce_(0, k, t_k.detach(), "amin")  # no gradient: a first contact time is a record
+        self.fired.append((k, jp, t_abs.index_select(0, uk)))
         if len(body):
-            jw, t_w = jv[len(k):], t_abs.index_select(0, unit_body)
+            jw = jv[len(k):]
             self.v = self.v.index_add(0, body, jw / m_body[:, None])
-            self.wall_impulse = self.wall_impulse.index_put((body, side), jw, accumulate=True)
-            self.wall_shift = self.wall_shift.index_put((body, side), -t_w[:, None] * jw, accumulate=True)
-            self.wall_t.view(-1).scatter_reduce_(0, body * 4 + side, t_w.detach(), "amin")
+            self.walls_fired.append((body * 4 + side, jw, t_abs.index_select(0, unit_body)))
         self.count += has  # each stopped unit fired exactly one contact: the earliest is a pair or a wall
         moved = torch.cat([ik, second])
         self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach().index_select(0, moved)), "amax")
@@ -200,8 +192,24 @@ class EventLoop:
         return ab.index_select(0, chosen // 4), chosen % 4
 
     def _result(self) -> LoopResult:
-        return LoopResult(self.p, self.v, self.impulse, self.shift, self.time, self.wall_impulse,
-                          self.wall_shift, self.wall_t, self.count, self.active.clone(), self.peak)
+        impulse, shift, time = _summed(self.fired, self.npair, self.p)
+        wall_impulse, wall_shift, wall_t = _summed(self.walls_fired, 4 * self.n, self.p)
+        return LoopResult(self.p, self.v, impulse, shift, time, wall_impulse.view(self.n, 4, 2),
+                          wall_shift.view(self.n, 4, 2), wall_t.view(self.n, 4), self.count, self.active.clone(),
+                          self.peak)
+
+
+def _summed(records: list[tuple], size: int, like: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Per key (size,) the total impulse (size, 2), the shift −Σ t_k J_k (size, 2) and the first contact
+    time (size,) (inf: none), from the loop's records (keys, J, t) in event order. One sum at the end
+    instead of three calls an iteration: the same sums, in the same order."""
+    impulse = torch.zeros(size, 2, dtype=like.dtype, device=like.device)
+    time = torch.full((size,), torch.inf, dtype=like.dtype, device=like.device)
+    if not records:
+        return impulse, impulse.clone(), time
+    key, j, t = (torch.cat(x) for x in zip(*records))
+    return (impulse.index_add(0, key, j), impulse.index_add(0, key, t[:, None] * j, alpha=-1),
+            time.scatter_reduce(0, key, t.detach(), "amin"))  # no gradient: a first contact time is a record
 
 
 @functools.cache
