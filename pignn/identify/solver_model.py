@@ -7,8 +7,8 @@ and returns frames 0..H; it is differentiable in θ, contact times included.
 :func:`window_jacobian` gets the whole Jacobian (M, P), M = 2N(H+1) residuals, P = 5N+1, from ONE
 run: the solver is batched over scenes, so copies of the scene run side by side, either M of them
 each back-propagating only its own residual (reverse mode) or P each carrying the tangent of one
-parameter (forward mode, ``torch.autograd.forward_ad``, the default). The fit's starts run in lockstep, and ``refine``'s windows side by side, so their copies
-share the run too.
+parameter (forward mode, ``torch.autograd.forward_ad``, the default). The fit's starts run in
+lockstep, and ``refine``'s windows side by side, so their copies share the run too.
 """
 from __future__ import annotations
 
@@ -20,7 +20,6 @@ import torch.autograd.forward_ad as fwAD
 from torch import Tensor
 
 from pignn.physics.frame_solver import resolve_frame
-
 
 
 def pack(pos, vel, log_mass, restitution) -> np.ndarray:
