@@ -55,9 +55,10 @@ BATCHED = ("learned", "learned_refine")  # every window of a σ in one call (the
 BATCHED_REPEATS = 3  # a batched row is timed as the best of this many runs (a few seconds each; one run is
 # at the mercy of a shared machine: 4.4 to 9.7 ms a scene for the learned row in one run, 4.0 to 5.0 at best of 3)
 METHODS = ("naive", "true_fd", "true_line", "learned", "learned_refine", "fit", "bound")
-DEFAULT_REFINE = 2  # LM iterations of the learned_refine row. Dev draw seed=2000 (σ = 0 / 0.005 / 0.01 / 0.02), against
-# the fit's 0.977 / 0.933 / 0.889 / 0.727 at 772–904 ms: K = 2 0.970 / 0.932 / 0.891 / 0.777 at 19–24 ms a scene,
-# K = 5 0.977 / 0.939 / 0.901 / 0.770 at 29–37 ms: both within 0.01 of the fit at every σ, K = 2 the faster
+# LM iterations of the learned_refine row. Dev draw seed=2000 (σ = 0 / 0.005 / 0.01 / 0.02), against the fit's
+# 0.977 / 0.933 / 0.889 / 0.727 at 772–904 ms a scene: K = 2 0.970 / 0.932 / 0.891 / 0.777 at 19–24 ms, K = 5
+# 0.977 / 0.939 / 0.901 / 0.770 at 29–37 ms; both within 0.01 of the fit at every σ, K = 2 the faster
+DEFAULT_REFINE = 2
 LABELS = {"naive": "finite-difference velocity, m ∝ r², e = 1",
           "true_fd": "true m and e, finite-difference velocity",
           "true_line": "true m and e, the state read off the window (starts.last_state)",
