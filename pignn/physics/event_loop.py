@@ -39,19 +39,15 @@ NO_EVENT = torch.iinfo(torch.long).max  # "no candidate" in the per-unit argmin
 
 @dataclass
 class LoopResult:
-    """A window solved for n bodies: pos, vel (n, 2) at its end; per candidate pair (P,) the
-    impulse on the second body and the shift C = −Σ t_k J_k (t_k from the frame's start) and the
-    first contact time; per body and wall (n, 4) the same; per unit (U,) events and capped; per
-    body its peak speed (n,) over the window (the frame solver checks it against its bound)."""
+    """A window solved for n bodies: pos, vel (n, 2) at its end; its contacts one record each, in event
+    order: ``pairs`` (candidate index (K,), impulse on the second body (K, 2), time from the frame's
+    start (K,)) and ``walls`` (body · 4 + side (W,), impulse (W, 2), time (W,)); per unit (U,) events and
+    capped; per body its peak speed (n,) over the window (the frame solver checks it against its bound)."""
 
     pos: Tensor
     vel: Tensor
-    impulse: Tensor
-    shift: Tensor
-    time: Tensor
-    wall_impulse: Tensor
-    wall_shift: Tensor
-    wall_time: Tensor
+    pairs: tuple
+    walls: tuple
     count: Tensor
     capped: Tensor
     peak: Tensor
@@ -77,8 +73,7 @@ class EventLoop:
         self.sigma = r.index_select(0, self.i) + r.index_select(0, self.j)
         self.e_pair, self.pair_unit = e.index_select(0, self.i), unit.index_select(0, self.i)
         npair = pairs.shape[1]
-        self.npair, self.n = npair, n
-        self.fired: list[tuple] = []  # per iteration (pair index, impulse, time): summed once, in _result
+        self.fired: list[tuple] = []  # per iteration (pair index, impulse, time): the contacts' records
         self.walls_fired: list[tuple] = []  # the same for walls, keyed body · 4 + side
         self.normals = _wall_normals(f64, dev, torch.is_inference_mode_enabled())
         self.clock, self.first_step = torch.zeros(u, dtype=f64, device=dev), True
@@ -192,24 +187,16 @@ class EventLoop:
         return ab.index_select(0, chosen // 4), chosen % 4
 
     def _result(self) -> LoopResult:
-        impulse, shift, time = _summed(self.fired, self.npair, self.p)
-        wall_impulse, wall_shift, wall_t = _summed(self.walls_fired, 4 * self.n, self.p)
-        return LoopResult(self.p, self.v, impulse, shift, time, wall_impulse.view(self.n, 4, 2),
-                          wall_shift.view(self.n, 4, 2), wall_t.view(self.n, 4), self.count, self.active.clone(),
-                          self.peak)
+        return LoopResult(self.p, self.v, _stacked(self.fired, self.p), _stacked(self.walls_fired, self.p), self.count,
+                          self.active.clone(), self.peak)
 
 
-def _summed(records: list[tuple], size: int, like: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """Per key (size,) the total impulse (size, 2), the shift −Σ t_k J_k (size, 2) and the first contact
-    time (size,) (inf: none), from the loop's records (keys, J, t) in event order. One sum at the end
-    instead of three calls an iteration: the same sums, in the same order."""
-    impulse = torch.zeros(size, 2, dtype=like.dtype, device=like.device)
-    time = torch.full((size,), torch.inf, dtype=like.dtype, device=like.device)
-    if not records:
-        return impulse, impulse.clone(), time
-    key, j, t = (torch.cat(x) for x in zip(*records))
-    return (impulse.index_add(0, key, j), impulse.index_add(0, key, t[:, None] * j, alpha=-1),
-            time.scatter_reduce(0, key, t.detach(), "amin"))  # no gradient: a first contact time is a record
+def _stacked(records: list[tuple], like: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """The loop's per-iteration records (keys, J, t) as three tensors, in event order (the frame solver
+    sums them per key once a frame: ``frame_windows.merged``)."""
+    if records:
+        return tuple(torch.cat(x) for x in zip(*records))
+    return (torch.zeros(0, dtype=torch.long, device=like.device), like.new_zeros(0, 2), like.new_zeros(0))
 
 
 @functools.cache

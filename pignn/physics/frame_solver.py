@@ -351,19 +351,17 @@ class _Frame:
         return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
 
     def _window_of(self, res: LoopResult, p, v, span, bodies, inside, rep) -> Window:
-        """The loop's result on ``bodies`` (None: every body) as a window of the whole batch (the rest flies)."""
-        hit = torch.isfinite(res.time)
-        pairs = inside[:, hit]
-        wb, ws = torch.isfinite(res.wall_time).nonzero(as_tuple=True)
-        walls = (res.wall_impulse[wb, ws], res.wall_shift[wb, ws], res.wall_time[wb, ws])
+        """The loop's result on ``bodies`` (None: every body) as a window of the whole batch (the rest flies):
+        its contact records keyed by pair (i·N + j) and wall (body·4 + side) in the batch's numbering."""
+        (k, jp, tp), (wk, jw, tw) = res.pairs, res.walls
+        pair_key = (inside[0] * self.n + inside[1]).index_select(0, k)
+        records = lambda j, t: (j, -(t[:, None] * j), t.detach())  # impulse, shift −t·J, first time
         if bodies is None:
-            return Window(res.pos, res.vel, res.peak, pairs[0] * self.n + pairs[1],
-                           (res.impulse[hit], res.shift[hit], res.time[hit]), wb * 4 + ws, walls, rep, res.count,
-                           res.capped)
+            return Window(res.pos, res.vel, res.peak, pair_key, records(jp, tp), wk, records(jw, tw), rep, res.count,
+                          res.capped)
         return Window((p + v * span).index_put((bodies,), res.pos), v.index_put((bodies,), res.vel),
-                       safe_norm(v.detach()).index_put((bodies,), res.peak), pairs[0] * self.n + pairs[1],
-                       (res.impulse[hit], res.shift[hit], res.time[hit]), bodies[wb] * 4 + ws, walls,
-                       rep, res.count, res.capped)
+                      safe_norm(v.detach()).index_put((bodies,), res.peak), pair_key, records(jp, tp),
+                      bodies.index_select(0, wk // 4) * 4 + wk % 4, records(jw, tw), rep, res.count, res.capped)
 
     def _events(self, p: Tensor, v: Tensor) -> FrameEvents:
         """The frame's contacts from its windows' records: per pair and per wall, summed over windows."""

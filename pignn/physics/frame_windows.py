@@ -14,9 +14,10 @@ from torch import Tensor
 
 @dataclass
 class Window:
-    """A window solved for the whole batch: pos, vel, peak speed (N,); the contacts as records
-    (pair keys i·N + j, wall keys body·4 + side, each with impulse, shift, first time); per unit its
-    representative body (the lowest), events and capped. Records of a unit are kept or dropped whole."""
+    """A window solved for the whole batch: pos, vel, peak speed (N,); the contacts as records, one a
+    contact in event order (pair keys i·N + j, wall keys body·4 + side, each with impulse, shift −t·J,
+    time; a key repeats where a pair touched twice); per unit its representative body (the lowest),
+    events and capped. Records of a unit are kept or dropped whole."""
 
     pos: Tensor
     vel: Tensor
@@ -42,9 +43,9 @@ class Window:
 
 
 def merged(keys: list[Tensor], records: list[tuple], width: int) -> tuple[Tensor, ...]:
-    """Records of several windows summed per key: (key // width, key % width, impulse (K, 2) summed,
-    shift (K, 2) summed, first time (K,)), keys ascending. One window that was not re-solved already
-    holds each key once, in order, and is returned as is."""
+    """Records of several windows summed per key, in the order given: (key // width, key % width, impulse
+    (K, 2) summed, shift (K, 2) summed, first time (K,)), keys ascending. Records that already hold each
+    key once, in order (one window, one contact a pair), are returned as they are."""
     if len(keys) == 1 and bool((keys[0][1:] > keys[0][:-1]).all()):
         return (keys[0] // width, keys[0] % width, *records[0])
     key, at = torch.unique(torch.cat(keys), return_inverse=True)
