@@ -62,7 +62,17 @@ def wall_time(pos: Tensor, vel: Tensor, radius: Tensor, box: Tensor) -> Tensor:
     """Time (s) until each disk touches each wall of its box, (M, 4) for xmin, ymin, xmax, ymax;
     inf where it does not move at that wall or has no box (NaN row). pos, vel (M, 2); radius (M,);
     box (M, 4), each body's box row."""
-    lo, hi = box[:, :2] + radius[:, None], box[:, 2:] - radius[:, None]
+    return wall_time_within(pos, vel, *wall_limits(radius, box))
+
+
+def wall_limits(radius: Tensor, box: Tensor) -> tuple[Tensor, Tensor]:
+    """Where each disk's centre touches the walls of its box: lo (M, 2) for xmin, ymin and hi (M, 2)
+    for xmax, ymax (NaN for a free-space body). They do not move: the event loop makes them once."""
+    return box[:, :2] + radius[:, None], box[:, 2:] - radius[:, None]
+
+
+def wall_time_within(pos: Tensor, vel: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
+    """:func:`wall_time` from :func:`wall_limits` (M, 2) each."""
     if torch.is_inference_mode_enabled():  # no gradient: no guard against 1/0 in a branch left out
         t = torch.cat([torch.where(vel < -APPROACH_TOL, ((lo - pos) / vel).clamp_min(0.0), torch.inf),
                        torch.where(vel > APPROACH_TOL, ((hi - pos) / vel).clamp_min(0.0), torch.inf)], dim=1)
@@ -167,9 +177,24 @@ class Contacts:
     @property
     def reduced_mass(self) -> Tensor:
         """m_r = m₁m₂/(m₁+m₂), written so that a wall (m₁ = inf) gives m₂."""
-        return self.m_second / (1.0 - self.m_second / -self.m_first)  # 1 + m₂/m₁ (event_loop.py: forward mode)
+        return reduced_mass(self.m_first, self.m_second)
+
+
+def reduced_mass(m_first: Tensor, m_second: Tensor) -> Tensor:
+    """m₁m₂/(m₁+m₂); m₁ = inf (a wall) gives m₂."""
+    return m_second / (1.0 - m_second / -m_first)  # 1 + m₂/m₁ (event_loop.py: forward mode)
 
 
 def eq4_response(c: Contacts) -> Tensor:
     """Paper eq. 4, J = −(1+e) m_r (u·n) n: the hard-disk answer, and the solver's default."""
-    return ((-1.0 - c.restitution) * c.reduced_mass * dot(c.rel_vel, c.normal))[:, None] * c.normal
+    return eq4_impulse(eq4_factor(c.restitution, c.reduced_mass), c.rel_vel, c.normal)
+
+
+def eq4_factor(restitution: Tensor, reduced_mass: Tensor) -> Tensor:
+    """−(1+e) m_r, the part of eq. 4 a pair keeps all frame (the event loop makes it once a window)."""
+    return (-1.0 - restitution) * reduced_mass  # −1 − e: off forward mode's slow path (event_loop.py)
+
+
+def eq4_impulse(factor: Tensor, rel_vel: Tensor, normal: Tensor) -> Tensor:
+    """Eq. 4 from :func:`eq4_factor`: J = factor (u·n) n on the second body (K, 2)."""
+    return (factor * dot(rel_vel, normal))[:, None] * normal

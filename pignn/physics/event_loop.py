@@ -29,9 +29,11 @@ import functools
 from dataclasses import dataclass
 
 import torch
+import torch.autograd.forward_ad as fwAD
 from torch import Tensor
 
-from .contact_kernel import WALL_NORMALS, Contacts, contact_time, wall_time
+from .contact_kernel import (WALL_NORMALS, Contacts, contact_time, eq4_factor, eq4_impulse, eq4_response,
+                             reduced_mass, wall_limits, wall_time_within)
 from .neighbours import safe_norm
 
 NO_EVENT = torch.iinfo(torch.long).max  # "no candidate" in the per-unit argmin
@@ -60,12 +62,14 @@ class EventLoop:
     p, v (n, 2) at t0; m, r, e (n,); unit (n,) long; unit_scene (U,) the scene of each unit (what
     ``Contacts.scene`` reports); box_rows (n, 4) or None; pairs (2, P) local body indices;
     walls (W,) the bodies that may reach a wall in the window. Working sets ``ap`` (pairs) and
-    ``ab`` (wall bodies) hold only the units still running, so a finished unit costs nothing."""
+    ``ab`` (wall bodies) hold only the units still running, so a finished unit costs nothing.
+    What an iteration needs that does not change in the window is made once: σ per pair, where each
+    wall body's centre meets its walls, and for eq. 4 (an engine) each contact's −(1+e) m_r."""
 
     def __init__(self, p, v, m, r, e, unit, unit_scene, box_rows, pairs, walls, t0, span, response,
                  max_iterations):
         dev, n, f64 = p.device, len(p), p.dtype
-        self.p, self.v = p, v
+        self.p, self.v, self.v0 = p, v, v
         self.m, self.r, self.e, self.unit, self.unit_scene, self.box = m, r, e, unit, unit_scene, box_rows
         self.t0, self.span, self.response, self.max_iterations = t0, span, response, max_iterations
         u = self.u = len(unit_scene)
@@ -75,29 +79,39 @@ class EventLoop:
         npair = pairs.shape[1]
         self.fired: list[tuple] = []  # per iteration (pair index, impulse, time): the contacts' records
         self.walls_fired: list[tuple] = []  # the same for walls, keyed body · 4 + side
+        self.moved: list[tuple] = []  # per iteration the bodies kicked and their new velocities (peak speeds)
         self.normals = _wall_normals(f64, dev, torch.is_inference_mode_enabled())
+        if fwAD.unpack_dual(p).tangent is not None:  # forward mode: constants get zero tangents (module docstring)
+            self.normals = fwAD.make_dual(self.normals, torch.zeros_like(self.normals))
         self.clock, self.first_step = torch.zeros(u, dtype=f64, device=dev), True
-        self.count = torch.zeros(u, dtype=torch.long, device=dev)
-        self.peak = safe_norm(v.detach())
         self.active = torch.ones(u, dtype=torch.bool, device=dev)
-        # the working set: per pair its index, ends and unit (one (4, P) table, so that one gather
-        # serves all four) and σ, filtered as units finish
+        # eq. 4 needs no Contacts: its per-contact factor is made once (pairs by index, walls by body)
+        self.pair_factor = self.wall_factor = None
+        if response is eq4_response:
+            self.pair_factor = eq4_factor(self.e_pair, reduced_mass(m.index_select(0, self.i), m.index_select(0, self.j)))
+            self.wall_factor = eq4_factor(e, m)  # a wall's m_r is the body's m (reduced_mass(inf, m) = m, bit for bit)
+        # the working sets: per pair its index, ends and unit (one (4, P) table, so that one gather
+        # serves all four) and σ; per wall body its index and unit, and where its centre meets each
+        # wall (lo, hi); all filtered as units finish
         self.w = torch.stack([torch.arange(npair, device=dev), self.i, self.j, self.pair_unit])
         self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
         self.w_sigma = self.sigma
         self.no_time = torch.full((u,), torch.inf, dtype=f64, device=dev)
-        self.ab = walls
+        self.b = torch.stack([walls, unit.index_select(0, walls)])
+        self.ab, self.ab_unit = self.b.unbind(0)
+        if len(walls):
+            self.ab_lo, self.ab_hi = wall_limits(r.index_select(0, walls), box_rows.index_select(0, walls))
         self.running = u
 
     def run(self) -> LoopResult:
         for _ in range(self.max_iterations):
-            t_next, tp, tw = self._next_times()
+            t_next, times = self._next_times()
             has = self._advance(t_next)
-            stopped = int(has.sum())  # units that stopped at a contact: they go on running
+            stopped = int(has.count_nonzero())  # units that stopped at a contact: they go on running
             if not stopped:
                 self.active = has
                 return self._result()
-            self._fire(has, stopped, t_next, tp, tw)
+            self._fire(has, stopped, t_next, times)
             self.active = has
             self._shrink(has, stopped)
         # the cap: what is left of the window is ballistic, and the unit is flagged (``capped``)
@@ -112,20 +126,25 @@ class EventLoop:
         keep = has.index_select(0, self.w_unit).nonzero().squeeze(1)
         self.w, self.w_sigma = self.w.index_select(1, keep), self.w_sigma.index_select(0, keep)
         self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
-        self.ab = self.ab[has.index_select(0, self.unit.index_select(0, self.ab))]
+        if len(self.ab):
+            keep = has.index_select(0, self.ab_unit).nonzero().squeeze(1)
+            self.b, self.ab_lo, self.ab_hi = (x.index_select(-1 if x is self.b else 0, keep)
+                                              for x in (self.b, self.ab_lo, self.ab_hi))
+            self.ab, self.ab_unit = self.b.unbind(0)
 
-    def _next_times(self) -> tuple[Tensor, Tensor, Tensor]:
-        """Per unit the time to its next contact (U,), and the times of every pair (|ap|,) and
-        wall (|ab|, 4) in the working sets, all from the unit's current clock."""
+    def _next_times(self) -> tuple[Tensor, tuple]:
+        """Per unit the time to its next contact (U,), and the iteration's times from the units'
+        clocks: per working pair its time (|ap|,) and v_j − v_i (|ap|, 2); per wall body (|ab|,) its
+        earliest wall's time and side (None without wall bodies)."""
         p, v, wi, wj, ab = self.p, self.v, self.wi, self.wj, self.ab
         dp = p.index_select(0, wj) - p.index_select(0, wi)
-        tp = contact_time(dp, v.index_select(0, wj) - v.index_select(0, wi), self.w_sigma)
+        dv = v.index_select(0, wj) - v.index_select(0, wi)
+        tp = contact_time(dp, dv, self.w_sigma)
         t_next = self.no_time.scatter_reduce(0, self.w_unit, tp, "amin")  # out of place: no_time stays inf
         if not len(ab):
-            return t_next, tp, p.new_zeros(0, 4)
-        tw = wall_time(p.index_select(0, ab), v.index_select(0, ab), self.r.index_select(0, ab),
-                       self.box.index_select(0, ab))
-        return t_next.scatter_reduce(0, self.unit.index_select(0, ab), tw.min(1).values, "amin"), tp, tw
+            return t_next, (tp, dv, None, None)
+        wall, side = wall_time_within(p.index_select(0, ab), v.index_select(0, ab), self.ab_lo, self.ab_hi).min(1)
+        return t_next.scatter_reduce(0, self.ab_unit, wall, "amin"), (tp, dv, wall, side)
 
     def _advance(self, t_next: Tensor) -> Tensor:
         """Move every running unit to its next contact, or to the end of the window if it has none
@@ -139,56 +158,68 @@ class EventLoop:
         self.clock, self.first_step = torch.where(has, moved, torch.where(self.active, self.span, self.clock)), False
         return has
 
-    def _fire(self, has: Tensor, stopped: int, t_next: Tensor, tp: Tensor, tw: Tensor) -> None:
+    def _fire(self, has: Tensor, stopped: int, t_next: Tensor, times: tuple) -> None:
         """Each stopped unit's earliest contact (a pair wins a tie with a wall, as in the exact
         engine), all handed to the response in one call; one contact per unit, so no body is in
         two of them and the updates never collide."""
+        tp, dv, wall_time, wall_side = times
         w_unit = self.w_unit
         at = _first_per_unit(tp == t_next.index_select(0, w_unit), w_unit, has)  # in the working set
         k, ik, jk, uk = self.w.index_select(1, at).unbind(0)
-        body, side = self._walls_to_fire(has, stopped, uk, t_next, tw)
+        body, side, unit_body = self._walls_to_fire(has, stopped, uk, t_next, wall_time, wall_side)
         t_abs = self.t0 - self.clock.neg()  # t0 + clock, bit for bit, off forward mode's slow path (module docstring)
-        p, v = self.p, self.v
+        p, v, m = self.p, self.v, self.m
         dp = p.index_select(0, jk) - p.index_select(0, ik)
         normal = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
-        rel_vel = v.index_select(0, jk) - v.index_select(0, ik)
-        first, second, m_first, e, unit = ik, jk, self.m.index_select(0, ik), self.e_pair.index_select(0, k), uk
-        if len(body):  # walls are rare: the concatenation only when a unit has one
-            m_body, unit_body = self.m.index_select(0, body), self.unit.index_select(0, body)
-            first, second = torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body])
-            normal = torch.cat([normal, self.normals.index_select(0, side)])
-            rel_vel = torch.cat([rel_vel, v.index_select(0, body)])
-            m_first = torch.cat([m_first, torch.full_like(m_body, torch.inf)])
-            e, unit = torch.cat([e, self.e.index_select(0, body)]), torch.cat([uk, unit_body])
-        m_second = self.m.index_select(0, second)
-        jv = self.response(Contacts(normal, rel_vel, m_first, m_second, e, first, second,
-                                    self.unit_scene.index_select(0, unit)))
-        jp, m_i, m_j = jv[: len(k)], m_first[: len(k), None], m_second[: len(k), None]
-        self.v = v.index_add(0, ik, jp / m_i, alpha=-1).index_add(0, jk, jp / m_j)
-        self.fired.append((k, jp, t_abs.index_select(0, uk)))
+        rel_vel, m_i, m_j = dv.index_select(0, at), m.index_select(0, ik), m.index_select(0, jk)
         if len(body):
-            jw = jv[len(k):]
+            m_body, wall_vel, wall_normal = m.index_select(0, body), v.index_select(0, body), self.normals.index_select(0, side)
+        if self.pair_factor is not None:  # eq. 4 (an engine): pairs and walls apart, no Contacts to build
+            jp = eq4_impulse(self.pair_factor.index_select(0, k), rel_vel, normal)
+            if len(body):
+                jw = eq4_impulse(self.wall_factor.index_select(0, body), wall_vel, wall_normal)
+        elif not len(body):
+            jp = self.response(Contacts(normal, rel_vel, m_i, m_j, self.e_pair.index_select(0, k), ik, jk,
+                                        self.unit_scene.index_select(0, uk)))
+        else:  # walls are rare: the concatenation only when a unit has one
+            jv = self.response(Contacts(torch.cat([normal, wall_normal]), torch.cat([rel_vel, wall_vel]),
+                                        torch.cat([m_i, torch.full_like(m_body, torch.inf)]), torch.cat([m_j, m_body]),
+                                        torch.cat([self.e_pair.index_select(0, k), self.e.index_select(0, body)]),
+                                        torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body]),
+                                        self.unit_scene.index_select(0, torch.cat([uk, unit_body]))))
+            jp, jw = jv[: len(k)], jv[len(k):]
+        self.v = v.index_add(0, ik, jp / m_i[:, None], alpha=-1).index_add(0, jk, jp / m_j[:, None])
+        self.fired.append((k, jp, t_abs.index_select(0, uk)))
+        moved = (ik, jk)
+        if len(body):
             self.v = self.v.index_add(0, body, jw / m_body[:, None])
             self.walls_fired.append((body * 4 + side, jw, t_abs.index_select(0, unit_body)))
-        self.count += has  # each stopped unit fired exactly one contact: the earliest is a pair or a wall
-        moved = torch.cat([ik, second])
-        self.peak = self.peak.scatter_reduce(0, moved, safe_norm(self.v.detach().index_select(0, moved)), "amax")
+            moved = moved + (body,)
+        moved = torch.cat(moved)
+        self.moved.append((moved, self.v.index_select(0, moved)))
 
-    def _walls_to_fire(self, has: Tensor, stopped: int, pair_units: Tensor, t_next: Tensor, tw: Tensor
-                       ) -> tuple[Tensor, Tensor]:
-        """Body and side (W,) of the earliest wall contact of each stopped unit that has no pair at
-        t_next (``pair_units``: the units that fire a pair)."""
+    def _walls_to_fire(self, has: Tensor, stopped: int, pair_units: Tensor, t_next: Tensor, wall_time, wall_side
+                       ) -> tuple[Tensor, Tensor, Tensor]:
+        """Body, side and unit (W,) of the earliest wall contact of each stopped unit that has no pair
+        at t_next (``pair_units``: the units that fire a pair); the lowest body then the lowest side
+        breaks a tie, as the exact engine's argmin over (body, side) does."""
         ab = self.ab
         if not len(ab) or len(pair_units) == stopped:
-            return ab[:0], ab[:0]
+            return ab[:0], ab[:0], ab[:0]
         wall_units = has.index_fill(0, pair_units, False)
-        flat_unit = self.unit.index_select(0, ab).repeat_interleave(4)
-        chosen = _first_per_unit(tw.flatten() == t_next.index_select(0, flat_unit), flat_unit, wall_units)
-        return ab.index_select(0, chosen // 4), chosen % 4
+        chosen = _first_per_unit(wall_time == t_next.index_select(0, self.ab_unit), self.ab_unit, wall_units)
+        return ab.index_select(0, chosen), wall_side.index_select(0, chosen), self.ab_unit.index_select(0, chosen)
 
     def _result(self) -> LoopResult:
-        return LoopResult(self.p, self.v, _stacked(self.fired, self.p), _stacked(self.walls_fired, self.p), self.count,
-                          self.active.clone(), self.peak)
+        """The window's end; each unit's events and each body's peak speed from the iterations' records."""
+        pairs, walls = _stacked(self.fired, self.p), _stacked(self.walls_fired, self.p)
+        units = torch.cat([self.pair_unit.index_select(0, pairs[0]), self.unit.index_select(0, walls[0] // 4)])
+        count = torch.zeros(self.u, dtype=torch.long, device=units.device).index_add(0, units, torch.ones_like(units))
+        peak = safe_norm(self.v0.detach())
+        if self.moved:
+            bodies, vel = (torch.cat(x) for x in zip(*self.moved))
+            peak = peak.scatter_reduce(0, bodies, safe_norm(vel.detach()), "amax")
+        return LoopResult(self.p, self.v, pairs, walls, count, self.active.clone(), peak)
 
 
 def _stacked(records: list[tuple], like: Tensor) -> tuple[Tensor, Tensor, Tensor]:

@@ -6,9 +6,11 @@ learned simulator's prior sees chains (A hits B, B then hits C or a wall, inside
 0.1 s), and so that one big scene is as cheap as a batch of small ones.
 
 Speed bounds. Body i gets a speed bound s_i = min(|v_i| + 2 v_ref, √(2E/m_i)), v_ref the scene's
-top speed (small scenes) or its rms speed (big ones, whose top grows with N): no contact with
-e ≤ 1 adds kinetic energy, so the second term always holds, and the first is a guess that every
-event checks. While every body keeps within its bound, two bodies at gap g cannot touch for
+top speed (small scenes) or its rms speed times 2m̄/(m_i + m̄) (big ones, whose top grows with N;
+m̄ their mean mass: a hit changes v_i by (1 + e) m_k/(m_i + m_k) u_n, so a light body is kicked
+harder and a heavy one less; on the scale bench's crowded boxes this cut the overruns of 10 frames
+from 20 to 8 at 1,000 disks and from 37 to 7 at 3,000): no contact with e ≤ 1 adds kinetic energy,
+so the second term always holds, and the first is a guess that every event checks. While every body keeps within its bound, two bodies at gap g cannot touch for
 g / (s_i + s_j) seconds: that is what makes contacts independent.
 
 Units and windows. A small scene (≤ ``SPLIT_MIN_BODIES``) is one unit for the whole frame. A big
@@ -165,7 +167,11 @@ class _Frame:
             ref = (zeros.index_add(0, batch, speed**2) / sizes.clamp_min(1)).sqrt() * SPLIT_SKIN_RMS
         else:
             ref = zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS
-        self.bound = torch.minimum(speed + ref[batch], self.limit)
+        ref = ref[batch]
+        if self.split:  # a hit kicks a light body harder: by (1 + e) m_k/(m_i + m_k) u_n, m_k here the scene's mean
+            mean_mass = (zeros.index_add(0, batch, m.detach()) / sizes.clamp_min(1))[batch]
+            ref = ref * (2.0 * mean_mass / (m.detach() + mean_mass))
+        self.bound = torch.minimum(speed + ref, self.limit)
         self.re_solved = torch.zeros(b, dtype=torch.bool, device=p.device)
         self.neighbours, self.tree, self.drift = neighbours, None, 0.0
         self.pairs = self._candidates(p, 0.0)

@@ -380,8 +380,10 @@ def _same_partition(a: torch.Tensor, b: torch.Tensor) -> bool:
 
 def test_a_re_solve_links_and_clusters_from_the_raised_bodies_alone(monkeypatch):
     """At every re-solve of a crowded box, the links, wall bodies and clusters joined from the raised
-    bodies' own pairs are those of linking and clustering every candidate again."""
-    scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
+    bodies' own pairs are those of linking and clustering every candidate again (masses from 0.1 to 10 kg:
+    light disks that heavy ones kick past their bounds, so that there are re-solves to check)."""
+    scene = lattice_scene(500, 0.3, np.random.default_rng(5), radius=(0.2, 0.4), mass=(0.1, 10.0), velocity_sigma=1.0,
+                          boxed=True)
     original = fs._Frame._merged_units
     checked = []
 

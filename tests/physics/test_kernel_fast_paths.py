@@ -61,8 +61,10 @@ def test_safe_norm_is_the_same_bit_for_bit_without_the_guard():
     assert torch.equal(guarded, fast)
 
 
-def test_a_crowded_frame_is_the_same_with_and_without_the_guards():
-    """The whole solver path (windows, clusters, walls, re-solves): inference mode changes no bit."""
+def test_a_crowded_frame_is_the_same_with_and_without_the_guards(monkeypatch):
+    """The whole solver path (windows, clusters, walls, re-solves): inference mode changes no bit. A
+    tight skin on the speed bounds, so that some bodies outrun them and a cluster is solved again."""
+    monkeypatch.setattr(fs, "SPLIT_SKIN_RMS", 0.5)
     scene = lattice_scene(300, 0.3, np.random.default_rng(3), radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)
     args = _batch([scene], [(scene.positions, scene.velocities)])
     guarded = fs.resolve_frame(*args, 0.1, 1)
