@@ -21,7 +21,8 @@ included (``t0 + clock``, ``1.0 + e``), gives the missing tangent as a ZeroTenso
 run through Python meta functions: ~300 µs a call against ~7. Only a scalar written first as a
 subtraction (``c - x``: ``rsub``, which takes it as a Scalar) stays in C++. So the kernel writes
 ``t0 − (−clock)`` and ``−1 − e``, the same numbers bit for bit, and choices (which pair touches)
-compare detached values; callers in forward mode give constants (radii, box rows) zero tangents.
+compare detached values; callers in forward mode give constants (radii, box rows) zero tangents,
+and the loop gives its wall normals theirs.
 """
 from __future__ import annotations
 
@@ -97,8 +98,8 @@ class EventLoop:
         self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
         self.w_sigma = self.sigma
         self.no_time = torch.full((u,), torch.inf, dtype=f64, device=dev)
-        self.b = torch.stack([walls, unit.index_select(0, walls)])
-        self.ab, self.ab_unit = self.b.unbind(0)
+        self.wb = torch.stack([walls, unit.index_select(0, walls)])  # (2, W): one gather serves both
+        self.ab, self.ab_unit = self.wb.unbind(0)
         if len(walls):
             self.ab_lo, self.ab_hi = wall_limits(r.index_select(0, walls), box_rows.index_select(0, walls))
         self.running = u
@@ -128,9 +129,9 @@ class EventLoop:
         self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
         if len(self.ab):
             keep = has.index_select(0, self.ab_unit).nonzero().squeeze(1)
-            self.b, self.ab_lo, self.ab_hi = (x.index_select(-1 if x is self.b else 0, keep)
-                                              for x in (self.b, self.ab_lo, self.ab_hi))
-            self.ab, self.ab_unit = self.b.unbind(0)
+            self.wb = self.wb.index_select(1, keep)
+            self.ab_lo, self.ab_hi = self.ab_lo.index_select(0, keep), self.ab_hi.index_select(0, keep)
+            self.ab, self.ab_unit = self.wb.unbind(0)
 
     def _next_times(self) -> tuple[Tensor, tuple]:
         """Per unit the time to its next contact (U,), and the iteration's times from the units'
