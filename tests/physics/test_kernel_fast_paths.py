@@ -1,7 +1,8 @@
 """Under ``torch.inference_mode`` the contact kernel leaves out the guards a gradient needs
 (``contact_time``, ``wall_time``, ``safe_norm``). These tests hold the unguarded paths to the
 guarded ones bit for bit, on the cases the guards exist for, and a crowded frame of the solver to
-the same frame solved with gradients possible.
+the same frame solved with gradients possible. The engine's eq. 4, which the event loop applies
+without building Contacts, is held to eq. 4 handed over as a response.
 """
 import numpy as np
 import pytest
@@ -74,3 +75,24 @@ def test_a_crowded_frame_is_the_same_with_and_without_the_guards(monkeypatch):
     assert len(guarded.wall_body) > 0 and bool(guarded.re_solved.any())  # walls and a re-solve
     for name in ("pos", "vel", "pairs", "pair_impulse", "pair_shift", "pair_time", "wall_impulse"):
         assert torch.equal(getattr(guarded, name), getattr(fast, name)), name
+
+
+@pytest.mark.parametrize("scenes", ["crowded box", "small boxes"])
+def test_the_engines_eq4_without_contacts_is_eq4_through_the_response(scenes):
+    """The event loop gives eq. 4 its per-contact −(1+e) m_r made once a window and builds no Contacts
+    (an engine); any other response gets Contacts, pairs and walls in one call. Eq. 4 handed over as
+    such a response gives the same frame, bit for bit: a crowded box (windows and clusters) and a
+    batch of small boxed scenes (one unit a scene), both with walls."""
+    rng = np.random.default_rng(6)
+    if scenes == "crowded box":
+        batch = [lattice_scene(300, 0.3, rng, radius=(0.2, 0.4), velocity_sigma=1.0, boxed=True)]
+    else:
+        batch = [lattice_scene(12, 0.3, rng, radius=(0.2, 0.4), velocity_sigma=2.0, boxed=True) for _ in range(8)]
+    args = _batch(batch, [(s.positions, s.velocities) for s in batch])
+    with torch.inference_mode():
+        engine = fs.resolve_frame(*args, 0.1, len(batch))
+        handed = fs.resolve_frame(*args, 0.1, len(batch), response=lambda c: kernel.eq4_response(c))
+    assert len(engine.wall_body) > 0 and int(engine.events.sum()) > 10
+    for name in ("pos", "vel", "pairs", "pair_impulse", "pair_shift", "pair_time", "wall_body", "wall_side",
+                 "wall_impulse", "wall_shift", "events"):
+        assert torch.equal(getattr(engine, name), getattr(handed, name)), name
