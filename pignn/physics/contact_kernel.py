@@ -88,8 +88,7 @@ def wall_time_within(pos: Tensor, vel: Tensor, lo: Tensor, hi: Tensor) -> Tensor
 
 def pair_impulse(dp: Tensor, dv: Tensor, m_r: Tensor, restitution: Tensor) -> Tensor:
     """Paper eq. 4 at contact: the impulse on body j (−it on i), (P, 2); dp = p_j − p_i, dv = v_j − v_i."""
-    n = dp / safe_norm(dp).clamp_min(1e-300)[:, None]
-    return ((-1.0 - restitution) * m_r * dot(dv, n))[:, None] * n
+    return eq4_impulse(eq4_factor(restitution, m_r), dv, dp / safe_norm(dp).clamp_min(1e-300)[:, None])
 
 
 def closest_approach(dp: Tensor, dv: Tensor, dt: float) -> tuple[Tensor, Tensor]:

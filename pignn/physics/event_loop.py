@@ -199,8 +199,8 @@ class EventLoop:
         moved = torch.cat(moved)
         self.moved.append((moved, self.v.index_select(0, moved)))
 
-    def _walls_to_fire(self, has: Tensor, stopped: int, pair_units: Tensor, t_next: Tensor, wall_time, wall_side
-                       ) -> tuple[Tensor, Tensor, Tensor]:
+    def _walls_to_fire(self, has: Tensor, stopped: int, pair_units: Tensor, t_next: Tensor, wall_time: Tensor,
+                       wall_side: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Body, side and unit (W,) of the earliest wall contact of each stopped unit that has no pair
         at t_next (``pair_units``: the units that fire a pair); the lowest body then the lowest side
         breaks a tie, as the exact engine's argmin over (body, side) does."""

@@ -10,8 +10,9 @@ top speed (small scenes) or its rms speed times 2m̄/(m_i + m̄) (big ones, whos
 m̄ their mean mass: a hit changes v_i by (1 + e) m_k/(m_i + m_k) u_n, so a light body is kicked
 harder and a heavy one less; on the scale bench's crowded boxes this cut the overruns of 10 frames
 from 20 to 8 at 1,000 disks and from 37 to 7 at 3,000): no contact with e ≤ 1 adds kinetic energy,
-so the second term always holds, and the first is a guess that every event checks. While every body keeps within its bound, two bodies at gap g cannot touch for
-g / (s_i + s_j) seconds: that is what makes contacts independent.
+so the second term always holds, and the first is a guess that every event checks. While every
+body keeps within its bound, two bodies at gap g cannot touch for g / (s_i + s_j) seconds: that is
+what makes contacts independent.
 
 Units and windows. A small scene (≤ ``SPLIT_MIN_BODIES``) is one unit for the whole frame. A big
 scene's frame is cut into windows, each as long as keeps every cluster to ``CLUSTER_BODIES``
@@ -163,14 +164,12 @@ class _Frame:
         self.limit = (2.0 * energy[batch] / m.detach()).sqrt()
         sizes = torch.bincount(batch, minlength=b) if len(batch) else zeros.long()
         self.split = bool(len(sizes)) and int(sizes.max()) > SPLIT_MIN_BODIES
-        if self.split:
-            ref = (zeros.index_add(0, batch, speed**2) / sizes.clamp_min(1)).sqrt() * SPLIT_SKIN_RMS
-        else:
-            ref = zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS
-        ref = ref[batch]
         if self.split:  # a hit kicks a light body harder: by (1 + e) m_k/(m_i + m_k) u_n, m_k here the scene's mean
+            rms = (zeros.index_add(0, batch, speed**2) / sizes.clamp_min(1)).sqrt()
             mean_mass = (zeros.index_add(0, batch, m.detach()) / sizes.clamp_min(1))[batch]
-            ref = ref * (2.0 * mean_mass / (m.detach() + mean_mass))
+            ref = (rms * SPLIT_SKIN_RMS)[batch] * (2.0 * mean_mass / (m.detach() + mean_mass))
+        else:
+            ref = (zeros.scatter_reduce(0, batch, speed, "amax") * SKIN_SPEEDS)[batch]
         self.bound = torch.minimum(speed + ref, self.limit)
         self.re_solved = torch.zeros(b, dtype=torch.bool, device=p.device)
         self.neighbours, self.tree, self.drift = neighbours, None, 0.0
