@@ -62,7 +62,7 @@ class EventLoop:
 
     p, v (n, 2) at t0; m, r, e (n,); unit (n,) long; unit_scene (U,) the scene of each unit (what
     ``Contacts.scene`` reports); box_rows (n, 4) or None; pairs (2, P) local body indices;
-    walls (W,) the bodies that may reach a wall in the window. Working sets ``ap`` (pairs) and
+    walls (W,) the bodies that may reach a wall in the window. Working sets ``w`` (pairs) and
     ``ab`` (wall bodies) hold only the units still running, so a finished unit costs nothing.
     What an iteration needs that does not change in the window is made once: σ per pair, where each
     wall body's centre meets its walls, and for eq. 4 (an engine) each contact's −(1+e) m_r."""
@@ -71,12 +71,11 @@ class EventLoop:
                  max_iterations):
         dev, n, f64 = p.device, len(p), p.dtype
         self.p, self.v, self.v0 = p, v, v
-        self.m, self.r, self.e, self.unit, self.unit_scene, self.box = m, r, e, unit, unit_scene, box_rows
+        self.m, self.e, self.unit, self.unit_scene = m, e, unit, unit_scene
         self.t0, self.span, self.response, self.max_iterations = t0, span, response, max_iterations
         u = self.u = len(unit_scene)
-        self.i, self.j = pairs
-        self.sigma = r.index_select(0, self.i) + r.index_select(0, self.j)
-        self.e_pair, self.pair_unit = e.index_select(0, self.i), unit.index_select(0, self.i)
+        i, j = pairs
+        self.e_pair, self.pair_unit = e.index_select(0, i), unit.index_select(0, i)
         npair = pairs.shape[1]
         self.fired: list[tuple] = []  # per iteration (pair index, impulse, time): the contacts' records
         self.walls_fired: list[tuple] = []  # the same for walls, keyed body · 4 + side
@@ -89,14 +88,14 @@ class EventLoop:
         # eq. 4 needs no Contacts: its per-contact factor is made once (pairs by index, walls by body)
         self.pair_factor = self.wall_factor = None
         if response is eq4_response:
-            self.pair_factor = eq4_factor(self.e_pair, reduced_mass(m.index_select(0, self.i), m.index_select(0, self.j)))
+            self.pair_factor = eq4_factor(self.e_pair, reduced_mass(m.index_select(0, i), m.index_select(0, j)))
             self.wall_factor = eq4_factor(e, m)  # a wall's m_r is the body's m (reduced_mass(inf, m) = m, bit for bit)
         # the working sets: per pair its index, ends and unit (one (4, P) table, so that one gather
         # serves all four) and σ; per wall body its index and unit, and where its centre meets each
         # wall (lo, hi); all filtered as units finish
-        self.w = torch.stack([torch.arange(npair, device=dev), self.i, self.j, self.pair_unit])
-        self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
-        self.w_sigma = self.sigma
+        self.w = torch.stack([torch.arange(npair, device=dev), i, j, self.pair_unit])
+        _, self.wi, self.wj, self.w_unit = self.w.unbind(0)
+        self.w_sigma = r.index_select(0, i) + r.index_select(0, j)
         self.no_time = torch.full((u,), torch.inf, dtype=f64, device=dev)
         self.wb = torch.stack([walls, unit.index_select(0, walls)])  # (2, W): one gather serves both
         self.ab, self.ab_unit = self.wb.unbind(0)
@@ -126,7 +125,7 @@ class EventLoop:
         self.running = stopped
         keep = has.index_select(0, self.w_unit).nonzero().squeeze(1)
         self.w, self.w_sigma = self.w.index_select(1, keep), self.w_sigma.index_select(0, keep)
-        self.ap, self.wi, self.wj, self.w_unit = self.w.unbind(0)
+        _, self.wi, self.wj, self.w_unit = self.w.unbind(0)
         if len(self.ab):
             keep = has.index_select(0, self.ab_unit).nonzero().squeeze(1)
             self.wb = self.wb.index_select(1, keep)
@@ -135,7 +134,7 @@ class EventLoop:
 
     def _next_times(self) -> tuple[Tensor, tuple]:
         """Per unit the time to its next contact (U,), and the iteration's times from the units'
-        clocks: per working pair its time (|ap|,) and v_j − v_i (|ap|, 2); per wall body (|ab|,) its
+        clocks: per working pair its time (|w|,) and v_j − v_i (|w|, 2); per wall body (|ab|,) its
         earliest wall's time and side (None without wall bodies)."""
         p, v, wi, wj, ab = self.p, self.v, self.wi, self.wj, self.ab
         dp = p.index_select(0, wj) - p.index_select(0, wi)
