@@ -80,6 +80,9 @@ class Scene:
     positions (N, 2) m, velocities (N, 2) m/s, masses (N,) kg, radii (N,) m,
     restitution e in [0, 1] for every contact (pairs and walls), optional box
     (xmin, ymin, xmax, ymax) m. ``steps`` and ``dt`` are the rollout the scene asks for.
+    Rough disks (DESIGN §1): ``friction`` μ ≥ 0 (Coulomb, pairs and walls alike) and
+    ``angular_velocities`` ω (N,) rad/s; both default to 0, a smooth scene. Disks are uniform,
+    I = ½ m r² (:attr:`inertia`).
     """
 
     positions: np.ndarray
@@ -91,6 +94,8 @@ class Scene:
     steps: int = DEFAULT_STEPS
     dt: float = DEFAULT_DT
     source: str = field(default="scene", compare=False, repr=False)
+    friction: float = 0.0
+    angular_velocities: np.ndarray | None = None
 
     def __post_init__(self):
         where = self.source
@@ -118,11 +123,21 @@ class Scene:
         dt = _scalar(self.dt, "dt", where)
         if dt <= 0:
             raise ValueError(f"{where}: field 'dt' must be > 0, got {dt:g}")
+        mu = _scalar(self.friction, "friction", where)
+        if mu < 0:
+            raise ValueError(f"{where}: field 'friction' must be >= 0, got {mu:g}")
+        spin = (np.zeros(n) if self.angular_velocities is None
+                else _as_array(self.angular_velocities, "angular_velocities", (), where))
+        if len(spin) != n:
+            raise ValueError(f"{where}: body {min(len(spin), n)}: field 'angular_velocities' has "
+                             f"{len(spin)} entries for {n} bodies")
         box = None if self.box is None else _check_box(self.box, pos, rad, where)
         _check_overlaps(pos, rad, where)
-        for name, value in (("positions", pos), ("velocities", vel), ("masses", mass), ("radii", rad)):
+        for name, value in (("positions", pos), ("velocities", vel), ("masses", mass), ("radii", rad),
+                            ("angular_velocities", spin)):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "friction", mu)
         object.__setattr__(self, "restitution", e)
         object.__setattr__(self, "box", box)
         object.__setattr__(self, "steps", int(steps))
@@ -131,6 +146,16 @@ class Scene:
     @property
     def n(self) -> int:
         return len(self.positions)
+
+    @property
+    def is_rough(self) -> bool:
+        """Friction or spin: the engines then track ω and angles (a smooth scene has neither)."""
+        return self.friction > 0 or bool(np.any(self.angular_velocities != 0))
+
+    @property
+    def inertia(self) -> np.ndarray:
+        """I = ½ m r² (N,) kg m², uniform disks."""
+        return 0.5 * self.masses * self.radii**2
 
     # --- JSON -----------------------------------------------------------------
     @classmethod
@@ -141,14 +166,15 @@ class Scene:
         if missing:
             raise ValueError(f"{source}: missing field '{missing[0]}'")
         unknown = sorted(set(data) - {"positions", "velocities", "masses", "radii",
-                                      "restitution", "box", "steps", "dt"})
+                                      "restitution", "box", "steps", "dt", "friction", "angular_velocities"})
         if unknown:
             raise ValueError(f"{source}: unknown field '{unknown[0]}'")
         return cls(positions=data["positions"], velocities=data["velocities"],
                    masses=data["masses"], radii=data["radii"],
                    restitution=data.get("restitution", 1.0), box=data.get("box"),
                    steps=data.get("steps", DEFAULT_STEPS), dt=data.get("dt", DEFAULT_DT),
-                   source=source)
+                   source=source, friction=data.get("friction", 0.0),
+                   angular_velocities=data.get("angular_velocities"))
 
     @classmethod
     def from_json(cls, path) -> "Scene":
@@ -164,6 +190,9 @@ class Scene:
             d["steps"] = self.steps
         if self.dt != DEFAULT_DT:
             d["dt"] = self.dt
+        if self.is_rough:
+            d["friction"] = self.friction
+            d["angular_velocities"] = self.angular_velocities.tolist()
         return d
 
     def to_json(self, path=None) -> str:
@@ -172,13 +201,14 @@ class Scene:
             atomic_write_text(path, text + "\n")
         return text
 
-    def with_state(self, positions, velocities) -> "Scene":
+    def with_state(self, positions, velocities, angular_velocities=None) -> "Scene":
         """The same bodies, moved to a new state given by a user: validated like any scene (see
-        :meth:`with_state_unchecked` for states from inside the pipeline)."""
+        :meth:`with_state_unchecked` for states from inside the pipeline). ω is kept unless given."""
+        spin = self.angular_velocities if angular_velocities is None else angular_velocities
         return Scene(positions, velocities, self.masses, self.radii, self.restitution,
-                     self.box, self.steps, self.dt, self.source)
+                     self.box, self.steps, self.dt, self.source, self.friction, spin)
 
-    def with_state_unchecked(self, positions, velocities) -> "Scene":
+    def with_state_unchecked(self, positions, velocities, angular_velocities=None) -> "Scene":
         """The same bodies at a state from inside the pipeline (a truth or rollout frame).
 
         Not validated: such a state is not user input, and pymunk at corrected settings still
@@ -190,11 +220,16 @@ class Scene:
         if pos.shape != self.positions.shape or vel.shape != self.velocities.shape:
             raise ValueError(f"{self.source}: with_state_unchecked needs ({self.n}, 2) positions and velocities, "
                              f"got {pos.shape} and {vel.shape}")
-        pos.setflags(write=False)
-        vel.setflags(write=False)
+        spin = self.angular_velocities if angular_velocities is None else np.array(angular_velocities, np.float64)
+        if spin.shape != (self.n,):
+            raise ValueError(f"{self.source}: with_state_unchecked needs ({self.n},) angular velocities, "
+                             f"got {spin.shape}")
+        for arr in (pos, vel, spin):
+            arr.setflags(write=False)
         moved = copy.copy(self)
         object.__setattr__(moved, "positions", pos)
         object.__setattr__(moved, "velocities", vel)
+        object.__setattr__(moved, "angular_velocities", spin)
         return moved
 
 
@@ -287,6 +322,8 @@ def read_scenes(path) -> list[Scene]:
 @dataclass
 class Trajectory:
     """A rollout: positions (T+1, N, 2), velocities (T+1, N, 2); frame 0 is the input state.
+    A rough scene's rollout also holds angular_velocities (T+1, N) rad/s and angles (T+1, N) rad,
+    0 at frame 0 (None for a smooth scene).
 
     ``diverged`` is set by a learned rollout that had to stop trusting itself
     (non-finite or exploding state); the frames after that are held at the last good state.
@@ -300,6 +337,8 @@ class Trajectory:
     collisions: int | None = None  # pair contacts resolved, where the engine counts them
     wall_collisions: int | None = None  # body-wall contacts resolved, where the engine counts them
     us_per_frame: float | None = None  # µs of engine stepping per frame (pymunk)
+    angular_velocities: np.ndarray | None = None  # (T+1, N) rad/s, rough scenes
+    angles: np.ndarray | None = None  # (T+1, N) rad turned since frame 0, rough scenes
 
     @property
     def steps(self) -> int:
@@ -308,14 +347,20 @@ class Trajectory:
     def to_dict(self) -> dict:
         d = {"dt": self.dt, "positions": np.asarray(self.positions).tolist(),
              "velocities": np.asarray(self.velocities).tolist()}
+        if self.angular_velocities is not None:
+            d["angular_velocities"] = np.asarray(self.angular_velocities).tolist()
+            d["angles"] = np.asarray(self.angles).tolist()
         if self.diverged:
             d["diverged"] = True
         return d
 
     @classmethod
     def from_dict(cls, d) -> "Trajectory":
+        spin = d.get("angular_velocities")
         return cls(np.asarray(d["positions"], float), np.asarray(d["velocities"], float),
-                   float(d.get("dt", DEFAULT_DT)), bool(d.get("diverged", False)))
+                   float(d.get("dt", DEFAULT_DT)), bool(d.get("diverged", False)),
+                   angular_velocities=None if spin is None else np.asarray(spin, float),
+                   angles=None if spin is None else np.asarray(d["angles"], float))
 
 
 def write_trajectories(path, trajectories: Sequence[Trajectory]) -> None:
@@ -356,6 +401,15 @@ def stack_boxes(scenes: Iterable[Scene]):
     if not any(s.box is not None for s in scenes):
         return None
     return np.array([s.box if s.box is not None else (np.nan,) * 4 for s in scenes], dtype=np.float64)
+
+
+def stack_spins(scenes: Iterable[Scene]):
+    """Per body ω (N,) and the scene's μ (N,) for a batch, or None when every scene is smooth."""
+    scenes = list(scenes)
+    if not any(s.is_rough for s in scenes):
+        return None
+    return (np.concatenate([s.angular_velocities for s in scenes]),
+            np.concatenate([np.full(s.n, s.friction) for s in scenes]))
 
 
 def stack_scenes(scenes: Iterable[Scene]):
