@@ -11,6 +11,16 @@ and contacts are resolved one at a time, strictly in time order, with the
 impulse of paper eq. 4, ``J = -(1+e) m_r (v_rel . n) n``; walls reflect the
 normal velocity component times ``e``.
 
+Rough disks (DESIGN §1, friction μ > 0 or spin ω ≠ 0): uniform disks, I = ½ m r²; ω is constant
+between contacts and the angle grows as ω t. At a contact with normal n (first → second body) and
+tangent t = (−n_y, n_x), the contact points slip at s = (v₂ − v₁)·t − ω₁ r₁ − ω₂ r₂; the second body
+takes the tangential impulse J_t t with J_t = −sign(s) min(μ J_n, m_t |s|),
+1/m_t = 1/m₁ + 1/m₂ + r₁²/I₁ + r₂²/I₂ (stick if stopping the slip needs at most μ J_n, else slide; no
+tangential restitution), and ω₁ −= r₁ J_t / I₁, ω₂ −= r₂ J_t / I₂. A wall is the first body, with
+infinite mass and no spin, n pointing into the box. Spin never changes when disks touch, so the
+contact times are the smooth ones; at μ = 0 no friction term is computed and every frame is the
+smooth engine's, bit for bit.
+
 Bookkeeping (event-driven MD in the manner of Rapaport): body ``i`` stores its
 position at its own local time ``t_loc[i]`` (when its velocity last changed)
 and its next event: a time and a partner (a body, a wall, or the edge of its
@@ -118,13 +128,14 @@ class ExactSolver:
     """Event-driven hard disks; advance with :meth:`advance_to`, read :meth:`state`.
 
     positions (N, 2) m, velocities (N, 2) m/s, masses (N,) kg, radii (N,) m,
-    restitution e in [0, 1], box (xmin, ymin, xmax, ymax) m or None.
+    restitution e in [0, 1], box (xmin, ymin, xmax, ymax) m or None; friction μ ≥ 0 and
+    angular_velocities (N,) rad/s (default zeros) for rough disks, read with :meth:`spin_state`.
     ``neighbour_list`` forces the k-d tree path on or off (default: N > DENSE_MAX). Counters: ``pair_events``,
     ``wall_events``, ``rebuilds`` (neighbour-list builds, large N only).
     """
 
     def __init__(self, positions, velocities, masses, radii, restitution: float = 1.0, box=None,
-                 neighbour_list: bool | None = None):
+                 neighbour_list: bool | None = None, friction: float = 0.0, angular_velocities=None):
         self.pos = np.array(positions, dtype=np.float64).reshape(-1, 2)
         self.vel = np.array(velocities, dtype=np.float64).reshape(-1, 2)
         self.mass = np.asarray(masses, dtype=np.float64)
@@ -132,6 +143,10 @@ class ExactSolver:
         self.e = float(restitution)
         self.box = None if box is None else tuple(float(b) for b in box)
         n = len(self.pos)
+        self.mu = float(friction)
+        self.omega = np.zeros(n) if angular_velocities is None else np.array(angular_velocities, np.float64)
+        self.theta = np.zeros(n)  # rad, each body's angle at its local time t_loc, like pos
+        self.inertia = 0.5 * self.mass * self.radii**2  # kg m², uniform disks
         self.t = 0.0
         self.t_loc = np.zeros(n)
         self.next_t = np.full(n, np.inf)
@@ -148,6 +163,10 @@ class ExactSolver:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities at the current time ``self.t``, (N, 2) each (copies)."""
         return self.pos + self.vel * (self.t - self.t_loc)[:, None], self.vel.copy()
+
+    def spin_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Angular velocities (N,) rad/s and angles (N,) rad (0 at the start) at ``self.t`` (copies)."""
+        return self.omega.copy(), self.theta + self.omega * (self.t - self.t_loc)
 
     def advance_to(self, t_end: float, max_events: int = DEFAULT_MAX_EVENTS_PER_FRAME) -> int:
         """Resolve every event up to ``t_end`` (s) in time order; returns how many were processed."""
@@ -184,8 +203,9 @@ class ExactSolver:
         self._refresh(np.flatnonzero(hit))
 
     def _sync(self, idx) -> None:
-        """Move bodies ``idx`` to the current time (their velocity is about to change)."""
+        """Move (and turn) bodies ``idx`` to the current time (their velocity is about to change)."""
         self.pos[idx] += self.vel[idx] * (self.t - self.t_loc[idx])[..., None]
+        self.theta[idx] += self.omega[idx] * (self.t - self.t_loc[idx])
         self.t_loc[idx] = self.t
 
     def _collide(self, i: int, j: int) -> None:
@@ -198,13 +218,51 @@ class ExactSolver:
         jn = -(1.0 + self.e) * (mi * mj / (mi + mj)) * vn
         self.vel[i] -= (jn / mi) * n
         self.vel[j] += (jn / mj) * n
+        if self.mu > 0:  # the normal impulse leaves the slip as it was, so it is read after it
+            self._pair_friction(i, j, n, jn)
         self.pair_events += 1
+
+    def _pair_friction(self, i: int, j: int, n: np.ndarray, jn: float) -> None:
+        """Coulomb tangential impulse J_t along t = (−n_y, n_x) on j (−J_t on i), and the spins it gives."""
+        t = np.array([-n[1], n[0]])
+        ri, rj, ii, ij = self.radii[i], self.radii[j], self.inertia[i], self.inertia[j]
+        slip = float(np.dot(self.vel[j] - self.vel[i], t)) - self.omega[i] * ri - self.omega[j] * rj
+        inv_mt = 1.0 / self.mass[i] + 1.0 / self.mass[j] + ri**2 / ii + rj**2 / ij
+        jt = self._tangential_impulse(slip, inv_mt, jn)
+        self.vel[i] -= (jt / self.mass[i]) * t
+        self.vel[j] += (jt / self.mass[j]) * t
+        self.omega[i] -= ri * jt / ii
+        self.omega[j] -= rj * jt / ij
+
+    def _tangential_impulse(self, slip: float, inv_mt: float, jn: float) -> float:
+        """J_t = −sign(s) min(μ J_n, m_t |s|): stop the slip (stick) if friction allows it, else slide.
+
+        J_n > 0 here: a contact fires only when the normal approach exceeds APPROACH_TOL.
+        """
+        return -float(np.sign(slip)) * min(self.mu * jn, abs(slip) / inv_mt)
 
     def _reflect(self, i: int, code: int) -> None:
         self._sync([i])
         axis = (-code - 1) % 2
+        if self.mu > 0:  # read before the reflection changes the normal velocity
+            self._wall_friction(i, code, axis)
         self.vel[i, axis] *= -self.e
         self.wall_events += 1
+
+    def _wall_friction(self, i: int, code: int, axis: int) -> None:
+        """The wall as the first body (infinite mass, no spin), its normal n pointing into the box.
+
+        xmin n = (1, 0), ymin (0, 1), xmax (−1, 0), ymax (0, −1); t = (−n_y, n_x) lies along the
+        other axis with the sign ``sign_t``: +1 for xmin and ymax, −1 for ymin and xmax.
+        """
+        sign_n = 1.0 if code >= -2 else -1.0
+        sign_t = sign_n if axis == 0 else -sign_n
+        m, r, inertia = self.mass[i], self.radii[i], self.inertia[i]
+        jn = -(1.0 + self.e) * m * sign_n * self.vel[i, axis]
+        slip = sign_t * self.vel[i, 1 - axis] - self.omega[i] * r
+        jt = self._tangential_impulse(slip, 1.0 / m + r**2 / inertia, jn)
+        self.vel[i, 1 - axis] += sign_t * jt / m
+        self.omega[i] -= r * jt / inertia
 
     # --- scheduling -------------------------------------------------------------
     def _build_neighbours(self) -> None:
@@ -292,15 +350,23 @@ def rollout(scene: Scene, steps: int, max_events_per_frame: int = DEFAULT_MAX_EV
             neighbour_list: bool | None = None, **ignored) -> Trajectory:
     """Exact frames at t = k·scene.dt, k = 0..steps: positions, velocities (steps+1, N, 2), float64.
 
-    ``collisions`` counts pair contacts, ``wall_collisions`` body-wall contacts. Options for
-    other engines (e.g. ``substeps``) are ignored.
+    A rough scene (``scene.is_rough``) also gets angular_velocities and angles (steps+1, N), angles 0
+    at frame 0; a smooth one leaves them None. ``collisions`` counts pair contacts,
+    ``wall_collisions`` body-wall contacts. Options for other engines (e.g. ``substeps``) are ignored.
     """
     solver = ExactSolver(scene.positions, scene.velocities, scene.masses, scene.radii,
-                         scene.restitution, scene.box, neighbour_list=neighbour_list)
+                         scene.restitution, scene.box, neighbour_list=neighbour_list,
+                         friction=scene.friction, angular_velocities=scene.angular_velocities)
     pos = np.empty((steps + 1, scene.n, 2))
     vel = np.empty((steps + 1, scene.n, 2))
+    omega = np.empty((steps + 1, scene.n))
+    theta = np.empty((steps + 1, scene.n))
     pos[0], vel[0] = solver.state()
+    omega[0], theta[0] = solver.spin_state()
     for k in range(1, steps + 1):
         solver.advance_to(k * scene.dt, max_events_per_frame)
         pos[k], vel[k] = solver.state()
-    return Trajectory(pos, vel, dt=scene.dt, collisions=solver.pair_events, wall_collisions=solver.wall_events)
+        omega[k], theta[k] = solver.spin_state()
+    rough = scene.is_rough
+    return Trajectory(pos, vel, dt=scene.dt, collisions=solver.pair_events, wall_collisions=solver.wall_events,
+                      angular_velocities=omega if rough else None, angles=theta if rough else None)
