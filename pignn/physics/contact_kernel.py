@@ -156,8 +156,11 @@ class Contacts:
     normal (K, 2) unit, from the first body to the second; rel_vel (K, 2) = v_second − v_first at
     contact (approaching: rel_vel · normal < 0); m_first, m_second, restitution (K,); first,
     second (K,) body indices, first = −1 for a wall (infinite mass: m_first = inf); scene (K,).
+    Rough disks (None for a smooth batch): friction μ (K,), spin_first, spin_second ω (K,) rad/s
+    and r_first, r_second (K,) m (a wall: ω = 0, r = 0).
     A response returns the impulse on the second body (K, 2) (−it on the first), so the pair's
-    momentum is conserved whatever it returns.
+    momentum is conserved whatever it returns; its tangential part J·t turns both disks by
+    −r J·t / I (the loop applies it), so angular momentum is conserved too.
     """
 
     normal: Tensor
@@ -168,6 +171,26 @@ class Contacts:
     first: Tensor
     second: Tensor
     scene: Tensor
+    friction: Tensor | None = None
+    spin_first: Tensor | None = None
+    spin_second: Tensor | None = None
+    r_first: Tensor | None = None
+    r_second: Tensor | None = None
+
+    @property
+    def is_rough(self) -> bool:
+        return self.friction is not None
+
+    @property
+    def tangent(self) -> Tensor:
+        """t = (−n_y, n_x) (K, 2): the normal turned a quarter anticlockwise."""
+        return tangent_of(self.normal)
+
+    @property
+    def slip(self) -> Tensor:
+        """s = (v₂ − v₁)·t − ω₁ r₁ − ω₂ r₂ (K,): how fast the contact points slide past each other."""
+        return contact_slip(self.rel_vel, self.normal, self.spin_first, self.spin_second, self.r_first,
+                            self.r_second)
 
     @property
     def is_wall(self) -> Tensor:
@@ -182,6 +205,54 @@ class Contacts:
 def reduced_mass(m_first: Tensor, m_second: Tensor) -> Tensor:
     """m₁m₂/(m₁+m₂); m₁ = inf (a wall) gives m₂."""
     return m_second / (1.0 - m_second / -m_first)  # 1 + m₂/m₁ (event_loop.py: forward mode)
+
+
+def tangent_of(normal: Tensor) -> Tensor:
+    """t = (−n_y, n_x) for unit normals (K, 2): ẑ × n, the direction a spin ω moves a rim point at +r n."""
+    return torch.stack([-normal[:, 1], normal[:, 0]], dim=1)
+
+
+def contact_slip(rel_vel: Tensor, normal: Tensor, spin_first: Tensor, spin_second: Tensor, r_first: Tensor,
+                 r_second: Tensor) -> Tensor:
+    """s = (v₂ − v₁)·t − ω₁ r₁ − ω₂ r₂ (K,): the second contact point's velocity along t minus the
+    first's (rim of 1 at +r₁ n moves by ω₁ r₁ t, rim of 2 at −r₂ n by −ω₂ r₂ t)."""
+    return dot(rel_vel, tangent_of(normal)) - spin_first * r_first - spin_second * r_second
+
+
+def tangential_mass(reduced_mass: Tensor) -> Tensor:
+    """m_t with 1/m_t = 1/m₁ + 1/m₂ + r₁²/I₁ + r₂²/I₂: uniform disks have r²/I = 2/m, so m_t = m_r / 3
+    (a wall's infinite mass drops its terms, as m_r = m₂ does)."""
+    return reduced_mass / 3.0
+
+
+def coulomb_impulse(normal_impulse: Tensor, slip: Tensor, tangential_mass: Tensor, friction: Tensor) -> Tensor:
+    """J_t = −sign(s) min(μ J_n, m_t |s|) (K,) on the second body along t: the impulse that stops the
+    slip if that needs at most μ J_n (stick), else μ J_n against it (slide); no tangential restitution
+    (β₀ = 0). Written as a clamp, so its gradient is m_t or μ on each side, never NaN."""
+    bound = friction * normal_impulse
+    return torch.maximum(torch.minimum(-tangential_mass * slip, bound), -bound)
+
+
+def rough_response(c: Contacts) -> Tensor:
+    """Eq. 4 along n and Coulomb friction along t (DESIGN §1 *Rough disks*): the rough hard-disk
+    answer, and the solver's default for a rough batch. μ = 0 gives eq. 4's impulse plus 0·t."""
+    m_r = c.reduced_mass
+    j_n = eq4_factor(c.restitution, m_r) * dot(c.rel_vel, c.normal)
+    j_t = coulomb_impulse(j_n, c.slip, tangential_mass(m_r), c.friction)
+    return j_n[:, None] * c.normal + j_t[:, None] * c.tangent
+
+
+def angular_momentum(pos: Tensor, vel: Tensor, spin: Tensor, mass: Tensor, radius: Tensor, batch: Tensor,
+                     num_scenes: int) -> Tensor:
+    """L = Σ m p × v + Σ I ω about the origin per scene (B,), I = ½ m r²."""
+    per_body = mass * (pos[:, 0] * vel[:, 1] - pos[:, 1] * vel[:, 0]) + 0.5 * mass * radius**2 * spin
+    return per_body.new_zeros(num_scenes).index_add(0, batch, per_body)
+
+
+def rotational_energy(spin: Tensor, mass: Tensor, radius: Tensor, batch: Tensor, num_scenes: int) -> Tensor:
+    """½ Σ I ω² per scene (B,), I = ½ m r²."""
+    per_body = 0.25 * mass * radius**2 * spin**2
+    return per_body.new_zeros(num_scenes).index_add(0, batch, per_body)
 
 
 def eq4_response(c: Contacts) -> Tensor:

@@ -23,6 +23,10 @@ subtraction (``c - x``: ``rsub``, which takes it as a Scalar) stays in C++. So t
 ``t0 − (−clock)`` and ``−1 − e``, the same numbers bit for bit, and choices (which pair touches)
 compare detached values; callers in forward mode give constants (radii, box rows) zero tangents,
 and the loop gives its wall normals theirs.
+
+Rough disks (``spin`` given): each body also carries ω and the angle it has turned in the window;
+the response sees μ, both spins and radii in its :class:`Contacts`, and the tangential part J·t of
+what it returns turns both disks by −r J·t / I (I = ½ m r²). A smooth batch runs none of it.
 """
 from __future__ import annotations
 
@@ -34,10 +38,14 @@ import torch.autograd.forward_ad as fwAD
 from torch import Tensor
 
 from .contact_kernel import (WALL_NORMALS, Contacts, contact_time, eq4_factor, eq4_impulse, eq4_response,
-                             reduced_mass, wall_limits, wall_time_within)
+                             reduced_mass, tangent_of, wall_limits, wall_time_within)
+from .neighbours import dot
 from .neighbours import safe_norm
 
 NO_EVENT = torch.iinfo(torch.long).max  # "no candidate" in the per-unit argmin
+# relative; a tangential part J·t this small beside |J| is the round-off of n·t = 0 (J along n alone
+# gives J·t ~ 1e-17 |J|), not a torque: μ = 0 leaves ω exactly as it was
+TANGENT_ROUND_OFF = 8.0 * torch.finfo(torch.float64).eps
 
 
 @dataclass
@@ -54,6 +62,8 @@ class LoopResult:
     count: Tensor
     capped: Tensor
     peak: Tensor
+    spin: Tensor | None = None  # rough disks: ω (n,) at the window's end
+    turn: Tensor | None = None  # rough disks: angle turned in the window (n,)
 
 
 class EventLoop:
@@ -68,7 +78,7 @@ class EventLoop:
     wall body's centre meets its walls, and for eq. 4 (an engine) each contact's −(1+e) m_r."""
 
     def __init__(self, p, v, m, r, e, unit, unit_scene, box_rows, pairs, walls, t0, span, response,
-                 max_iterations):
+                 max_iterations, spin=None, friction=None):
         dev, n, f64 = p.device, len(p), p.dtype
         self.p, self.v, self.v0 = p, v, v
         self.m, self.e, self.unit, self.unit_scene = m, e, unit, unit_scene
@@ -85,9 +95,13 @@ class EventLoop:
             self.normals = fwAD.make_dual(self.normals, torch.zeros_like(self.normals))
         self.clock, self.first_step = torch.zeros(u, dtype=f64, device=dev), True
         self.active = torch.ones(u, dtype=torch.bool, device=dev)
+        # rough disks: ω, the angle turned, μ, r and the turn an impulse gives, r / I = 2 / (m r)
+        self.spin, self.turn = spin, None if spin is None else torch.zeros_like(spin)
+        if spin is not None:
+            self.friction, self.r, self.turn_per_impulse = friction, r, 2.0 / (m * r)
         # eq. 4 needs no Contacts: its per-contact factor is made once (pairs by index, walls by body)
         self.pair_factor = self.wall_factor = None
-        if response is eq4_response:
+        if response is eq4_response and spin is None:
             self.pair_factor = eq4_factor(self.e_pair, reduced_mass(m.index_select(0, i), m.index_select(0, j)))
             self.wall_factor = eq4_factor(e, m)  # a wall's m_r is the body's m (reduced_mass(inf, m) = m, bit for bit)
         # the working sets: per pair its index, ends and unit (one (4, P) table, so that one gather
@@ -115,7 +129,10 @@ class EventLoop:
             self.active = has
             self._shrink(has, stopped)
         # the cap: what is left of the window is ballistic, and the unit is flagged (``capped``)
-        self.p = self.p + self.v * ((self.span - self.clock) * self.active)[self.unit][:, None]
+        rest = ((self.span - self.clock) * self.active)[self.unit]
+        self.p = self.p + self.v * rest[:, None]
+        if self.spin is not None:
+            self.turn = self.turn + self.spin * rest
         return self._result()
 
     def _shrink(self, has: Tensor, stopped: int) -> None:
@@ -152,7 +169,10 @@ class EventLoop:
         left = self.span - self.clock
         has = self.active & (t_next <= left)
         step = torch.where(has, t_next, torch.where(self.active, left, 0.0))  # t_next is inf only where has is False
-        self.p = self.p + self.v * step.index_select(0, self.unit)[:, None]
+        step = step.index_select(0, self.unit)
+        self.p = self.p + self.v * step[:, None]
+        if self.spin is not None:
+            self.turn = self.turn + self.spin * step
         # the clocks start at 0, so the first step sets them: no plain zeros in a sum (forward mode, above)
         moved = t_next if self.first_step else self.clock + t_next
         self.clock, self.first_step = torch.where(has, moved, torch.where(self.active, self.span, self.clock)), False
@@ -180,15 +200,25 @@ class EventLoop:
                 jw = eq4_impulse(self.wall_factor.index_select(0, body), wall_vel, wall_normal)
         elif not len(body):
             jp = self.response(Contacts(normal, rel_vel, m_i, m_j, self.e_pair.index_select(0, k), ik, jk,
-                                        self.unit_scene.index_select(0, uk)))
+                                        self.unit_scene.index_select(0, uk), *self._rough_pairs(ik, jk)))
         else:  # walls are rare: the concatenation only when a unit has one
+            rough = self._rough_pairs(ik, jk)
+            if rough:
+                rough = tuple(torch.cat([a, b]) for a, b in zip(rough, self._rough_walls(body)))
             jv = self.response(Contacts(torch.cat([normal, wall_normal]), torch.cat([rel_vel, wall_vel]),
                                         torch.cat([m_i, torch.full_like(m_body, torch.inf)]), torch.cat([m_j, m_body]),
                                         torch.cat([self.e_pair.index_select(0, k), self.e.index_select(0, body)]),
                                         torch.cat([ik, torch.full_like(body, -1)]), torch.cat([jk, body]),
-                                        self.unit_scene.index_select(0, torch.cat([uk, unit_body]))))
+                                        self.unit_scene.index_select(0, torch.cat([uk, unit_body])), *rough))
             jp, jw = jv[: len(k)], jv[len(k):]
         self.v = v.index_add(0, ik, jp / m_i[:, None], alpha=-1).index_add(0, jk, jp / m_j[:, None])
+        if self.spin is not None:  # both disks turn by −r J·t / I (the torque of J at each rim)
+            turn = _tangential(jp, normal)
+            self.spin = (self.spin.index_add(0, ik, self.turn_per_impulse.index_select(0, ik) * turn, alpha=-1)
+                         .index_add(0, jk, self.turn_per_impulse.index_select(0, jk) * turn, alpha=-1))
+            if len(body):
+                turn = _tangential(jw, wall_normal)
+                self.spin = self.spin.index_add(0, body, self.turn_per_impulse.index_select(0, body) * turn, alpha=-1)
         self.fired.append((k, jp, t_abs.index_select(0, uk)))
         moved = (ik, jk)
         if len(body):
@@ -197,6 +227,19 @@ class EventLoop:
             moved = moved + (body,)
         moved = torch.cat(moved)
         self.moved.append((moved, self.v.index_select(0, moved)))
+
+    def _rough_pairs(self, ik: Tensor, jk: Tensor) -> tuple:
+        """The rough fields of :class:`Contacts` for pairs (μ, ω₁, ω₂, r₁, r₂), () for a smooth batch."""
+        if self.spin is None:
+            return ()
+        pick = lambda x, idx: x.index_select(0, idx)
+        return (pick(self.friction, ik), pick(self.spin, ik), pick(self.spin, jk), pick(self.r, ik), pick(self.r, jk))
+
+    def _rough_walls(self, body: Tensor) -> tuple:
+        """The same for walls: the wall is the first body, with no spin and no radius."""
+        zero = torch.zeros_like(self.r.index_select(0, body))
+        return (self.friction.index_select(0, body), zero, self.spin.index_select(0, body), zero,
+                self.r.index_select(0, body))
 
     def _walls_to_fire(self, has: Tensor, stopped: int, pair_units: Tensor, t_next: Tensor, wall_time: Tensor,
                        wall_side: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -219,7 +262,7 @@ class EventLoop:
         if self.moved:
             bodies, vel = (torch.cat(x) for x in zip(*self.moved))
             peak = peak.scatter_reduce(0, bodies, safe_norm(vel.detach()), "amax")
-        return LoopResult(self.p, self.v, pairs, walls, count, self.active.clone(), peak)
+        return LoopResult(self.p, self.v, pairs, walls, count, self.active.clone(), peak, self.spin, self.turn)
 
 
 def _stacked(records: list[tuple], like: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -228,6 +271,12 @@ def _stacked(records: list[tuple], like: Tensor) -> tuple[Tensor, Tensor, Tensor
     if records:
         return tuple(torch.cat(x) for x in zip(*records))
     return (torch.zeros(0, dtype=torch.long, device=like.device), like.new_zeros(0, 2), like.new_zeros(0))
+
+
+def _tangential(impulse: Tensor, normal: Tensor) -> Tensor:
+    """J·t (K,), with the round-off of an impulse along n alone taken as 0 (``TANGENT_ROUND_OFF``)."""
+    along = dot(impulse, tangent_of(normal))
+    return torch.where(along.abs() <= TANGENT_ROUND_OFF * safe_norm(impulse), 0.0, along)
 
 
 @functools.cache

@@ -53,7 +53,8 @@ from typing import Callable
 import torch
 from torch import Tensor
 
-from .contact_kernel import Contacts, eq4_response, kinetic_energy  # noqa: F401 (Contacts: the response's API)
+from .contact_kernel import (Contacts, eq4_response, kinetic_energy, rotational_energy,  # noqa: F401 (Contacts: the API)
+                             rough_response)
 from .event_loop import EventLoop, LoopResult
 from .frame_windows import Window, merged
 from .neighbours import BodyTree, NeighbourList, candidate_pairs, clusters, safe_norm
@@ -91,7 +92,8 @@ class FrameEvents:
     xmax, ymax), wall_impulse, wall_shift (K, 2) the same for the impulse each wall gave its body,
     wall_time (K,). events (B,) contacts per scene; capped (B,) scenes that hit MAX_EVENTS_PER_FRAME
     (their capped window ended ballistically); re_solved (B,) scenes where a cluster was re-solved
-    because a body outran its speed bound.
+    because a body outran its speed bound. Rough disks: spin ω (N,) at the end of the frame and
+    turn (N,) the angle each disk turned in it (None for a smooth batch).
     """
 
     pos: Tensor
@@ -108,12 +110,15 @@ class FrameEvents:
     events: Tensor
     capped: Tensor
     re_solved: Tensor
+    spin: Tensor | None = None  # rough disks: ω (N,) at the end of the frame
+    turn: Tensor | None = None  # rough disks: angle turned in the frame (N,)
 
 
 def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restitution: Tensor,
                   batch: Tensor, box: Tensor | None, dt: float, num_scenes: int | None = None,
                   response: Callable[[Contacts], Tensor] | None = None, on_cap: str = "warn",
-                  neighbours: NeighbourList | None = None) -> FrameEvents:
+                  neighbours: NeighbourList | None = None, spin: Tensor | None = None,
+                  friction: Tensor | None = None) -> FrameEvents:
     """Every contact of the frame [0, dt] of each scene, in time order (see the module docstring).
 
     pos, vel (N, 2); mass, radius, restitution (N,) (restitution: the scene's e per body);
@@ -124,6 +129,10 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
     count; a model's prior), ``raise`` (:class:`FrameCapError` naming the scenes; an engine) or
     ``flag`` (only ``capped``). ``neighbours``: a :class:`NeighbourList` a rollout keeps from frame to
     frame, so that a big scene's k-d tree is queried every few frames, not every one (the same result).
+    ``spin`` ω (N,) rad/s and ``friction`` μ (N,) (the scene's μ per body) make the batch rough (DESIGN §1
+    *Rough disks*): the default response is then :func:`rough_response` (eq. 4 and Coulomb friction), the
+    response sees both spins and μ, and its tangential impulse turns the disks. Without them none of
+    this runs: a smooth batch's frame is the same, bit for bit.
 
     Differentiable: out.pos and out.vel carry gradients w.r.t. pos, vel, mass and restitution
     (contact times included) and w.r.t. whatever the response computes; the discrete choices
@@ -133,10 +142,14 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
         raise ValueError(f"on_cap must be one of {', '.join(ON_CAP)}, got {on_cap!r}")
     b = int(num_scenes if num_scenes is not None else (len(box) if box is not None
                                                       else int(batch.max()) + 1 if len(batch) else 0))
+    if (spin is None) != (friction is None):
+        raise ValueError("resolve_frame: a rough batch needs both spin and friction (or neither)")
     box_rows = None if box is None else box.double()[batch]
+    rough = None if spin is None else (spin.double(), friction.double())
+    if response is None:
+        response = eq4_response if rough is None else rough_response
     frame = _Frame(pos.double(), vel.double(), mass.double(), radius.double(), restitution.double(), batch,
-                   box_rows, dt, b, eq4_response if response is None else response,
-                   NeighbourList() if neighbours is None else neighbours)
+                   box_rows, dt, b, response, NeighbourList() if neighbours is None else neighbours, rough)
     out = frame.solve()
     capped = out.capped.nonzero().flatten().tolist()
     if capped and on_cap == "raise":
@@ -151,8 +164,9 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
 class _Frame:
     """One frame of a batch: speed bounds, candidate pairs, windows; see the module docstring."""
 
-    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response, neighbours):
+    def __init__(self, p, v, m, r, e, batch, box_rows, dt, b, response, neighbours, rough=None):
         self.p, self.v, self.m, self.e, self.batch = p, v, m, e, batch
+        self.spin, self.friction = (None, None) if rough is None else rough
         # the loop reads r and the box rows as given (a forward-mode caller gives them zero tangents: see
         # event_loop.py); which pairs and walls to watch is a choice, read off them detached
         self.loop_r, self.loop_box = r, box_rows
@@ -161,6 +175,9 @@ class _Frame:
         speed = self.speed = safe_norm(v.detach())  # the kept list's skin reads its top too
         zeros = torch.zeros(b, dtype=p.dtype, device=p.device)
         energy = kinetic_energy(v.detach(), m.detach(), batch, b)
+        if self.spin is not None:  # friction can turn spin into flight: the spin's energy counts too
+            energy = energy + rotational_energy(self.spin.detach(), m.detach(), self.r, batch, b)
+            speed = speed + self.spin.detach().abs() * self.r  # the guess reads each rim's speed too
         self.limit = (2.0 * energy[batch] / m.detach()).sqrt()
         sizes = torch.bincount(batch, minlength=b) if len(batch) else zeros.long()
         self.split = bool(len(sizes)) and int(sizes.max()) > SPLIT_MIN_BODIES
@@ -180,14 +197,18 @@ class _Frame:
         """The frame window by window: each as long as keeps its biggest cluster to CLUSTER_BODIES
         (a sparse scene takes the frame in one window, a crowded one in up to WINDOWS_PER_FRAME)."""
         p, v, tick, ticks = self.p, self.v, 0, WINDOWS_PER_FRAME
+        spin, turn = self.spin, None if self.spin is None else torch.zeros_like(self.spin)
         while tick < WINDOWS_PER_FRAME:
             ticks, units = self._span(p, tick, 2 * ticks)
             t0 = self.dt * tick / WINDOWS_PER_FRAME
             span = self.dt - t0 if tick + ticks == WINDOWS_PER_FRAME else self.dt * ticks / WINDOWS_PER_FRAME
-            window = self._window(p, v, t0, span, units)
+            window = self._window(p, v, spin, t0, span, units)
             self.windows.append(window)
             p, v, tick = window.pos, window.vel, tick + ticks
-        return self._events(p, v)
+            if spin is not None:
+                spin, turn = window.spin, turn + window.turn
+        events = self._events(p, v)
+        return events if spin is None else replace(events, spin=spin, turn=turn)
 
     def _span(self, p: Tensor, tick: int, longest: int) -> tuple[int, tuple]:
         """The longest window from ``tick`` (in frame / WINDOWS_PER_FRAME), of at most ``longest`` ticks
@@ -209,9 +230,9 @@ class _Frame:
                 return ticks, units
             ticks //= 2
 
-    def _window(self, p: Tensor, v: Tensor, t0: float, span: float, units: tuple) -> Window:
-        """One window from (p, v) at t0, re-solved locally until every body kept within its bound."""
-        window, _ = self._solve_units(p, v, t0, span, None, units)
+    def _window(self, p: Tensor, v: Tensor, spin: Tensor | None, t0: float, span: float, units: tuple) -> Window:
+        """One window from (p, v, ω) at t0, re-solved locally until every body kept within its bound."""
+        window, _ = self._solve_units(p, v, spin, t0, span, None, units)
         while True:
             over = window.peak > self.bound * (1.0 + SPEED_TOL)
             if not bool(over.any()):
@@ -226,7 +247,7 @@ class _Frame:
                 continue  # the window was solved on the links the raised bounds give: it stands
             self.re_solved[self.batch[over]] = True
             fresh_units = self._merged_units(units, *links)
-            fresh, redo = self._solve_units(p, v, t0, span, over, fresh_units)
+            fresh, redo = self._solve_units(p, v, spin, t0, span, over, fresh_units)
             window, units = window.spliced(fresh, redo, self.n), fresh_units
 
     @torch.no_grad()  # which pairs to watch is a discrete choice: no gradient
@@ -328,8 +349,8 @@ class _Frame:
         involved[links.flatten()] = True
         return links, walls, involved, clusters(self.n, links)
 
-    def _solve_units(self, p, v, t0, span, over, units) -> tuple[Window, Tensor]:
-        """The event loop over the window's units from (p, v) at t0; with ``over`` (N,) bool only over
+    def _solve_units(self, p, v, spin, t0, span, over, units) -> tuple[Window, Tensor]:
+        """The event loop over the window's units from (p, v, ω) at t0; with ``over`` (N,) bool only over
         the units that hold an overrun body. Returns the window and the bodies it solved (N,) bool."""
         links, walls, involved, label = units
         if over is None and not self.split and self.n:  # a batch of small scenes: every body, no gathers
@@ -337,8 +358,8 @@ class _Frame:
             rep = rep.scatter_reduce(0, self.batch, torch.arange(self.n, device=p.device), "amin").clamp_max(self.n - 1)
             loop = EventLoop(p, v, self.m, self.loop_r, self.e, self.batch, torch.arange(self.b, device=p.device),
                              self.loop_box, links, walls.nonzero().flatten(), t0, span, self.response,
-                             MAX_EVENTS_PER_FRAME)
-            return self._window_of(loop.run(), p, v, span, None, links, rep), involved
+                             MAX_EVENTS_PER_FRAME, spin, self.friction)
+            return self._window_of(loop.run(), p, v, spin, span, None, links, rep), involved
         mask = involved if over is None else torch.isin(label, label[over])
         bodies = mask.nonzero().flatten()
         _, unit = torch.unique(label.index_select(0, bodies), return_inverse=True)
@@ -352,10 +373,11 @@ class _Frame:
         loop = EventLoop(rows(p), rows(v), rows(self.m), rows(self.loop_r), rows(self.e), unit,
                          self.batch.index_select(0, rep),
                          rows(self.loop_box), local.index_select(0, inside.flatten()).view(2, -1), wall_bodies,
-                         t0, span, _in_batch_ids(self.response, bodies), MAX_EVENTS_PER_FRAME)
-        return self._window_of(loop.run(), p, v, span, bodies, inside, rep), mask
+                         t0, span, _in_batch_ids(self.response, bodies), MAX_EVENTS_PER_FRAME, rows(spin),
+                         rows(self.friction))
+        return self._window_of(loop.run(), p, v, spin, span, bodies, inside, rep), mask
 
-    def _window_of(self, res: LoopResult, p, v, span, bodies, inside, rep) -> Window:
+    def _window_of(self, res: LoopResult, p, v, spin, span, bodies, inside, rep) -> Window:
         """The loop's result on ``bodies`` (None: every body) as a window of the whole batch (the rest flies):
         its contact records keyed by pair (i·N + j) and wall (body·4 + side) in the batch's numbering."""
         (k, jp, tp), (wk, jw, tw) = res.pairs, res.walls
@@ -363,10 +385,12 @@ class _Frame:
         records = lambda j, t: (j, -(t[:, None] * j), t.detach())  # impulse, shift −t·J, first time
         if bodies is None:
             return Window(res.pos, res.vel, res.peak, pair_key, records(jp, tp), wk, records(jw, tw), rep, res.count,
-                          res.capped)
+                          res.capped, res.spin, res.turn)
+        rough = () if spin is None else (spin.index_put((bodies,), res.spin), (spin * span).index_put((bodies,), res.turn))
         return Window((p + v * span).index_put((bodies,), res.pos), v.index_put((bodies,), res.vel),
                       safe_norm(v.detach()).index_put((bodies,), res.peak), pair_key, records(jp, tp),
-                      bodies.index_select(0, wk // 4) * 4 + wk % 4, records(jw, tw), rep, res.count, res.capped)
+                      bodies.index_select(0, wk // 4) * 4 + wk % 4, records(jw, tw), rep, res.count, res.capped,
+                      *rough)
 
     def _events(self, p: Tensor, v: Tensor) -> FrameEvents:
         """The frame's contacts from its windows' records: per pair and per wall, summed over windows."""

@@ -17,7 +17,8 @@ class Window:
     """A window solved for the whole batch: pos, vel, peak speed (N,); the contacts as records, one a
     contact in event order (pair keys i·N + j, wall keys body·4 + side, each with impulse, shift −t·J,
     time; a key repeats where a pair touched twice); per unit its representative body (the lowest),
-    events and capped. Records of a unit are kept or dropped whole."""
+    events and capped. Records of a unit are kept or dropped whole. Rough disks: spin ω and the angle
+    turned in the window (N,) each (None for a smooth batch)."""
 
     pos: Tensor
     vel: Tensor
@@ -29,17 +30,21 @@ class Window:
     unit_rep: Tensor
     unit_count: Tensor
     unit_capped: Tensor
+    spin: Tensor | None = None
+    turn: Tensor | None = None
 
     def spliced(self, new: "Window", redo: Tensor, n: int) -> "Window":
         """This window with the bodies ``redo`` (N,) bool (whole units) taken from ``new``."""
         keep_p, keep_w, keep_u = ~redo[self.pair_key // n], ~redo[self.wall_key // 4], ~redo[self.unit_rep]
         cat = lambda old, fresh, keep: torch.cat([old[keep], fresh])
         recs = lambda old, fresh, keep: tuple(cat(a, c, keep) for a, c in zip(old, fresh))
+        rough = () if self.spin is None else (torch.where(redo, new.spin, self.spin), torch.where(redo, new.turn, self.turn))
         return Window(torch.where(redo[:, None], new.pos, self.pos), torch.where(redo[:, None], new.vel, self.vel),
                       torch.where(redo, new.peak, self.peak), cat(self.pair_key, new.pair_key, keep_p),
                       recs(self.pair_rec, new.pair_rec, keep_p), cat(self.wall_key, new.wall_key, keep_w),
                       recs(self.wall_rec, new.wall_rec, keep_w), cat(self.unit_rep, new.unit_rep, keep_u),
-                      cat(self.unit_count, new.unit_count, keep_u), cat(self.unit_capped, new.unit_capped, keep_u))
+                      cat(self.unit_count, new.unit_count, keep_u), cat(self.unit_capped, new.unit_capped, keep_u),
+                      *rough)
 
 
 def merged(keys: list[Tensor], records: list[tuple], width: int) -> tuple[Tensor, ...]:

@@ -100,8 +100,8 @@ def test_the_re_solve_is_local():
     solved = []
     original = fs._Frame._solve_units
 
-    def spy(self, p, v, t0, span, over, units):
-        window, mask = original(self, p, v, t0, span, over, units)
+    def spy(self, p, v, spin, t0, span, over, units):
+        window, mask = original(self, p, v, spin, t0, span, over, units)
         solved.append((over is not None, int(mask.sum())))
         return window, mask
 
