@@ -28,6 +28,7 @@ from ..physics.pymunk_engine import rollout as pymunk_rollout
 from ..physics.scene import Scene, atomic_write_text, is_elastic
 
 ERR_FLOOR = 1e-9  # m; position errors below this are drawn at the floor of the log plot
+BUG_FRICTION = 0.4  # the scene's μ in the "frictions multiply" row
 
 
 def run_audit(cfg: dict, out_dir) -> dict:
@@ -286,6 +287,24 @@ def _friction_loss(settings, rng, trials):
     return float(np.mean(loss))
 
 
+def effective_friction(settings, mu: float = BUG_FRICTION) -> float:
+    """The friction coefficient pymunk applies, |J_t| / J_n, in a sliding hit of a scene of friction μ.
+
+    Two equal disks (1 kg, r = 0.5 m) meet head-on along x at ±1 m/s, both spinning at 20 rad/s: the
+    normal is x exactly, and the contact points slip by 20 m/s, so the contact slides for any μ below
+    1.67 (stick would take m_t |s| = 3.3 N s, μ J_n is 2 μ N s). J_n and J_t are the changes of the
+    second disk's x and y momentum.
+    """
+    s = Scene([[0, 0], [3, 0]], [[1, 0], [-1, 0]], [1, 1], [0.5, 0.5], friction=mu, angular_velocities=[20, 20])
+    v = pymunk_rollout(s, 30, preset=settings).velocities
+    dv = v[-1, 1] - v[0, 1]
+    return float(abs(dv[1]) / abs(dv[0]))
+
+
+def _frictions_multiply(settings, rng, trials):
+    return effective_friction(settings, BUG_FRICTION)
+
+
 def _tunnelling(settings, rng, trials):
     """Share of head-on-ish hits of small disks (r = 0.2 m, ±3 m/s) that pymunk never sees."""
     missed = 0
@@ -333,6 +352,9 @@ BUGS = [  # (bug, measured as, physical value, corrected fields it depends on, m
     ("thin walls leak", "share of r = 0.2 m, 3 m/s disks wholly outside the box", 0.0, ("walls", "substeps"), _wall_leak),
     ("collision slop", "overlap / r left after a plastic hit", 0.0, ("collision_slop",), _slop),
     ("too few iterations", "energy lost, light disk squeezed by two 10x heavier", 0.0, ("iterations",), _squeeze),
+    # last, so that the rows before keep their random trials (seeded by the row's index)
+    ("frictions multiply", f"effective μ, tangential / normal impulse of a sliding hit, μ = {BUG_FRICTION:g}",
+     BUG_FRICTION, ("friction_rule",), _frictions_multiply),
 ]
 
 

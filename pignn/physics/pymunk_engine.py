@@ -6,6 +6,11 @@ contacts are found only after overlap, slop lets disks sink in. Every knob is a
 named field of :class:`PymunkSettings`; ``PRESETS["naive"]`` is what a newcomer
 writes, ``PRESETS["corrected"]`` is what the dataset uses. ``python -m pignn.audit``
 measures what each difference costs.
+
+A rough scene (``scene.is_rough``: μ > 0 or some ω ≠ 0, DESIGN §1) carries its own physics:
+its μ goes to every shape by ``friction_rule``, its disks get I = ½ m r² and their ω, and the
+rollout records ω and the angle turned per frame. A smooth scene takes the other path,
+unchanged: ``friction`` and ``rotation`` are what the settings give it.
 """
 from __future__ import annotations
 
@@ -36,10 +41,15 @@ class PymunkSettings:
     # elasticities (e on both gives e^2). Walls get sqrt(e) too, so disk-wall is e as well.
     # "raw": e on every shape (the newcomer's choice: e = 0.5 behaves as 0.25).
     elasticity: str = "sqrt"
-    # Coulomb friction of every shape (combined by product too). Any friction > 0 turns
-    # tangential velocity into spin (or, with infinite moment, into heat): the disks of
-    # DESIGN §1 are frictionless.
+    # Coulomb friction of every shape of a smooth scene (combined by product too). Any
+    # friction > 0 turns tangential velocity into spin (or, with infinite moment, into heat):
+    # the smooth disks of DESIGN §1 are frictionless. A rough scene ignores it (friction_rule).
     friction: float = 0.0
+    # How a rough scene's μ reaches pymunk, which multiplies the two shapes' frictions as it
+    # does their elasticities. "sqrt": each shape, walls too, gets sqrt(μ), so pairs and walls
+    # get μ. "raw": μ on every shape (the newcomer's choice: a pair gets μ², 0.16 for μ = 0.4).
+    # The audit row "frictions multiply" measures both.
+    friction_rule: str = "sqrt"
     # Overlap (m) pymunk tolerates before pushing shapes apart. The default 0.1 m is half a
     # small disk; ~0 keeps the contact where the physics puts it.
     collision_slop: float = 1e-9
@@ -56,8 +66,9 @@ class PymunkSettings:
     walls: str = "box"
     # Thickness (m) of each wall box; larger than any one-step excursion of a disk.
     wall_thickness: float = 10.0
-    # False: infinite moment of inertia, the disks never spin (DESIGN §1: no rotation).
-    # True: pymunk.moment_for_circle, so friction can store energy in spin.
+    # For a smooth scene. False: infinite moment of inertia, the disks never spin (DESIGN §1:
+    # smooth disks do not rotate). True: pymunk.moment_for_circle, so friction can store energy
+    # in spin. A rough scene's disks always get moment_for_circle (I = ½ m r², DESIGN §1).
     rotation: bool = False
 
     def __post_init__(self):
@@ -65,6 +76,8 @@ class PymunkSettings:
             raise ValueError(f"pymunk: 'substeps' must be a positive integer, got {self.substeps!r}")
         if self.elasticity not in ("sqrt", "raw"):
             raise ValueError(f"pymunk: 'elasticity' must be 'sqrt' or 'raw', got {self.elasticity!r}")
+        if self.friction_rule not in ("sqrt", "raw"):
+            raise ValueError(f"pymunk: 'friction_rule' must be 'sqrt' or 'raw', got {self.friction_rule!r}")
         if self.walls not in ("box", "segment"):
             raise ValueError(f"pymunk: 'walls' must be 'box' or 'segment', got {self.walls!r}")
         if self.iterations < 1 or self.friction < 0 or self.collision_slop < 0 or self.wall_thickness <= 0:
@@ -74,8 +87,8 @@ class PymunkSettings:
 
 PRESETS = {
     # What a newcomer copies from the pymunk examples.
-    "naive": PymunkSettings(substeps=1, elasticity="raw", friction=0.7, collision_slop=0.1,
-                            iterations=10, walls="segment", rotation=True),
+    "naive": PymunkSettings(substeps=1, elasticity="raw", friction=0.7, friction_rule="raw",
+                            collision_slop=0.1, iterations=10, walls="segment", rotation=True),
     # What the dataset uses (DESIGN §2).
     "corrected": PymunkSettings(),
 }
@@ -110,19 +123,26 @@ def build_space(scene: Scene, settings: PymunkSettings) -> tuple[pymunk.Space, l
         space.collision_bias = float(settings.collision_bias)
     e = scene.restitution
     shape_e = math.sqrt(e) if settings.elasticity == "sqrt" else e
+    rough = scene.is_rough
+    shape_mu = _shape_friction(scene.friction, settings) if rough else settings.friction
     bodies = []
-    for p, v, m, r in zip(scene.positions, scene.velocities, scene.masses, scene.radii):
-        moment = pymunk.moment_for_circle(float(m), 0.0, float(r)) if settings.rotation else math.inf
+    for p, v, m, r, w in zip(scene.positions, scene.velocities, scene.masses, scene.radii,
+                             scene.angular_velocities):
+        # a rough scene's disks are uniform, I = ½ m r² (DESIGN §1), whatever `rotation` says
+        spins = rough or settings.rotation
+        moment = pymunk.moment_for_circle(float(m), 0.0, float(r), (0.0, 0.0)) if spins else math.inf
         body = pymunk.Body(float(m), moment)
         body.position = (float(p[0]), float(p[1]))
         body.velocity = (float(v[0]), float(v[1]))
+        if rough:
+            body.angular_velocity = float(w)
         shape = pymunk.Circle(body, float(r))
-        shape.elasticity, shape.friction, shape.collision_type = shape_e, settings.friction, DISK
+        shape.elasticity, shape.friction, shape.collision_type = shape_e, shape_mu, DISK
         space.add(body, shape)
         bodies.append(body)
     if scene.box is not None:
         for wall in _walls(space.static_body, scene.box, settings):
-            wall.elasticity, wall.friction, wall.collision_type = shape_e, settings.friction, WALL
+            wall.elasticity, wall.friction, wall.collision_type = shape_e, shape_mu, WALL
             space.add(wall)
     contacts = [0, 0]  # disk-disk, disk-wall contacts that began
 
@@ -132,6 +152,12 @@ def build_space(scene: Scene, settings: PymunkSettings) -> tuple[pymunk.Space, l
     space.on_collision(DISK, DISK, begin=_count, data=0)
     space.on_collision(DISK, WALL, begin=_count, data=1)
     return space, bodies, contacts
+
+
+def _shape_friction(mu: float, settings: PymunkSettings) -> float:
+    """The friction of every shape (disks and walls) of a rough scene of friction μ: pymunk
+    gives a contact the product of its two shapes' frictions, so "sqrt" gives pairs and walls μ."""
+    return math.sqrt(mu) if settings.friction_rule == "sqrt" else mu
 
 
 def _walls(static: pymunk.Body, box, settings: PymunkSettings) -> list:
@@ -153,11 +179,14 @@ def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings
     ``substeps`` and ``overrides`` (any settings field) change it. Returns a
     Trajectory with positions/velocities (steps+1, N, 2) float64, ``collisions`` (disk-disk
     contacts that began), and, like the exact engine's, ``wall_collisions``; ``us_per_frame``
-    is the wall time of the stepping loop per frame (µs).
+    is the wall time of the stepping loop per frame (µs). A rough scene's Trajectory also holds
+    ``angular_velocities`` and ``angles`` (steps+1, N) float64, the angle in rad turned since frame 0.
     """
     settings = settings_for(preset, substeps, **overrides)
     steps = scene.steps if steps is None else int(steps)
     space, bodies, contacts = build_space(scene, settings)
+    if scene.is_rough:
+        return _rough_rollout(scene, steps, settings, space, bodies, contacts)
     h = scene.dt / settings.substeps
     pos = np.empty((steps + 1, scene.n, 2))
     vel = np.empty((steps + 1, scene.n, 2))
@@ -171,3 +200,29 @@ def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings
     elapsed = time.perf_counter() - start
     return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0], wall_collisions=contacts[1],
                       us_per_frame=elapsed / steps * 1e6)
+
+
+def _rough_rollout(scene: Scene, steps: int, settings: PymunkSettings, space: pymunk.Space,
+                   bodies: list, contacts: list) -> Trajectory:
+    """:func:`rollout`'s loop for a rough scene: positions and velocities, plus ω and the angle
+    turned since frame 0, each (steps+1, N). Apart, so that a smooth scene's loop stays as it was."""
+    h = scene.dt / settings.substeps
+    pos = np.empty((steps + 1, scene.n, 2))
+    vel = np.empty((steps + 1, scene.n, 2))
+    spin = np.empty((steps + 1, scene.n))
+    angle = np.empty((steps + 1, scene.n))
+    pos[0], vel[0], spin[0] = scene.positions, scene.velocities, scene.angular_velocities
+    angle0 = np.array([b.angle for b in bodies])
+    start = time.perf_counter()
+    for k in range(1, steps + 1):
+        for _ in range(settings.substeps):
+            space.step(h)
+        pos[k] = [tuple(b.position) for b in bodies]
+        vel[k] = [tuple(b.velocity) for b in bodies]
+        spin[k] = [b.angular_velocity for b in bodies]
+        angle[k] = [b.angle for b in bodies]
+    elapsed = time.perf_counter() - start
+    angle[0] = angle0
+    angle -= angle0
+    return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0], wall_collisions=contacts[1],
+                      us_per_frame=elapsed / steps * 1e6, angular_velocities=spin, angles=angle)

@@ -13,6 +13,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[2]
 POS_TOL_100 = 2e-3  # m; corrected pymunk at 100 substeps against the exact engine (as test_pymunk_engine)
 CONSERVED_TOL = 1e-12  # relative; the exact engine's energy (e = 1) and momentum (free space)
+MU_TOL = 1e-9  # effective μ of a sliding hit (measured to round-off: 0.4 and 0.16 at μ = 0.4)
 
 
 def _tiny_config() -> dict:
@@ -55,7 +56,22 @@ def test_audit_writes_tables_and_corrected_beats_naive(tmp_path):
     bugs = {b["bug"]: b for b in data["bugs"]}
     assert bugs["elasticities multiply (pair)"]["naive"] == pytest.approx(0.25, abs=0.02)
     assert bugs["elasticities multiply (pair)"]["corrected"] == pytest.approx(0.5, abs=0.02)
+    friction = bugs["frictions multiply"]
+    assert friction["physical"] == 0.4 and friction["reverted_setting"] == "friction_rule=raw"
+    assert friction["corrected"] == pytest.approx(0.4, abs=MU_TOL)
+    assert friction["naive"] == pytest.approx(0.16, abs=MU_TOL) == friction["reverted"]
+    assert "| frictions multiply |" in md and "frictions multiply: 0.16 → 0.4 (0.4)" in md
     assert "What each fix buys" in md and "bug → measured effect" in md
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.4, 0.9])
+def test_frictions_multiply_sqrt_gives_mu_and_raw_gives_mu_squared(mu):
+    from pignn.benches.audit import effective_friction
+    from pignn.physics.pymunk_engine import PRESETS, settings_for
+
+    assert effective_friction(PRESETS["corrected"], mu) == pytest.approx(mu, abs=MU_TOL)  # sqrt(μ) per shape
+    assert effective_friction(settings_for("corrected", friction_rule="raw"), mu) == pytest.approx(mu**2, abs=MU_TOL)
+    assert effective_friction(PRESETS["naive"], mu) == pytest.approx(mu**2, abs=MU_TOL)  # μ per shape
 
 
 def test_audit_cli(tmp_path):

@@ -16,6 +16,9 @@ from pignn.physics.scene import Scene
 POS_TOL_100 = 2e-3  # m; mean position error at frame 10 with 100 substeps
 ENERGY_TOL = 1e-6  # relative elastic energy drift of the corrected preset
 E_TOL = 0.02  # tolerance on a measured effective restitution
+ROUGH_POS_TOL = 5e-3  # m; pymunk at 1,000 substeps against the closed form of DESIGN §1 (measured 1.5e-4–2.3e-4)
+ROUGH_SPIN_TOL = 5e-3  # rad/s, and rad for the angles turned (measured 2e-5–3e-5 rad/s, 1e-4 rad)
+MU_TOL = 1e-9  # effective μ of a sliding wall hit (measured to round-off)
 
 
 def _free_scenes(count=5, seed=1):
@@ -149,6 +152,118 @@ def test_settings_are_checked():
         PymunkSettings(substeps=0)
     assert settings_for("corrected", substeps=3).substeps == 3
     assert settings_for("naive", iterations=50).friction == PRESETS["naive"].friction
+    with pytest.raises(ValueError, match="'friction_rule' must be 'sqrt' or 'raw'"):
+        PymunkSettings(friction_rule="square")
+    with pytest.raises(ValueError, match="friction_rule"):
+        settings_for("corrected", friction_rule=None)
+    assert PRESETS["corrected"].friction_rule == "sqrt" and PRESETS["naive"].friction_rule == "raw"
+
+
+# --- rough disks (DESIGN §1): friction μ and spin ω ------------------------------------------------
+
+def _rough_pair(friction, spins):
+    """The oblique binary hit of /work/shared/scenes/rough_oblique.json, with its μ and ω given."""
+    return Scene([[-1.5, 0.0], [1.5, 0.45]], [[2.0, 0.0], [-1.0, 0.0]], [1.0, 2.5], [0.5, 0.4],
+                 restitution=0.9, friction=friction, angular_velocities=spins)
+
+
+def _rough_binary_closed_form(scene, steps):
+    """Frames of one rough hit of two free disks, DESIGN §1 by hand: (pos, vel, ω, angle, regime).
+
+    Contact time from the constant velocities, J_n of eq. 4, slip s = (v2 − v1)·t − ω1 r1 − ω2 r2,
+    J_t = −sign(s) min(μ J_n, m_t |s|) on the second disk along t = (−n_y, n_x).
+    """
+    p, v, w = scene.positions, scene.velocities, scene.angular_velocities
+    m, r, inertia, e, mu = scene.masses, scene.radii, scene.inertia, scene.restitution, scene.friction
+    d, u, reach = p[1] - p[0], v[1] - v[0], r[0] + r[1]
+    b, a, c = d @ u, u @ u, d @ d - reach**2
+    t_hit = (-b - math.sqrt(b * b - a * c)) / a
+    n = (d + u * t_hit) / reach
+    tangent = np.array([-n[1], n[0]])
+    jn = -(1 + e) * (u @ n) / (1 / m[0] + 1 / m[1])
+    slip = u @ tangent - w[0] * r[0] - w[1] * r[1]
+    m_t = 1 / (1 / m[0] + 1 / m[1] + r[0] ** 2 / inertia[0] + r[1] ** 2 / inertia[1])
+    jt = -math.copysign(min(mu * jn, m_t * abs(slip)), slip)
+    j = jn * n + jt * tangent
+    v_after = v + np.array([-j / m[0], j / m[1]])
+    w_after = w - r * jt / inertia
+    assert (v_after[1] - v_after[0]) @ n > 0, "they separate: one hit only"
+    t = np.arange(steps + 1)[:, None] * scene.dt
+    before = t < t_hit
+    pos = np.where(before[..., None], p + v * t[..., None], p + v * t_hit + v_after * (t - t_hit)[..., None])
+    vel = np.where(before[..., None], v, v_after)
+    spin = np.where(before, w, w_after)
+    angle = np.where(before, w * t, w * t_hit + w_after * (t - t_hit))
+    return pos, vel, spin, angle, "stick" if m_t * abs(slip) <= mu * jn else "slide"
+
+
+@pytest.mark.parametrize("friction, spins, regime", [(0.4, [3.0, -1.0], "stick"),  # the shared scene
+                                                     (0.2, [20.0, 5.0], "slide")])
+def test_rough_oblique_hit_matches_closed_form(friction, spins, regime):
+    scene = _rough_pair(friction, spins)
+    pos, vel, spin, angle, found = _rough_binary_closed_form(scene, 50)
+    assert found == regime
+    traj = rollout(scene, 50, substeps=1000)
+    assert traj.collisions == 1
+    assert traj.angular_velocities.shape == traj.angles.shape == (51, 2)
+    np.testing.assert_array_equal(traj.angular_velocities[0], spins)
+    np.testing.assert_array_equal(traj.angles[0], 0.0)
+    np.testing.assert_allclose(traj.positions, pos, rtol=0, atol=ROUGH_POS_TOL)
+    np.testing.assert_allclose(traj.angular_velocities, spin, rtol=0, atol=ROUGH_SPIN_TOL)
+    np.testing.assert_allclose(traj.angles, angle, rtol=0, atol=ROUGH_SPIN_TOL)
+    spin_energy = 0.5 * (scene.inertia * traj.angular_velocities**2).sum(-1)
+    energy = q.kinetic_energy(traj.velocities, scene.masses) + spin_energy
+    assert energy[-1] < energy[0]  # e = 0.9 and friction: never rises
+
+
+def test_rough_space_has_sqrt_mu_shapes_and_half_m_r2_moments():
+    scene = Scene([[0, 0], [2, 0]], [[1, 0], [0, 0]], [1, 3], [0.5, 0.4], box=(-3, -3, 3, 3),
+                  friction=0.36, angular_velocities=[2.0, -1.0])
+    space, bodies, _ = build_space(scene, PRESETS["corrected"])
+    np.testing.assert_allclose([b.moment for b in bodies], scene.inertia, rtol=1e-15)
+    assert [b.angular_velocity for b in bodies] == [2.0, -1.0]
+    assert {round(shape.friction, 15) for shape in space.shapes} == {0.6}  # disks and walls: sqrt(μ)
+    naive_space, _, _ = build_space(scene, PRESETS["naive"])
+    assert {shape.friction for shape in naive_space.shapes} == {0.36}  # the newcomer's μ per shape
+
+
+@pytest.mark.parametrize("rule, expected", [("sqrt", 0.4), ("raw", 0.16)])
+def test_rough_wall_hit_friction(rule, expected):
+    """A disk sliding along a wall (v_t = 4 m/s against v_n = 1 m/s): walls get the rule too."""
+    scene = Scene([[0, 0]], [[1, 4]], [1], [0.5], box=(-2, -20, 2, 20), friction=0.4)
+    traj = rollout(scene, 25, friction_rule=rule)
+    dv = traj.velocities[-1, 0] - traj.velocities[0, 0]
+    assert traj.wall_collisions == 1
+    assert abs(dv[1]) / abs(dv[0]) == pytest.approx(expected, abs=MU_TOL)
+
+
+def test_spin_without_friction_turns_freely_and_moves_as_smooth():
+    smooth = Scene([[0, 0], [2.5, 0.6]], [[2, 0], [0, 0]], [1, 2], [0.5, 0.5])
+    spinning = Scene(smooth.positions, smooth.velocities, smooth.masses, smooth.radii,
+                     angular_velocities=[3.0, -2.0])
+    traj = rollout(spinning, 15)
+    assert spinning.is_rough and traj.collisions == 1
+    np.testing.assert_allclose(traj.angular_velocities, np.broadcast_to([3.0, -2.0], (16, 2)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(traj.angles, np.outer(np.arange(16) * 0.1, [3.0, -2.0]), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(traj.positions, rollout(smooth, 15).positions, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("preset", ["corrected", "naive"])
+def test_smooth_scene_unchanged_by_rough_fields_at_defaults(preset):
+    free = _free_scenes(2, seed=4)
+    boxed = sample_scenes(SamplerConfig(n_bodies=(5,), box=(-5, -5, 5, 5), steps=10), 2, 8)
+    for scene in free + boxed:
+        explicit = Scene(scene.positions, scene.velocities, scene.masses, scene.radii, scene.restitution,
+                         scene.box, scene.steps, scene.dt, friction=0.0, angular_velocities=np.zeros(scene.n))
+        a, b = rollout(scene, 10, preset), rollout(explicit, 10, preset)
+        assert not explicit.is_rough and a.angular_velocities is None and a.angles is None
+        assert b.angular_velocities is None and b.angles is None
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.velocities, b.velocities)
+        assert (a.collisions, a.wall_collisions) == (b.collisions, b.wall_collisions)
+    space, bodies, _ = build_space(free[0], PRESETS[preset])
+    assert all(shape.friction == PRESETS[preset].friction for shape in space.shapes)
+    assert all(math.isinf(b.moment) != PRESETS[preset].rotation for b in bodies)
 
 
 def test_corrected_matches_exact_many_scenes_box():
