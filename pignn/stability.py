@@ -2,8 +2,11 @@
                                 [correction=false] [device=cpu|cuda|cuda:N]
 
 How long a learned rollout stays physical: elastic 5-body scenes in a 10 m box, rolled out far
-past the training horizon, each scored by the first frame at which its kinetic energy drifts
-more than 1 % (``pignn.benches.stability``). Prints one summary line.
+past the training horizon, each scored by the first frame at which its energy (translational, plus
+rotational where the rollout spins) drifts more than 1 %, and whether that drift was a gain or a
+loss (``pignn.benches.stability``). Prints one summary line: the frames before a drift (min, median),
+the scenes that never drifted, drifted up and drifted down, the largest gain and loss over the
+whole rollout in %, the diverged rollouts and the seconds.
 
   checkpoint=  a .ckpt from a training run (default: the checkpoint shipped with pignn)
   frames=      frames per rollout (default 2000, 40x the training horizon)
@@ -27,7 +30,7 @@ from pignn.cli.hydra_app import command
 
 @command("pignn.stability", "stability", usage=__doc__)
 def main(args: dict) -> None:
-    from pignn.benches.stability import stable_frames
+    from pignn.benches.stability import stable_frames, summary_line
     from pignn.model.checkpoint import load_model
 
     counts = {k: values.positive_int(k, args[k]) for k in ("frames", "scenes", "bodies")}
@@ -35,7 +38,7 @@ def main(args: dict) -> None:
     model = load_model(values.path("checkpoint", args["checkpoint"]), device=values.device("device", args["device"]),
                        correction=values.boolean("correction", args["correction"]))
     out = stable_frames(model, counts["frames"], counts["scenes"], counts["bodies"], seed)
-    print(f"pignn.stability: {out}")
+    print(f"pignn.stability: {summary_line(out)}")
 
 
 if __name__ == "__main__":
