@@ -3,6 +3,11 @@ hidden: 128
 layers: 3
 heads: 8
 attention: true          # false: plain MessagePassing of the same width (ablation)
+conv: transformer        # with attention: transformer (TransformerConv, edge features) | gat (GATConv, the design
+                         # card's layer) | plain (the same as attention=false)
+response: bounded        # kinematics=events: bounded (energy cannot rise at a contact, for any weights; model/response.py)
+                         # | free (the earlier response: unbounded rebound, free tangential change)
+response_friction: true  # false: the response does not see μ (an ablation)
 decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv) | equivariant (per-node Δv
                          # summed over its edges in their pair frames: rotation-equivariant, momentum not conserved)
 kinematics: events       # events: the impulse decoder answers each contact inside the frame solver's event loop

@@ -12,14 +12,15 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from ..physics.scene import Scene, Trajectory, stack_boxes, stack_scenes
+from ..physics.scene import Scene, Trajectory, stack_boxes, stack_scenes, stack_spins
 from .simulator import LearnedSimulator, State
 
 ROLLOUT_CHUNK = 4096  # scenes per batched rollout; bounds memory for long .jsonl inputs
 
 
-def state_from_scenes(scenes: Sequence[Scene], device="cpu") -> State:
-    """Stack scenes into one batched :class:`State` (float64; box rows NaN for free space)."""
+def state_from_scenes(scenes: Sequence[Scene], device="cpu", rough: bool = False) -> State:
+    """Stack scenes into one batched :class:`State` (float64; box rows NaN for free space); with spin
+    and friction when a scene is rough, or for every batch with ``rough`` (a disk-turning model)."""
     scenes = list(scenes)
     if not scenes:
         raise ValueError("state_from_scenes: no scenes given")
@@ -28,7 +29,12 @@ def state_from_scenes(scenes: Sequence[Scene], device="cpu") -> State:
     restitution = torch.tensor([s.restitution for s in scenes], dtype=torch.float64, device=device)[batch]
     boxes = stack_boxes(scenes)
     box = None if boxes is None else torch.as_tensor(boxes, device=device)
-    return State(pos=pos, vel=vel, mass=mass, radius=radius, restitution=restitution, batch=batch.long(), box=box)
+    spins = stack_spins(scenes)
+    if spins is None and rough:
+        spins = (np.zeros(len(pos)), np.zeros(len(pos)))
+    spin, friction = (None, None) if spins is None else (torch.as_tensor(a, device=device) for a in spins)
+    return State(pos=pos, vel=vel, mass=mass, radius=radius, restitution=restitution, batch=batch.long(), box=box,
+                 spin=spin, friction=friction)
 
 
 def device_of(module: torch.nn.Module) -> torch.device:
@@ -83,10 +89,13 @@ class PretrainedModel:
     @torch.inference_mode()  # the trajectories leave as NumPy: no autograd bookkeeping at all
     def _rollout_chunk(self, scenes: list[Scene], steps: int | None) -> list[Trajectory]:
         want = [s.steps if steps is None else steps for s in scenes]
-        state = state_from_scenes(scenes, self.device)
-        pos, vel, diverged = self.simulator.rollout(state, max(want))
-        pos, vel = pos.cpu().numpy(), vel.cpu().numpy()
+        state = state_from_scenes(scenes, self.device, self.simulator.turns_disks)
+        frames = self.simulator.rollout_frames(state, max(want))
+        pos, vel = frames.pos.cpu().numpy(), frames.vel.cpu().numpy()
+        spin = None if frames.spin is None else frames.spin.cpu().numpy()
+        angle = None if frames.angle is None else frames.angle.cpu().numpy()
         bounds = np.concatenate([[0], np.cumsum([s.n for s in scenes])])
-        return [Trajectory(pos[: t + 1, a:b].copy(), vel[: t + 1, a:b].copy(), dt=self.dt,
-                           diverged=bool(d))
-                for t, a, b, d in zip(want, bounds[:-1], bounds[1:], diverged.tolist())]
+        rough = lambda x, s, t, a, b: x[: t + 1, a:b].copy() if s.is_rough else None
+        return [Trajectory(pos[: t + 1, a:b].copy(), vel[: t + 1, a:b].copy(), dt=self.dt, diverged=bool(d),
+                           angular_velocities=rough(spin, s, t, a, b), angles=rough(angle, s, t, a, b))
+                for s, t, a, b, d in zip(scenes, want, bounds[:-1], bounds[1:], frames.diverged.tolist())]

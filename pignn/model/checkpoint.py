@@ -34,7 +34,9 @@ RENAMED_KEYS = {1: {("model", "residual"): ("model", "correction")}}
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
 CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "correction"): True, ("graph", "contact_chain"): False,
                        ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear",
-                       ("loss", "velocity_l1"): 0.0, ("model", "kinematics"): "frame"}
+                       ("loss", "velocity_l1"): 0.0, ("model", "kinematics"): "frame",
+                       ("model", "response"): "free", ("model", "response_friction"): True,
+                       ("model", "conv"): "transformer"}
 
 
 def checkpoint_kind(cfg: dict) -> str:

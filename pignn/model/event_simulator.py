@@ -45,7 +45,12 @@ class EventSimulator(LearnedSimulator):
 
     def __init__(self, spec: SimulatorSpec | None = None, **changes):
         super().__init__(spec, **changes)
-        self.decoder = ContactResponse(self.spec.hidden, self.spec.hidden)
+        self.decoder = ContactResponse(self.spec.hidden, self.spec.hidden, self.spec.response,
+                                       self.spec.response_friction)
+
+    @property
+    def turns_disks(self) -> bool:
+        return self.spec.response == "bounded"
 
     def forward(self, state: State) -> StepOutput:
         """Predict the frame ``dt`` ahead of ``state``; differentiable w.r.t. the weights.
@@ -56,12 +61,13 @@ class EventSimulator(LearnedSimulator):
         context = LazyContext(self, g, len(state.pos))
         response = lambda contacts: self.decoder(contacts, context.covering(contacts))
         ev = resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch,
-                           state.box, self.dt, state.num_scenes, response=response, neighbours=state.neighbours)
+                           state.box, self.dt, state.num_scenes, response=response, neighbours=state.neighbours,
+                           spin=state.spin, friction=state.friction)
         pos, vel = clamp_to_box(ev.pos, state), ev.vel  # no safety net reads e (DESIGN §4)
         # edge_index: the graph's body-body edges (what message passing ran on, and what the collision
         # loss checks for overlap); pairs: the ones that touched inside the frame
         return StepOutput(pos, vel, ev.vel - state.vel.double(), g.edge_index, int(g.edge_index.shape[1]), ev.pos,
-                          ev.pairs, ev.pair_impulse, ev.wall_body, ev.wall_side, ev.wall_impulse)
+                          ev.pairs, ev.pair_impulse, ev.wall_body, ev.wall_side, ev.wall_impulse, ev.spin, ev.turn)
 
     @torch.no_grad()
     def attention_weights(self, state: State) -> tuple[Tensor, list]:

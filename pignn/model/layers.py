@@ -3,8 +3,9 @@
 One :class:`ProcessorLayer` = edge update (GNS) + node update, both residual
 with LayerNorm. ``attention=True`` swaps the node update's convolution for
 PyG's ``TransformerConv`` (multi-head attention with edge features, the
-cheapest attention layer measured here, DESIGN §10); ``attention=False`` uses
-:class:`PlainConv`, a sum-aggregation MessagePassing of the same width.
+cheapest attention layer measured here, DESIGN §10) or, with ``conv="gat"``, ``GATConv`` (the
+design card's layer, edge features in its attention); ``attention=False`` (or ``conv="plain"``)
+uses :class:`PlainConv`, a sum-aggregation MessagePassing of the same width.
 Every operation is per node, per edge or a sum/softmax over a node's
 neighbours, so the processor is permutation-equivariant.
 """
@@ -12,7 +13,9 @@ from __future__ import annotations
 
 import torch
 from torch import Tensor, nn
-from torch_geometric.nn import MessagePassing, TransformerConv
+from torch_geometric.nn import GATConv, MessagePassing, TransformerConv
+
+CONVS = ("transformer", "gat", "plain")
 
 
 def mlp(inp: int, hidden: int, out: int, norm: bool = False) -> nn.Sequential:
@@ -71,13 +74,20 @@ class ProcessorLayer(nn.Module):
     h (N, H), edge_index (2, E), e (E, H) → (h' (N, H), e' (E, H)).
     """
 
-    def __init__(self, hidden: int, heads: int, attention: bool):
+    def __init__(self, hidden: int, heads: int, attention: bool, conv: str = "transformer"):
         super().__init__()
+        if conv not in CONVS:
+            raise ValueError(f"model.conv must be one of {', '.join(CONVS)}, got {conv!r}")
+        attention = attention and conv != "plain"
         if attention and hidden % heads:
             raise ValueError(f"model.hidden ({hidden}) must be a multiple of model.heads ({heads})")
         self.edge = PairMLP(hidden, hidden, norm=True)
-        self.conv = (TransformerConv(hidden, hidden // heads, heads=heads, edge_dim=hidden)
-                     if attention else PlainConv(hidden))
+        if not attention:
+            self.conv = PlainConv(hidden)
+        elif conv == "gat":
+            self.conv = GATConv(hidden, hidden // heads, heads=heads, edge_dim=hidden, add_self_loops=False)
+        else:
+            self.conv = TransformerConv(hidden, hidden // heads, heads=heads, edge_dim=hidden)
         self.node = mlp(2 * hidden, hidden, hidden, norm=True)
         self.record_attention = False  # set to keep the last attention weights (for figures)
         self.attention: Tensor | None = None  # (E, heads) after a forward with record_attention
@@ -86,7 +96,7 @@ class ProcessorLayer(nn.Module):
         src, dst = edge_index
         a, b = self.edge.node_parts(h)
         e = e + self.edge(e, a.index_select(0, src), b.index_select(0, dst))  # ~3× a[src] on the CPU
-        if self.record_attention and isinstance(self.conv, TransformerConv):
+        if self.record_attention and isinstance(self.conv, (TransformerConv, GATConv)):
             msg, (_, alpha) = self.conv(h, edge_index, e, return_attention_weights=True)
             self.attention = alpha.detach()
         else:

@@ -16,11 +16,11 @@ class EncodeProcess(nn.Module):
     """
 
     def __init__(self, node_dim: int, edge_dim: int, hidden: int = 128, layers: int = 3,
-                 heads: int = 8, attention: bool = True):
+                 heads: int = 8, attention: bool = True, conv: str = "transformer"):
         super().__init__()
         self.node_enc = mlp(node_dim, hidden, hidden, norm=True)
         self.edge_enc = mlp(edge_dim, hidden, hidden, norm=True)
-        self.layers = nn.ModuleList(ProcessorLayer(hidden, heads, attention) for _ in range(layers))
+        self.layers = nn.ModuleList(ProcessorLayer(hidden, heads, attention, conv) for _ in range(layers))
 
     def forward(self, x: Tensor, edge_index: Tensor, edge_attr: Tensor) -> tuple[Tensor, Tensor]:
         h, e = self.node_enc(x), self.edge_enc(edge_attr)

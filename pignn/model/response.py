@@ -2,64 +2,138 @@
 
 The frame solver (``physics/frame_solver.py``) finds each contact of a frame in time order
 and hands it over as :class:`~pignn.physics.frame_solver.Contacts`; this module answers with
-the impulse. Everything the answer depends on is learned: the map from the approach, e and
-the masses to the outgoing relative velocity. What stays structure is units and conservation:
+the impulse. Everything the answer depends on is learned: the map from the approach, the slip,
+e, μ and the masses to the outgoing contact velocity. What stays structure is units and
+conservation. In the pair frame (n first → second body, t = ẑ × n)::
 
-    n, t          the contact normal (first → second body) and its perpendicular
-    u = v₂ − v₁   relative velocity; a = −u·n > 0 the normal approach speed (the unit)
-    x             [u·n/|u|, |u·t|/|u|, e, 4 m_r/(m₁+m₂), wall] and the two bodies' context
-    (g, τ)        = MLP(x)                        g ≥ 0 (softplus), τ free
-    u'            = g a n + (u·t + τ a s) t       s = sign(u·t): mirror-symmetric by construction
-    J             = m_r (u' − u)                  on the second body, −J on the first
+    u = v₂ − v₁         a = −u·n > 0, the normal approach speed
+    s                   the slip of the contact points: u·t − ω₁ r₁ − ω₂ r₂ (u·t for a smooth batch)
+    x                   [a, |s|, σ u·t] / |(a, s)|, a / (a + |s|), e, μ, 4 m_r/(m₁+m₂), wall   (σ = sign s)
+    (g, β)              = MLP(x, context)
+    u_n' = g a          s' = β s                       the outgoing normal speed and slip
+    J_n = m_r (u_n' − u·n)    J_t = m_t (s' − s)       J = J_n n + J_t t on the second body, −J on the first
 
-so total momentum is conserved to round-off for any weights, swapping the two bodies gives the
-same contact, and a wall is the same map with m₁ = ∞ (4 m_r/(m₁+m₂) = 0, m_r = m₂). Hard disks
-have g = e and τ = 0; nothing in here knows that: e enters only as an input.
+with m_t the slip's mass (m_r / 3 for uniform disks, whose r²/I = 2/m; m_r for a smooth batch,
+where no disk turns). The loop applies ±J/m and the torque −r J_t / I, so momentum and angular
+momentum are conserved for any weights.
+
+**Energy cannot rise** (``form="bounded"``, the default). A contact changes the pair's kinetic
+energy, spin included, by exactly ½ m_r (u_n'² − u_n²) + ½ m_t (s'² − s²): the impulse's
+normal and tangential parts decouple for disks. So g ∈ [0, 1] and β ∈ [−1, 1] make every
+contact lose energy or keep it, for any weights; the bounds are clamps, so "keep all of it"
+(g = 1, β = 1) is an output the network reaches exactly, not a limit it approaches, and an
+elastic contact repeated ten thousand times does not drift. g ≥ 0 also means a pair never leaves
+a contact still approaching. ``form="free"`` is the earlier response, kept for the checkpoints
+trained with it: g = softplus (unbounded) and a free tangential change τ of the relative velocity.
+
+Hard disks have g = e, and β = 1 at μ = 0; rough ones stick or slide (Coulomb: β = 0 or
+1 − 3μ(1 + e) a / |s|). Nothing in here knows that: e and μ enter only as inputs, and the
+mirror (s → −s) and the swap of the two bodies give the same contact by construction.
 
 The context of each body is its embedding from the graph network (``network.EncodeProcess``)
-over the frame's contact graph, computed once per frame; a body with no edge has none (zeros),
-and a wall has a learned embedding of its own.
+over the frame's contact graph; a body with no edge has none (zeros), and a wall has a learned
+embedding of its own.
 """
 from __future__ import annotations
 
 import torch
 from torch import Tensor, nn
 
+from ..physics.contact_kernel import tangential_mass
 from ..physics.frame_solver import Contacts
 from ..physics.neighbours import dot
 
-CONTACT_DIM = 5  # the pair-frame features x above, without the context
+FORMS = ("bounded", "free")
+CONTACT_DIM = {"bounded": 9, "free": 5}  # the pair-frame features x, without the context
 MIN_APPROACH = 1e-12  # m/s: the unit a is never 0 (a contact only fires while approaching)
 
 
 def pair_frame_features(c: Contacts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """x (K, 5) float64, the tangent t (K, 2), the approach speed a (K,) and s = sign(u·t) (K,)."""
+    """The free form's x (K, 5) float64, the tangent t (K, 2), the approach speed a (K,) and s = sign(u·t) (K,)."""
     n, u = c.normal, c.rel_vel
-    t = torch.stack([-n[:, 1], n[:, 0]], dim=1)
+    t = c.tangent
     u_n, u_t = dot(u, n), dot(u, t)
     speed = torch.hypot(u_n, u_t).clamp_min(MIN_APPROACH)
     approach = (-u_n).clamp_min(MIN_APPROACH)
     sign = torch.where(u_t < 0, -torch.ones_like(u_t), torch.ones_like(u_t))
-    share = 4.0 * c.reduced_mass / (c.m_first + c.m_second)  # 1 for equal masses, 0 against a wall
-    share = torch.where(c.is_wall, torch.zeros_like(share), share)
-    x = torch.stack([u_n / speed, u_t.abs() / speed, c.restitution, share, c.is_wall.to(u.dtype)], dim=1)
+    x = torch.stack([u_n / speed, u_t.abs() / speed, c.restitution, _mass_share(c), c.is_wall.to(u.dtype)], dim=1)
     return x, t, approach, sign
 
 
-class ContactResponse(nn.Module):
-    """Contacts (K) + per-body context (N, H) → impulse on each contact's second body (K, 2), float64."""
+def _mass_share(c: Contacts) -> Tensor:
+    """4 m_r/(m₁+m₂): 1 for equal masses, 0 against a wall."""
+    share = 4.0 * c.reduced_mass / (c.m_first + c.m_second)
+    return torch.where(c.is_wall, torch.zeros_like(share), share)
 
-    def __init__(self, hidden: int = 128, context: int = 128):
+
+def slip_frame_features(c: Contacts, use_friction: bool = True) -> tuple[Tensor, Tensor, Tensor]:
+    """The bounded form's x (K, 9) float64, the approach speed a (K,) and the slip s (K,)."""
+    u_t = dot(c.rel_vel, c.tangent)
+    slip = c.slip if c.is_rough else u_t
+    approach = (-dot(c.rel_vel, c.normal)).clamp_min(MIN_APPROACH)
+    size = torch.hypot(approach, slip)
+    sign = torch.where(slip < 0, -torch.ones_like(slip), torch.ones_like(slip))
+    friction = c.friction if c.is_rough and use_friction else torch.zeros_like(slip)
+    x = torch.stack([approach / size, slip.abs() / size, sign * u_t / size, approach / (approach + slip.abs()),
+                     c.restitution, friction, _mass_share(c), c.is_wall.to(slip.dtype),
+                     torch.full_like(slip, float(c.is_rough))], dim=1)
+    return x, approach, slip
+
+
+class _ClampPassingGradient(torch.autograd.Function):
+    """x clamped to [lo, hi] exactly, with the gradient of the identity (a straight-through clamp):
+    a contact whose output sits past a bound still learns (a plain clamp's zero gradient there would
+    freeze it, and at the start of training half the outputs lie below 0)."""
+
+    @staticmethod
+    def forward(x: Tensor, lo: float, hi: float) -> Tensor:
+        return x.clamp(lo, hi)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        pass
+
+    @staticmethod
+    def backward(ctx, grad: Tensor):
+        return grad, None, None
+
+
+def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
+    """:class:`_ClampPassingGradient`: the value of ``x.clamp(lo, hi)``, the gradient of ``x``."""
+    return _ClampPassingGradient.apply(x, lo, hi)
+
+
+class ContactResponse(nn.Module):
+    """Contacts (K) + per-body context (N, H) → impulse on each contact's second body (K, 2), float64.
+
+    ``form``: ``bounded`` (energy cannot rise; see the module docstring) or ``free`` (the earlier
+    response). ``use_friction=False`` hides μ from the network (an ablation)."""
+
+    def __init__(self, hidden: int = 128, context: int = 128, form: str = "bounded", use_friction: bool = True):
         super().__init__()
-        self.context = context
+        if form not in FORMS:
+            raise ValueError(f"model.response must be one of {', '.join(FORMS)}, got {form!r}")
+        self.context, self.form, self.use_friction = context, form, use_friction
         self.wall = nn.Parameter(torch.zeros(context))
-        self.head = nn.Sequential(nn.Linear(CONTACT_DIM + 2 * context, hidden), nn.SiLU(),
+        self.head = nn.Sequential(nn.Linear(CONTACT_DIM[form] + 2 * context, hidden), nn.SiLU(),
                                   nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 2))
 
     def forward(self, c: Contacts, h: Tensor | None) -> Tensor:
+        return self._bounded(c, h) if self.form == "bounded" else self._free(c, h)
+
+    def _bounded(self, c: Contacts, h: Tensor | None) -> Tensor:
+        x, approach, slip = slip_frame_features(c, self.use_friction)
+        out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
+        rebound, keep = clamp_passing_gradient(out[:, 0], 0.0, 1.0), clamp_passing_gradient(out[:, 1], -1.0, 1.0)
+        m_r = c.reduced_mass
+        m_slip = tangential_mass(m_r) if c.is_rough else m_r
+        j_n = m_r * (rebound + 1.0) * approach
+        j_t = m_slip * (keep - 1.0) * slip
+        return j_n[:, None] * c.normal + j_t[:, None] * c.tangent
+
+    def _free(self, c: Contacts, h: Tensor | None) -> Tensor:
         x, t, approach, sign = pair_frame_features(c)
-        ctx = self._context(c, h, len(x), x.device)
-        out = self.head(torch.cat([x.float(), ctx], dim=1)).double()
+        out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
         g, tau = nn.functional.softplus(out[:, 0]), out[:, 1]
         u = c.rel_vel
         u_out = (g * approach)[:, None] * c.normal + (dot(u, t) + tau * approach * sign)[:, None] * t

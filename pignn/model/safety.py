@@ -6,7 +6,7 @@ a rollout that blows up is held and reported, whatever the network predicts.
 from __future__ import annotations
 
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import torch
@@ -18,13 +18,26 @@ from .state import State, StepOutput
 DIVERGE_FACTOR = 100.0  # a scene whose speed exceeds this × its initial max speed has diverged
 
 
+@dataclass
+class RolloutFrames:
+    """A batched rollout: pos, vel (T+1, N, 2) float64, diverged (B,) bool; frame 0 = input. Rough
+    disks: spin (T+1, N) and angle (T+1, N) (0 at frame 0); None for a smooth batch."""
+
+    pos: Tensor
+    vel: Tensor
+    diverged: Tensor
+    spin: Tensor | None = None
+    angle: Tensor | None = None
+
+
 def guarded_rollout(step: Callable[[State], StepOutput], state: State, steps: int,
-                    vel_scale: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """positions (T+1, N, 2), velocities (T+1, N, 2) float64, diverged (B,) bool; frame 0 = input.
+                    vel_scale: Tensor) -> RolloutFrames:
+    """The frames of ``steps`` calls of ``step`` from ``state`` (see :class:`RolloutFrames`).
 
     A scene whose state turns non-finite or whose speed exceeds DIVERGE_FACTOR × its initial max
     speed (at least × the fitted velocity scale ``vel_scale``) is marked diverged and held at its
-    last good state; one warning names how many scenes diverged.
+    last good state; one warning names how many scenes diverged. A model that does not turn disks
+    (its step gives no spin) keeps each ω and turns it at that rate.
     """
     b = state.num_scenes
     speed0 = state.vel.double().norm(dim=1)
@@ -34,10 +47,17 @@ def guarded_rollout(step: Callable[[State], StepOutput], state: State, steps: in
     diverged = torch.zeros(b, dtype=torch.bool, device=speed0.device)
     cur = replace(state, pos=state.pos.double(), vel=state.vel.double(), neighbours=NeighbourList())
     ps, vs = [cur.pos], [cur.vel]
+    rough = state.spin is not None
+    if rough:
+        cur = replace(cur, spin=state.spin.double(), friction=state.friction.double())
+        ws, angles = [cur.spin], [torch.zeros_like(cur.spin)]
     for _ in range(steps):
         out = step(cur)
         ok = torch.isfinite(out.pos).all(1) & torch.isfinite(out.vel).all(1)
         ok &= out.vel.norm(dim=1) <= limit[state.batch]  # NaN compares False
+        if rough:
+            spin, turn = (cur.spin, cur.spin * step.dt) if out.spin is None else (out.spin, out.turn)
+            ok &= torch.isfinite(spin) & torch.isfinite(turn)
         bad = torch.zeros(b, dtype=torch.bool, device=ok.device).index_put(
             (state.batch[~ok],), torch.tensor(True, device=ok.device))
         diverged |= bad
@@ -45,11 +65,17 @@ def guarded_rollout(step: Callable[[State], StepOutput], state: State, steps: in
         cur = replace(cur, pos=torch.where(hold, cur.pos, out.pos), vel=torch.where(hold, cur.vel, out.vel))
         ps.append(cur.pos)
         vs.append(cur.vel)
+        if rough:
+            cur = replace(cur, spin=torch.where(hold[:, 0], cur.spin, spin))
+            ws.append(cur.spin)
+            angles.append(torch.where(hold[:, 0], angles[-1], angles[-1] + turn))
     if diverged.any():
         warnings.warn(f"learned rollout: {int(diverged.sum())} of {b} scenes diverged "
                       f"(non-finite or > {DIVERGE_FACTOR:g}x initial speed); held at their "
                       "last good state", RuntimeWarning, stacklevel=3)
-    return torch.stack(ps), torch.stack(vs), diverged
+    if not rough:
+        return RolloutFrames(torch.stack(ps), torch.stack(vs), diverged)
+    return RolloutFrames(torch.stack(ps), torch.stack(vs), diverged, torch.stack(ws), torch.stack(angles))
 
 
 def clamp_to_box(pos: Tensor, state: State) -> Tensor:

@@ -38,7 +38,7 @@ from ..graphs.normalise import Normaliser, RunningMoments
 from .decoders import DECODERS, ImpulseDecoder
 from .frame_graph import FrameGraph, frame_graph
 from .network import EncodeProcess, recording_attention
-from .safety import guarded_rollout, keep_in_box
+from .safety import RolloutFrames, guarded_rollout, keep_in_box
 from .spec import SimulatorSpec
 from .state import State, StepOutput
 
@@ -65,7 +65,7 @@ class LearnedSimulator(nn.Module):
         self.spec = spec
         self.normaliser = Normaliser(NODE_DIM[spec.features], EDGE_DIM[spec.features])
         self.network = EncodeProcess(NODE_DIM[spec.features], EDGE_DIM[spec.features], spec.hidden, spec.layers,
-                                     spec.heads, spec.attention)
+                                     spec.heads, spec.attention, spec.conv)
         decoder_args = {"form": spec.impulse_form} if spec.decoder == "impulse" else {}
         self.decoder = DECODERS[spec.decoder](spec.hidden, prior=spec.prior, scale=spec.impulse_scale,
                                               **decoder_args)
@@ -78,6 +78,12 @@ class LearnedSimulator(nn.Module):
     @property
     def dt(self) -> float:
         return float(self.spec.dt)
+
+    @property
+    def turns_disks(self) -> bool:
+        """Whether the model's contacts turn disks (a rough-disk response): its state then always
+        carries ω and μ, zeros for a smooth scene, in training and in rollouts alike."""
+        return False
 
     @property
     def prior(self) -> bool:
@@ -173,5 +179,10 @@ class LearnedSimulator(nn.Module):
     def rollout(self, state: State, steps: int) -> tuple[Tensor, Tensor, Tensor]:
         """positions (T+1, N, 2), velocities (T+1, N, 2) float64, diverged (B,) bool; frame 0 = input.
         A scene that diverges is held at its last good state, with one warning (``safety.guarded_rollout``)."""
+        frames = self.rollout_frames(state, steps)
+        return frames.pos, frames.vel, frames.diverged
+
+    def rollout_frames(self, state: State, steps: int) -> RolloutFrames:
+        """:meth:`rollout` with the spins and angles of a rough batch (:class:`safety.RolloutFrames`)."""
         with torch.set_grad_enabled(self.training and torch.is_grad_enabled()):
             return guarded_rollout(self, state, steps, self.normaliser.vel_scale)

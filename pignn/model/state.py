@@ -13,7 +13,9 @@ class State:
     """A batch of scenes at one frame. pos, vel (N, 2) float64; mass, radius, restitution (N,)
     float64 (restitution: the scene's e per body); batch (N,) long; box (B, 4) float64 with
     NaN rows for free-space scenes, or None when no scene has a box. ``neighbours``: the frame
-    solver's neighbour list a rollout keeps from frame to frame (``physics.neighbours``), or None."""
+    solver's neighbour list a rollout keeps from frame to frame (``physics.neighbours``), or None.
+    Rough disks (None when every scene of the batch is smooth): spin ω (N,) rad/s and friction,
+    the scene's μ per body (N,)."""
 
     pos: Tensor
     vel: Tensor
@@ -23,14 +25,17 @@ class State:
     batch: Tensor
     box: Tensor | None = None
     neighbours: NeighbourList | None = field(default=None, compare=False, repr=False)
+    spin: Tensor | None = None
+    friction: Tensor | None = None
 
     @property
     def num_scenes(self) -> int:
         return len(self.box) if self.box is not None else int(self.batch.max()) + 1 if len(self.batch) else 0
 
     def to(self, device) -> "State":
-        return State(*(None if t is None else t.to(device) for t in
-                       (self.pos, self.vel, self.mass, self.radius, self.restitution, self.batch, self.box)))
+        moved = lambda t: None if t is None else t.to(device)
+        return State(*(moved(t) for t in (self.pos, self.vel, self.mass, self.radius, self.restitution, self.batch,
+                                          self.box)), spin=moved(self.spin), friction=moved(self.friction))
 
 
 @dataclass
@@ -40,7 +45,8 @@ class StepOutput:
     edge_index (2, E) body–body edges (builders' layout), num_edges = E;
     pairs (2, P) the undirected body–body pairs and impulse (P, 2) the impulse on pairs[1]
     (−impulse on pairs[0]; None for the node decoder); wall_body, wall_side (K,) the wall
-    contacts and wall_impulse (K, 2) the impulse each wall gives its body."""
+    contacts and wall_impulse (K, 2) the impulse each wall gives its body. Rough disks: spin ω (N,)
+    at the end of the frame and turn (N,) the angle turned in it (None for a smooth batch)."""
 
     pos: Tensor
     vel: Tensor
@@ -53,6 +59,8 @@ class StepOutput:
     wall_body: Tensor
     wall_side: Tensor
     wall_impulse: Tensor | None
+    spin: Tensor | None = None
+    turn: Tensor | None = None
 
     @property
     def num_wall_contacts(self) -> int:

@@ -8,6 +8,8 @@ from __future__ import annotations
 from ..graphs.features import FEATURE_KINDS
 from ..model.checkpoint import KINEMATICS, kinematics_problem
 from ..model.decoders import DECODERS as _DECODERS, FORMS, SCALES
+from ..model.layers import CONVS
+from ..model.response import FORMS as RESPONSE_FORMS
 from .losses import WEIGHTED_TERMS
 
 ENGINES = ("pymunk", "exact")
@@ -76,6 +78,14 @@ def box(value):
     return "must be null or [xmin, ymin, xmax, ymax] with xmax > xmin, ymax > ymin"
 
 
+def friction(value):
+    """Rough disks' μ: null (smooth), one μ >= 0, or [low, high] with 0 <= low <= high."""
+    one = isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 0
+    if value is None or one or span(0)(value) is None:
+        return None
+    return "must be null, a number >= 0 or [low, high] with 0 <= low <= high"
+
+
 def optional(check):
     return lambda value: None if value is None else check(value)
 
@@ -91,6 +101,7 @@ SCHEMA = {
     "data.dt": number(0, strict_low=True), "data.steps": integer(1), "data.substeps": integer(1),
     "data.batch_size": integer(1), "data.quiet_share": number(0, 1),
     "data.box": box, "data.box_share": number(0, 1),
+    "data.friction": friction, "data.spin": number(0),  # rough disks (DESIGN §1): μ range, ω std (rad/s)
     "data.gen_workers": integer(1), "data.loader_workers": integer(0),
     "data.workers": optional(integer(1)), "data.num_workers": optional(integer(0)),  # old names, still read
     "graph.kind": choice(GRAPH_KINDS), "graph.features": choice(FEATURES),
@@ -98,6 +109,7 @@ SCHEMA = {
     "graph.contact_chain": boolean,
     "model.hidden": integer(1), "model.layers": integer(0), "model.heads": integer(1),
     "model.attention": boolean, "model.decoder": choice(DECODERS),
+    "model.conv": choice(CONVS), "model.response": choice(RESPONSE_FORMS), "model.response_friction": boolean,
     "model.impulse_scale": choice(SCALES), "model.impulse_form": choice(FORMS),
     "model.kinematics": choice(KINEMATICS), "model.prior": boolean, "model.correction": boolean,
     **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise")}, "loss.augment": boolean,

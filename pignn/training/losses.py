@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import torch
 
-from ..physics.contact_kernel import kinetic_energy, momentum
+from ..physics.contact_kernel import kinetic_energy, momentum, rotational_energy
 
 VELOCITY_SCALE = 1.0  # m/s: speeds in the default data are 0.5–3 m/s
 TERMS = ("pred", "velocity_l1", "energy", "momentum", "collision")
@@ -47,13 +47,20 @@ def wall_penetration(pos, radius, box, batch):
 
 
 def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_graphs,
-               edge_index, box, energy_scale, momentum_scale) -> dict:
-    """Every loss term for one predicted frame, each a scalar tensor."""
+               edge_index, box, energy_scale, momentum_scale, spins=None) -> dict:
+    """Every loss term for one predicted frame, each a scalar tensor. ``spins``: (predicted ω, true ω)
+    (N,) each for rough disks: the rim-speed error |ω̂ − ω| r joins the velocity error, and the energy
+    counts ½ I ω²."""
     miss = ((pred_vel - true_vel) ** 2).sum(-1) / VELOCITY_SCALE**2
+    if spins is not None:
+        miss = miss + ((spins[0] - spins[1]) * radius) ** 2 / VELOCITY_SCALE**2
     pred = miss + ((pred_pos - true_pos) ** 2).sum(-1) / radius**2
     velocity_l1 = (miss + L1_SMOOTH**2).sqrt() - L1_SMOOTH
-    d_energy = (kinetic_energy(pred_vel, mass, batch, num_graphs)
-                - kinetic_energy(true_vel, mass, batch, num_graphs)).abs() / energy_scale
+    d_energy = kinetic_energy(pred_vel, mass, batch, num_graphs) - kinetic_energy(true_vel, mass, batch, num_graphs)
+    if spins is not None:
+        d_energy = d_energy + (rotational_energy(spins[0], mass, radius, batch, num_graphs)
+                               - rotational_energy(spins[1], mass, radius, batch, num_graphs))
+    d_energy = d_energy.abs() / energy_scale
     d_mom = (momentum(pred_vel, mass, batch, num_graphs)
              - momentum(true_vel, mass, batch, num_graphs)).norm(dim=-1) / momentum_scale
     pen = pair_penetration(pred_pos, radius, edge_index)

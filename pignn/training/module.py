@@ -13,18 +13,29 @@ from torch_geometric.data import Batch
 from ..data.datamodule import epoch_seed
 from ..model.checkpoint import load_weights, schema_entry, simulator_from_config
 from ..model.simulator import State
-from ..physics.contact_kernel import kinetic_energy, momentum_scale
+from ..physics.contact_kernel import kinetic_energy, momentum_scale, rotational_energy
 from ..physics.symmetry import random_turns, turned
 from . import losses
 
 log = logging.getLogger(__name__)
 
 
-def state_of(batch, frame: int = 0) -> State:
-    """The State of a PyG batch of windows or rollouts at ``frame``."""
+def state_of(batch, frame: int = 0, turns_disks: bool = False) -> State:
+    """The State of a PyG batch of windows or rollouts at ``frame``; rough (spin and friction) when the
+    data holds spins, or with ω = 0 and μ = 0 for a model that turns disks (``turns_disks``)."""
     box = batch.box if torch.isfinite(batch.box).any() else None
+    spin, friction = true_spin(batch, frame, turns_disks), None
+    if spin is not None:
+        friction = batch.friction if "friction" in batch else torch.zeros_like(spin)
     return State(pos=batch.pos[:, frame], vel=batch.vel[:, frame], mass=batch.mass, radius=batch.radius,
-                 restitution=batch.restitution, batch=batch.batch, box=box)
+                 restitution=batch.restitution, batch=batch.batch, box=box, spin=spin, friction=friction)
+
+
+def true_spin(batch, frame: int, turns_disks: bool):
+    """ω (N,) of the data at ``frame``: its spins, zeros for smooth data a disk-turning model reads, else None."""
+    if "spin" in batch:
+        return batch.spin[:, frame]
+    return batch.pos.new_zeros(len(batch.pos)) if turns_disks else None
 
 
 class PIGNNModule(L.LightningModule):
@@ -54,23 +65,29 @@ class PIGNNModule(L.LightningModule):
     def _step(self, batch, stage: str):
         if stage == "train" and self.augment:
             batch = self._turned(batch)
-        state = state_of(batch, 0)
+        rough = self.sim.turns_disks
+        state = state_of(batch, 0, rough)
         if stage == "train" and self.noise > 0:
             noise = torch.randn(state.pos.shape, generator=self._noise_gen, dtype=state.pos.dtype)
             state.pos = state.pos + self.noise * noise.to(state.pos.device)
-        e_scale = kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
+        e_scale = kinetic_energy(state.vel, state.mass, state.batch, batch.num_graphs)
+        if state.spin is not None:
+            e_scale = e_scale + rotational_energy(state.spin, state.mass, state.radius, state.batch, batch.num_graphs)
+        e_scale = e_scale.clamp_min(1e-12)
         p_scale = momentum_scale(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
         totals = dict.fromkeys(losses.TERMS, 0.0)
         frames = batch.pos.shape[1] - 1
         for k in range(1, frames + 1):
             out = self.sim(state)
+            spins = None if state.spin is None else (out.spin, true_spin(batch, k, rough))
             terms = losses.step_terms(out.pos_raw, out.vel, batch.pos[:, k], batch.vel[:, k], state.mass,
                                       state.radius, state.batch, batch.num_graphs, out.edge_index,
-                                      state.box, e_scale, p_scale)
+                                      state.box, e_scale, p_scale, spins)
             for name, value in terms.items():
                 totals[name] = totals[name] + value / frames
             state = State(pos=out.pos, vel=out.vel, mass=state.mass, radius=state.radius,
-                          restitution=state.restitution, batch=state.batch, box=state.box)
+                          restitution=state.restitution, batch=state.batch, box=state.box,
+                          spin=out.spin, friction=state.friction)
         loss = sum(self.weights[name] * value for name, value in totals.items())
         if stage == "train":
             self._check_finite(totals)
@@ -168,7 +185,7 @@ class PIGNNModule(L.LightningModule):
         metric = RolloutMetrics(sync_on_compute=False)
         for lo in range(0, len(scenes), chunk):
             batch = Batch.from_data_list(scenes[lo:lo + chunk]).to(self.device)
-            pos, vel, _ = self.sim.rollout(state_of(batch, 0), batch.pos.shape[1] - 1)
+            pos, vel, _ = self.sim.rollout(state_of(batch, 0, self.sim.turns_disks), batch.pos.shape[1] - 1)
             box = batch.box if torch.isfinite(batch.box).any() else None
             metric.update(pos, vel, batch.pos.transpose(0, 1), batch.vel.transpose(0, 1), batch.mass,
                           batch.radius, batch.batch, box, batch.restitution[batch.ptr[:-1]])
@@ -204,7 +221,7 @@ class PIGNNModule(L.LightningModule):
 
         scene = data_to_scene(data, self.sim.dt)
         batch = Batch.from_data_list([data]).to(self.device)
-        pos, vel, _ = self.sim.rollout(state_of(batch, 0), batch.pos.shape[1] - 1)
+        pos, vel, _ = self.sim.rollout(state_of(batch, 0, self.sim.turns_disks), batch.pos.shape[1] - 1)
         from ..physics.scene import Trajectory
 
         truth = Trajectory(data.pos.transpose(0, 1).numpy(), data.vel.transpose(0, 1).numpy(), scene.dt)

@@ -1,0 +1,140 @@
+"""The learned response cannot create energy, for any weights (``model/response.py``, form "bounded").
+
+Each check draws random weights (scaled up so that the raw outputs sweep far past both bounds)
+and runs them through the frame solver on single contacts, chains, a disk squeezed by two at the
+same instant, walls and rough contacts: the energy of every contact's pair, spin included, after
+the impulse is at most the energy before (+1e-12 relative), and so is every frame's. The earlier
+"free" response fails the same check, so the check binds.
+"""
+import numpy as np
+import pytest
+import torch
+
+from pignn import Scene
+from pignn.model.api import state_from_scenes
+from pignn.model.event_simulator import EventSimulator
+from pignn.model.response import ContactResponse
+from pignn.physics import frame_solver as fs
+from pignn.physics.contact_kernel import kinetic_energy, rotational_energy, tangent_of
+from pignn.physics.neighbours import dot
+
+ENERGY_TOL = 1e-12  # relative: round-off of one contact
+
+
+def _random_response(seed: int, form: str = "bounded", gain: float = 20.0) -> ContactResponse:
+    torch.manual_seed(seed)
+    resp = ContactResponse(hidden=16, context=0, form=form)
+    with torch.no_grad():
+        resp.head[-1].weight.mul_(gain)
+        resp.head[-1].bias.uniform_(-3.0, 3.0)
+    return resp
+
+
+def contact_energy_change(c, impulse: torch.Tensor) -> torch.Tensor:
+    """ΔE (K,) of each contact's two bodies from the impulse on the second (−on the first): the
+    relative motion ½ m_r |u|² and, for rough contacts, ½ I ω² of both (I = ½ m r²; a wall has none)."""
+    m_r = c.reduced_mass
+    u_after = c.rel_vel + impulse / m_r[:, None]
+    change = 0.5 * m_r * (dot(u_after, u_after) - dot(c.rel_vel, c.rel_vel))
+    if c.is_rough:
+        j_t = dot(impulse, tangent_of(c.normal))
+        for spin, r, m in ((c.spin_first, c.r_first, c.m_first), (c.spin_second, c.r_second, c.m_second)):
+            inertia = torch.where(torch.isfinite(m), 0.5 * m * r**2, torch.zeros_like(m))
+            turned = spin - torch.where(inertia > 0, r * j_t / inertia.clamp_min(1e-300), torch.zeros_like(m))
+            change = change + 0.5 * inertia * (turned**2 - spin**2)
+    return change
+
+
+def _energy(state, spin=None) -> torch.Tensor:
+    e = kinetic_energy(state[1], state[2], state[5], int(state[5].max()) + 1)
+    if spin is not None:
+        e = e + rotational_energy(spin, state[2], state[3], state[5], int(state[5].max()) + 1)
+    return e
+
+
+def _scenes(rough: bool) -> list[Scene]:
+    rng = np.random.default_rng(11)
+    spin = (lambda n: rng.normal(0.0, 3.0, n)) if rough else (lambda n: np.zeros(n))
+    mu = (lambda: float(rng.uniform(0.05, 1.0))) if rough else (lambda: 0.0)
+    scenes = [
+        # a single oblique contact, unequal masses
+        Scene([[0.0, 0.0], [1.5, 0.4]], [[2.0, 0.0], [-1.0, 0.3]], [1.0, 3.0], [0.5, 0.4], restitution=0.9,
+              friction=mu(), angular_velocities=spin(2)),
+        # a chain: 0 hits 1, which hits 2 inside the frame
+        Scene([[0.0, 0.0], [0.62, 0.03], [1.25, -0.02]], [[3.0, 0.2], [0.0, 0.0], [0.0, 0.1]], [1.0, 2.0, 1.5],
+              [0.3, 0.3, 0.3], restitution=1.0, friction=mu(), angular_velocities=spin(3)),
+        # a light disk at rest squeezed by two heavy ones at the same instant
+        Scene([[-1.1, 0.0], [0.0, 0.0], [1.1, 0.0]], [[2.0, 0.0], [0.0, 0.0], [-2.0, 0.0]], [5.0, 0.5, 5.0],
+              [0.5, 0.4, 0.5], restitution=1.0, friction=mu(), angular_velocities=spin(3)),
+        # walls: a corner hit and a grazing one
+        Scene([[4.45, 4.45], [-4.5, 0.0]], [[2.0, 2.5], [-1.5, 0.2]], [1.0, 2.0], [0.4, 0.45], restitution=1.0,
+              box=(-5.0, -5.0, 5.0, 5.0), friction=mu(), angular_velocities=spin(2)),
+    ]
+    return scenes
+
+
+@pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
+@pytest.mark.parametrize("seed", range(6))
+def test_no_contact_and_no_frame_gains_energy_for_random_weights(seed, rough):
+    worst, contacts = _worst_gain(_random_response(seed), rough)
+    assert contacts >= 5  # over five frames: single, chain, squeezed and wall contacts
+    assert worst <= ENERGY_TOL, worst
+
+
+def test_the_free_response_fails_the_same_check():
+    worst = max(_worst_gain(_random_response(seed, form="free"), rough=False)[0] for seed in range(6))
+    assert worst > 1e-3  # an unbounded rebound creates energy: the check above binds
+
+
+def _worst_gain(resp: ContactResponse, rough: bool) -> tuple[float, int]:
+    """The largest relative energy gain of any contact or frame, and how many contacts were checked."""
+    state = state_from_scenes(_scenes(rough), rough=True)
+    gains, count = [], 0
+
+    def spy(c):
+        nonlocal count
+        j = resp(c, None)
+        scale = 0.5 * c.reduced_mass * dot(c.rel_vel, c.rel_vel)
+        if c.is_rough:
+            scale = scale + 0.25 * c.m_second * (c.r_second * c.spin_second) ** 2
+        gains.append((contact_energy_change(c, j) / scale).max().item())
+        count += len(j)
+        return j
+
+    pos, vel, spin = state.pos, state.vel, state.spin
+    for _ in range(5):  # five frames: the contacts of later frames meet outputs of earlier ones
+        args = (pos, vel, state.mass, state.radius, state.restitution, state.batch)
+        before = _energy(args, spin)
+        with torch.no_grad():
+            out = fs.resolve_frame(*args, state.box, 0.1, state.num_scenes, response=spy, spin=spin,
+                                   friction=state.friction)
+        pos, vel, spin = out.pos, out.vel, out.spin
+        gains.append(((_energy((pos, vel, *args[2:]), spin) - before) / before).max().item())
+    return max(gains), count
+
+
+def test_an_elastic_output_at_the_bound_keeps_the_energy_exactly():
+    # weights that put g and β past 1 on every contact: the contact is exactly elastic and frictionless
+    resp = ContactResponse(hidden=8, context=0)
+    with torch.no_grad():
+        for layer in resp.head:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+        resp.head[-1].bias.fill_(5.0)
+    state = state_from_scenes(_scenes(False), rough=True)
+    args = (state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch)
+    with torch.no_grad():
+        out = fs.resolve_frame(*args, state.box, 0.1, state.num_scenes, response=lambda c: resp(c, None),
+                               spin=state.spin, friction=state.friction)
+        ref = fs.resolve_frame(*args, state.box, 0.1, state.num_scenes)  # eq. 4 at e = 1 (these scenes' e)
+    elastic = state.restitution == 1.0
+    assert torch.allclose(out.vel[elastic], ref.vel[elastic], atol=1e-14, rtol=0)
+    assert torch.equal(out.spin, torch.zeros_like(out.spin))
+
+
+def test_a_disk_turning_model_rolls_out_a_smooth_scene_with_spins_kept_internally():
+    sim = EventSimulator(hidden=16, layers=1, heads=2)
+    assert sim.turns_disks
+    state = state_from_scenes(_scenes(False)[:1], rough=sim.turns_disks)
+    frames = sim.rollout_frames(state, 3)
+    assert frames.spin is not None and frames.spin.shape == (4, 2)
