@@ -13,6 +13,8 @@ mass: [0.5, 5.0]         # kg
 radius: [0.2, 1.0]       # m
 speed: [0.5, 3.0]        # m/s
 restitution: [1.0, 1.0]  # drawn uniformly per scene
+friction: null           # rough disks (DESIGN §1): null (smooth) or [low, high], μ drawn uniformly per scene
+spin: 0.0                # rad/s: the std of each disk's ω, drawn N(0, spin²) (0: no spin); DESIGN §6 rough: 2.0
 box: null                # null (free space) or [xmin, ymin, xmax, ymax]
 box_share: 1.0           # with a box: the share of scenes placed in it (the rest in free space)
 pileup_share: 0.0        # share of the free-space scenes drawn as pile-ups (all aimed at one point: chains)

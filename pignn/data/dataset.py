@@ -35,12 +35,12 @@ FORMAT_VERSION = 1  # bump when the on-disk layout changes
 SPLITS = ("train", "val", "test")
 GENERATOR_KEYS = ("engine", "substeps", "seed", "n_train", "n_val", "n_test", "n_bodies", "test_n_bodies",
                   "mass", "radius", "speed", "restitution", "box", "box_share", "steps", "dt",
-                  "pileup_share", "pileup_n_bodies", "layout", "mixture")
+                  "pileup_share", "pileup_n_bodies", "layout", "mixture", "friction", "spin")
 # options added after the first datasets: left out of the hash at their default, so adding
 # an option does not invalidate every cache made before it
 LATE_DEFAULTS = {"box_share": 1.0, "pileup_share": 0.0, "pileup_n_bodies": list(SamplerConfig.pileup_n_bodies),
                  "layout": "default",
-                 "mixture": None}
+                 "mixture": None, "friction": None, "spin": 0.0}
 
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
@@ -111,8 +111,8 @@ def sampler_config(gen: dict, split: str) -> SamplerConfig:
                          pileup_share=float(gen.get("pileup_share", 0.0)),
                          pileup_n_bodies=tuple(gen.get("pileup_n_bodies", SamplerConfig.pileup_n_bodies)),
                          layout=gen.get("layout", "default"),
-                         mixture=tuple((c["share"], {k: v for k, v in c.items() if k != "share"})
-                                       for c in gen.get("mixture") or ()),
+                         mixture=tuple(gen.get("mixture") or ()),
+                         friction=gen.get("friction"), spin=float(gen.get("spin", 0.0)),
                          steps=gen["steps"], dt=gen["dt"])
 
 

@@ -5,6 +5,10 @@ space or a box; ``pileup`` (DESIGN §6) aims every body at the centre of a squar
 3 + 2.2·√N m, so that contacts chain inside one frame. A crowded box is the default layout with
 a box and narrow radii.
 
+Rough disks (DESIGN §1): with ``friction`` (a μ range) or ``spin`` (the std of ω per disk) set, each
+scene also draws μ ~ U[friction] and ω_i ~ N(0, spin²), *after* everything else, so a rough scene is the
+smooth scene of the same stream plus its μ and ω, and a smooth config draws exactly what it drew before.
+
 The same ``SamplerConfig`` and seed give the same scenes, bit for bit, on any
 machine (NumPy's PCG64 stream). Each scene is drawn from its own child stream
 (``SeedSequence(seed).spawn``), so scene k does not depend on how many scenes
@@ -65,9 +69,13 @@ class SamplerConfig:
     # a mixture of distributions: ((share, {field: value, ...}), ...), each scene drawn from one
     # component (the fields override this config's); shares are normalised; () = this config alone
     mixture: tuple = ()
+    # rough disks (DESIGN §1): μ drawn uniformly per scene from this [low, high] (None: smooth disks, and
+    # no extra draw), and each disk's ω drawn N(0, spin²) rad/s (0: no spin, and no extra draw)
+    friction: tuple | None = _DATA.get("friction")
+    spin: float = _DATA.get("spin", 0.0)  # rad/s
 
     def __post_init__(self):
-        object.__setattr__(self, "mixture", tuple(_component(share, over) for share, over in self.mixture))
+        object.__setattr__(self, "mixture", tuple(_component(c) for c in self.mixture))
         object.__setattr__(self, "n_bodies", tuple(int(n) for n in self.n_bodies))
         for name in ("mass", "radius", "speed", "restitution"):
             lo, hi = getattr(self, name)
@@ -95,11 +103,42 @@ class SamplerConfig:
             raise ValueError("sampler: 'pileup_n_bodies' must be a list of body counts >= 1")
         if not 0.0 <= self.pileup_noise < np.pi:
             raise ValueError(f"sampler: 'pileup_noise' must lie in [0, pi) rad, got {self.pileup_noise}")
+        object.__setattr__(self, "friction", _friction_range(self.friction))
+        if isinstance(self.spin, bool) or not isinstance(self.spin, (int, float)) or not 0.0 <= self.spin < np.inf:
+            raise ValueError(f"sampler: 'spin' (the std of ω per disk) must be a number >= 0 rad/s, got {self.spin!r}")
+        object.__setattr__(self, "spin", float(self.spin))
+
+    @property
+    def rough(self) -> bool:
+        """Whether its scenes draw μ and ω (rough disks); a smooth config's stream is the one it always was."""
+        return self.friction is not None or self.spin > 0
 
 
-def _component(share, overrides) -> tuple:
-    """One mixture component as (share, SamplerConfig), checked when the config is built."""
-    overrides = dict(overrides)
+def _friction_range(value) -> tuple | None:
+    """None (smooth) from None, 0 or [0, 0]; (μ, μ) from a number; else a checked [low, high]."""
+    bounds = (value, value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    if bounds is None:
+        return None
+    ok = (isinstance(bounds, (list, tuple)) and len(bounds) == 2
+          and all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in bounds)
+          and 0 <= bounds[0] <= bounds[1] < np.inf)
+    if not ok:
+        raise ValueError("sampler: 'friction' must be null, a number μ >= 0 or [low, high] with "
+                         f"0 <= low <= high, got {value!r}")
+    return None if bounds[1] == 0 else (float(bounds[0]), float(bounds[1]))
+
+
+def _component(component) -> tuple:
+    """One mixture component as (share, {field: value}), checked when the config is built; given as
+    that pair or as the YAML form {share: S, field: value, ...} (conf/data, conf/scene_suites)."""
+    if isinstance(component, dict):
+        overrides = dict(component)
+        if "share" not in overrides:
+            raise ValueError(f"sampler: a mixture component needs a 'share', got {component!r}")
+        share = overrides.pop("share")
+    else:
+        share, overrides = component
+        overrides = dict(overrides)
     if "mixture" in overrides:
         raise ValueError("sampler: a mixture component cannot hold a mixture of its own")
     if not float(share) > 0:
@@ -122,6 +161,20 @@ def sample_scene(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
         shares = np.array([share for share, _ in cfg.mixture])
         pick = int(rng.choice(len(shares), p=shares / shares.sum()))
         return sample_scene(replace(cfg, mixture=(), **cfg.mixture[pick][1]), rng)
+    scene = _sample_smooth(cfg, rng)
+    return _roughen(scene, cfg, rng) if cfg.rough else scene
+
+
+def _roughen(scene: Scene, cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
+    """The scene with μ ~ U[cfg.friction] and ω_i ~ N(0, cfg.spin²), drawn in that order (each only if set).
+    Drawn last: spin and friction act only at contacts, so an aimed scene's contact test holds for it too."""
+    mu = float(rng.uniform(*cfg.friction)) if cfg.friction is not None else 0.0
+    omega = rng.normal(0.0, cfg.spin, scene.n) if cfg.spin > 0 else np.zeros(scene.n)
+    return replace(scene, friction=mu, angular_velocities=omega)
+
+
+def _sample_smooth(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
+    """One smooth scene of ``cfg``'s layout (no mixture)."""
     if cfg.layout == "pileup":
         return _sample_pileup(cfg, rng)
     if cfg.layout == "aimed":
@@ -185,7 +238,8 @@ def _sample_aimed(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
 
 # Every consumer of scenes draws from its own stream, ``sample_scenes(cfg, n, [seed, STREAMS[name]])``,
 # so that no probe or suite ever scores a model on the scenes of its own training split (and the
-# same seed still gives the same scenes everywhere). The suites of pignn.benches.evaluate use 7 as well.
+# same seed still gives the same scenes everywhere). The suites of pignn.benches.evaluate use 7 as well,
+# except those that name a ``stream`` of their own (conf/scene_suites/design.yaml: the rough suites).
 STREAMS = {"train": 0, "val": 1, "test": 2, "evaluate": 7, "stability": 11}
 
 
