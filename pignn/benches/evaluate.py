@@ -27,14 +27,16 @@ from ..reports.report import markdown_table, write_metrics_json, write_report
 log = logging.getLogger(__name__)
 CHAOS_OFFSET = 1e-6  # m: the perturbation that defines the chaos floor
 NUDGE_TRIES = 20  # a nudge that makes disks overlap is re-drawn this often before the scene is kept as is
-SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "accuracy_se", "compliance", "energy_rate", "momentum_error_max",
+SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "accuracy_se", "spin_accuracy", "compliance", "energy_rate",
+                 "momentum_error_max",
                  "penetration_max", "valid_time", "chaos_floor_accuracy", "chaos_floor_valid_time",
                  "baseline_scenes", "baseline_model_accuracy", "pymunk100_accuracy", "pymunk1000_accuracy",
                  "n_diverged")
 # suite keys handed to SamplerConfig as they are (any field); the rest come from the model's data or the defaults
 SENSITIVITY_KEYS = ("offset_", "one_step_error")  # prefixes of suite_sensitivity's columns
 SAMPLER_KEYS = frozenset(f.name for f in fields(SamplerConfig))
-SUITE_OWN_KEYS = frozenset({"n_scenes", "baseline_scenes"})
+SUITE_OWN_KEYS = frozenset({"n_scenes", "baseline_scenes", "stream"})
+SUITE_STREAM = 7  # the suites' seed stream, unless a suite names its own (``stream``: the rough suites)
 
 
 def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int, name: str = "suite") -> list:
@@ -49,7 +51,7 @@ def suite_scenes(model_cfg: dict, suite: dict, n_scenes: int, seed: int, name: s
     base = {k: d[k] for k in ("n_bodies", "mass", "radius", "speed", "restitution", "steps", "dt")}
     spec = {**base, **{k: v for k, v in suite.items() if k in SAMPLER_KEYS}}
     spec = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()}
-    return sample_scenes(SamplerConfig(**spec), n_scenes, [seed, 7])
+    return sample_scenes(SamplerConfig(**spec), n_scenes, [seed, int(suite.get("stream", SUITE_STREAM))])
 
 
 def chaos_floor(scenes, truths, offset: float = CHAOS_OFFSET) -> dict:

@@ -120,7 +120,8 @@ class RolloutDataset(InMemoryDataset):
     """One split of a generated dataset; each item is one scene's whole rollout.
 
     Data fields: pos (N, T+1, 2) and vel (N, T+1, 2) float64, mass (N,), radius (N,),
-    restitution (N,) (the scene's e per body), box (1, 4) (NaN for free space), n_bodies, collisions.
+    restitution (N,) (the scene's e per body), box (1, 4) (NaN for free space), n_bodies, collisions;
+    a rough split adds spin and angle (N, T+1) and friction (N,) (the scene's μ per body).
     Build the folder with :func:`ensure_dataset`; this class only reads it.
     """
 
@@ -152,11 +153,14 @@ def scenes_as_data(a: dict):
     for s in range(len(ptr) - 1):
         lo, hi = ptr[s], ptr[s + 1]
         n = int(hi - lo)
+        rough = {} if "spin" not in a else {
+            "spin": torch.from_numpy(a["spin"][lo:hi]), "angle": torch.from_numpy(a["angle"][lo:hi]),
+            "friction": torch.full((n,), float(a["friction"][s]), dtype=torch.float64)}
         yield Data(pos=torch.from_numpy(a["pos"][lo:hi]), vel=torch.from_numpy(a["vel"][lo:hi]),
                    mass=torch.from_numpy(a["mass"][lo:hi]), radius=torch.from_numpy(a["radius"][lo:hi]),
                    restitution=torch.full((n,), float(a["restitution"][s]), dtype=torch.float64),
                    box=torch.from_numpy(a["box"][s:s + 1]), n_bodies=n,
-                   collisions=int(a["collisions"][s]), num_nodes=n)
+                   collisions=int(a["collisions"][s]), num_nodes=n, **rough)
 
 
 def data_to_scene(d, dt: float = 0.1, source: str = "dataset"):
@@ -164,15 +168,20 @@ def data_to_scene(d, dt: float = 0.1, source: str = "dataset"):
     from ..physics.scene import Scene
 
     box = d.box.numpy()[0]
+    rough = {} if "spin" not in d else {"friction": float(d.friction[0]), "angular_velocities": d.spin[:, 0].numpy()}
     return Scene(d.pos[:, 0].numpy(), d.vel[:, 0].numpy(), d.mass.numpy(), d.radius.numpy(),
                  restitution=float(d.restitution[0]), box=None if not np.isfinite(box).all() else tuple(box),
-                 steps=d.pos.shape[1] - 1, dt=dt, source=source)
+                 steps=d.pos.shape[1] - 1, dt=dt, source=source, **rough)
 
 
 def data_to_truth(d, dt: float):
+    """The dataset item's frames as a Trajectory (a rough scene's with its spins and angles)."""
     from ..physics.scene import Trajectory
 
-    return Trajectory(d.pos.transpose(0, 1).numpy(), d.vel.transpose(0, 1).numpy(), dt)
+    rough = "spin" in d and bool((d.spin != 0).any() or float(d.friction[0]) > 0)
+    return Trajectory(d.pos.transpose(0, 1).numpy(), d.vel.transpose(0, 1).numpy(), dt,
+                      angular_velocities=d.spin.transpose(0, 1).numpy() if rough else None,
+                      angles=d.angle.transpose(0, 1).numpy() if rough else None)
 
 
 # --- the cache ---------------------------------------------------------------------

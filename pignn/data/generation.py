@@ -6,6 +6,8 @@ to one ``.npz`` and loaded without pickles:
 
     pos (B, T+1, 2), vel (B, T+1, 2), mass (B,), radius (B,)     B = bodies in all scenes
     ptr (S+1,), restitution (S,), box (S, 4) (NaN rows: free space), collisions (S,)
+    spin (B, T+1), angle (B, T+1), friction (S,)    only when a scene of the split is rough (zeros for its
+                                                    smooth ones)
 """
 from __future__ import annotations
 
@@ -66,6 +68,12 @@ def generate_split(spec: SplitSpec, workers: int = 1, progress: bool = True) -> 
 def pack(scenes, trajs) -> dict:
     counts = np.array([s.n for s in scenes])
     nan_box = np.full(4, np.nan)
+    rough = {}
+    if any(s.is_rough for s in scenes):  # a smooth split keeps today's arrays, and its cache stays valid
+        frames = lambda x: np.concatenate([np.zeros((s.n, t.steps + 1)) if getattr(t, x) is None else getattr(t, x).T
+                                           for s, t in zip(scenes, trajs)])
+        rough = {"spin": frames("angular_velocities"), "angle": frames("angles"),
+                 "friction": np.array([s.friction for s in scenes])}
     return {
         "pos": np.concatenate([t.positions.transpose(1, 0, 2) for t in trajs]),
         "vel": np.concatenate([t.velocities.transpose(1, 0, 2) for t in trajs]),
@@ -75,4 +83,5 @@ def pack(scenes, trajs) -> dict:
         "restitution": np.array([s.restitution for s in scenes]),
         "box": np.stack([nan_box if s.box is None else np.array(s.box) for s in scenes]),
         "collisions": np.array([-1 if t.collisions is None else t.collisions for t in trajs]),
+        **rough,
     }

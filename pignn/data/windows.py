@@ -63,7 +63,8 @@ def select_windows(dataset, length: int, dt: float, margin: float, quiet_share: 
 
 
 class WindowDataset(Dataset):
-    """Items are Data with pos/vel (N, length+1, 2) cut from a RolloutDataset scene."""
+    """Items are Data with pos/vel (N, length+1, 2) cut from a RolloutDataset scene (and a rough
+    scene's spin (N, length+1) and friction (N,))."""
 
     def __init__(self, scenes, windows: np.ndarray, length: int):
         self.scenes, self.windows, self.length = scenes, windows, length
@@ -75,6 +76,7 @@ class WindowDataset(Dataset):
         s, t = self.windows[k]
         d = self.scenes[int(s)]
         cut = slice(int(t), int(t) + self.length + 1)
+        rough = {"spin": d.spin[:, cut], "friction": d.friction} if "spin" in d else {}
         return Data(pos=d.pos[:, cut], vel=d.vel[:, cut], mass=d.mass, radius=d.radius,
                     restitution=d.restitution, box=d.box, num_nodes=d.num_nodes,
-                    start=torch.tensor([int(t)]))
+                    start=torch.tensor([int(t)]), **rough)

@@ -185,10 +185,17 @@ class PIGNNModule(L.LightningModule):
         metric = RolloutMetrics(sync_on_compute=False)
         for lo in range(0, len(scenes), chunk):
             batch = Batch.from_data_list(scenes[lo:lo + chunk]).to(self.device)
-            pos, vel, _ = self.sim.rollout(state_of(batch, 0, self.sim.turns_disks), batch.pos.shape[1] - 1)
+            frames = self.sim.rollout_frames(state_of(batch, 0, self.sim.turns_disks), batch.pos.shape[1] - 1)
             box = batch.box if torch.isfinite(batch.box).any() else None
-            metric.update(pos, vel, batch.pos.transpose(0, 1), batch.vel.transpose(0, 1), batch.mass,
-                          batch.radius, batch.batch, box, batch.restitution[batch.ptr[:-1]])
+            spins = {}
+            if "spin" in batch:  # rough data: the spins are scored on its rough scenes
+                first = batch.ptr[:-1]
+                turning = torch.zeros(batch.num_graphs, dtype=torch.bool, device=batch.pos.device).index_put(
+                    (batch.batch[batch.spin[:, 0] != 0],), torch.tensor(True, device=batch.pos.device))
+                spins = {"true_spin": batch.spin.transpose(0, 1), "pred_spin": frames.spin,
+                         "rough": turning | (batch.friction[first] > 0)}
+            metric.update(frames.pos, frames.vel, batch.pos.transpose(0, 1), batch.vel.transpose(0, 1), batch.mass,
+                          batch.radius, batch.batch, box, batch.restitution[batch.ptr[:-1]], **spins)
         return {k: float(v) for k, v in metric.compute().items()}
 
     def on_validation_epoch_end(self):
@@ -201,7 +208,7 @@ class PIGNNModule(L.LightningModule):
         scenes = dm.scenes("val", int(self.cfg["eval"]["rollout_scenes"]))
         metrics = self.rollout_metrics(scenes)
         for key in ("accuracy", "accuracy@0.1", "accuracy@0.25", "compliance", "energy_error", "momentum_error",
-                    "penetration_max", "energy_rate", "momentum_rate", "valid_time"):
+                    "penetration_max", "energy_rate", "momentum_rate", "valid_time", "spin_accuracy"):
             if key in metrics:
                 value = metrics[key]
                 if not math.isfinite(value):  # a NaN must never become the "best" checkpoint
