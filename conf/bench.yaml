@@ -6,7 +6,8 @@ defaults:
   - graph: contact       # graph and model of the untrained stand-in (no checkpoint found)
   - model: default       # and of the scale suite's network
   - scene_suites@suites: design  # DESIGN §6 suites (conf/scene_suites/): each bench scene set is one of them
-  - bench_scenes: free   # aimed | free | pileup | box | crowded_box | inelastic: the speed suite's scene set (conf/bench_scenes/)
+  - bench_scenes: free   # aimed | free | pileup | box | crowded_box | inelastic | rough_aimed | rough_pileup | rough_box:
+                         # the speed suite's scene set (conf/bench_scenes/); rough sets add a spin accuracy column
   - _self_
 
 suite: speed             # speed | scale | train
@@ -24,8 +25,9 @@ latency_scenes: 16       # scenes rolled one at a time: the batch-1 rows and the
 timing_scenes: 64        # scenes of the sequential engine timings (accuracy uses all n_scenes)
 repeats: 5               # best of this many timed runs, after one warm-up (the machine may be shared)
 
-engines:                 # name -> engine (exact | pymunk), pymunk preset and substeps per frame
+engines:                 # name -> engine (exact | solver | pymunk), pymunk preset and substeps per frame
   exact: {engine: exact}
+  solver: {engine: solver}   # the batched torch frame solver: one scene at a time, and batched at each batch size > 1
   pymunk-naive-1: {engine: pymunk, preset: naive, substeps: 1}
   pymunk-naive-10: {engine: pymunk, preset: naive, substeps: 10}
   pymunk-naive-100: {engine: pymunk, preset: naive, substeps: 100}

@@ -21,8 +21,10 @@ observed_scenes: null   # its scenes per body count (null: conf/identify.yaml's 
 baselines: true         # also score corrected pymunk (100 and 1,000 substeps) and the chaos floor per suite
 baseline_scenes: 50     # pymunk is scored on each suite's first this-many scenes (1,000 substeps: ~1 ms per 20-disk frame)
 baseline_substeps: [100, 1000]  # pymunk substeps per frame, one column SUITE/pymunkK_accuracy each
-# suites: conf/scene_suites/design.yaml (DESIGN §6, shared with the bench's scene sets); suites=null scores none,
-# '~suites.NAME' drops one
+# suites: conf/scene_suites/design.yaml (DESIGN §6, shared with the bench's scene sets), every one of them scored:
+# the smooth suites and the rough ones (rough_aimed, rough_pileup_8/10/20, rough_box: friction and spin, each on its
+# own seed stream, with a spin_accuracy column, a table and a figure of their own); pile-ups of one family are
+# also pooled (pileup_pooled, rough_pileup_pooled). suites=null scores none, '~suites.NAME' drops one
 hydra:
   run:
     dir: outputs/evaluate/${now:%Y-%m-%d_%H-%M-%S}

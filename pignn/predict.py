@@ -6,10 +6,12 @@ Roll scenes out with the learned simulator (DESIGN §7) and write their trajecto
   scene=       a scene file (.json), or one scene a line (.jsonl): all are rolled out in one
                batched pass, however many there are
   out=         the trajectory file (.json for one scene, .jsonl in the scenes' order);
+               a rough scene's also holds "angular_velocities" and "angles" per frame;
                a scene the model stopped trusting carries "diverged": true
   checkpoint=  a .ckpt from a training run (default: the checkpoint shipped with pignn)
   steps=       frames to roll out (default: each scene's "steps", else 50)
-  gif=         also draw the first scene's rollout as an animated GIF
+  gif=         also draw the first scene's rollout as an animated GIF (a rough scene's disks
+               carry a radius line at their angle, so their spin shows)
   device=      where the model runs (default cpu; cuda for a GPU: thousands of scenes a batch)
 
 Every input is checked before the model runs: bad input exits with status 2 and one

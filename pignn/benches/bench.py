@@ -4,8 +4,10 @@
 ``bench.md`` (table + a verdict computed from the numbers), ``bench.json`` and ``pareto.png``.
 
 - truth: the exact engine on the bench scenes; ``accuracy`` is DESIGN §6 accuracy@0.5 via
-  :func:`pignn.metrics.scores.aggregate`, over all ``n_scenes`` scenes;
-- scene-frames/s: scenes × steps / wall time. Batched methods (the GNN, constant velocity):
+  :func:`pignn.metrics.scores.aggregate`, over all ``n_scenes`` scenes; on rough scenes (friction
+  and spin: ``bench_scenes=rough_aimed|rough_pileup|rough_box``) every row also has its
+  ``spin_accuracy`` (rim-speed error ≤ SPIN_TOL), and pymunk gets the scene's friction;
+- scene-frames/s: scenes × steps / wall time. Batched methods (the GNN, the frame solver, constant velocity):
   one call on B scenes (bench scenes replicated past ``n_scenes``), best of ``repeats`` after
   a warm-up. Sequential ones (the engines, and every batch-1 row): each scene rolled alone,
   best of ``repeats`` per scene, summed;
@@ -26,10 +28,9 @@ import numpy as np
 import torch
 
 from ..data.sampler import SamplerConfig, sample_scenes
-from ..metrics.scores import HEADLINE_TAU, aggregate
-from ..physics.engines import engine_runner
+from ..metrics.scores import HEADLINE_TAU, SPIN_TOL, aggregate
+from ..physics.engines import engine_runner, simulate
 from ..physics.scene import atomic_write_text
-
 
 
 @dataclass
@@ -62,6 +63,8 @@ def run_bench(cfg: dict, out_dir, variants: list[Variant] | None = None) -> dict
         rows = []
         for name, spec in cfg["engines"].items():
             rows.append(measure_engine(name, spec, scenes, truths, cfg))
+            if spec["engine"] == "solver":  # a batched engine: one call on B scenes too
+                rows += measure_solver_batches(rows[-1], scenes, cfg)
         rows += measure_constant_velocity(scenes, truths, cfg)
         devices, not_measured = gnn_devices(cfg)
         for v in variants:
@@ -92,32 +95,47 @@ def _check(cfg: dict) -> None:
     if cfg["device"] == "cuda" and not torch.cuda.is_available():
         raise ValueError("bench config: device=cuda but no CUDA device is available")
     for name, spec in cfg["engines"].items():
-        if spec.get("engine") not in ("exact", "pymunk"):
-            raise ValueError(f"bench config: engines.{name}.engine must be exact or pymunk")
+        if spec.get("engine") not in ENGINE_KINDS:
+            raise ValueError(f"bench config: engines.{name}.engine must be one of {', '.join(ENGINE_KINDS)}")
 
 
-SUITE_ONLY = ("n_bodies", "n_scenes", "baseline_scenes")  # a suite's keys that the bench sets itself
+ENGINE_KINDS = ("exact", "solver", "pymunk")
+EXACT_ENGINES = ("exact", "solver")  # the truth, and the frame solver that equals it to round-off: no approximations
+SUITE_ONLY = ("n_bodies", "n_scenes", "baseline_scenes", "stream")  # a suite's keys that the bench sets itself
 
 
 def bench_scenes(cfg: dict) -> list:
     """The seeded bench scenes: the sampler of DESIGN §1 with ``n_bodies`` bodies and the scene
-    set's overrides (``sampler``: layout, box, radius, restitution, aim; conf/bench_scenes/)."""
+    set's overrides (``sampler``: layout, box, radius, restitution, aim, friction, spin, mixture;
+    conf/bench_scenes/). A suite's ``stream`` is no sampler field: the scenes come from
+    ``[seed, stream]`` then, as pignn.evaluate draws that suite (else from ``seed``)."""
     d = cfg.get("data", {})
     ranges = {key: d.get(key, getattr(SamplerConfig, key)) for key in ("mass", "radius", "speed")}
-    over = {k: v for k, v in (cfg.get("sampler") or {}).items() if k not in SUITE_ONLY}
-    for key in ("mass", "radius", "speed", "restitution", "box"):
-        if over.get(key) is not None:
-            over[key] = tuple(over[key])
-    sampler = SamplerConfig(n_bodies=tuple(cfg["n_bodies"]), steps=int(cfg["steps"]), dt=float(d.get("dt", 0.1)),
-                            **{k: tuple(v) for k, v in ranges.items()} | over)
-    return sample_scenes(sampler, int(cfg["n_scenes"]), seed=int(cfg["seed"]))
+    sampler = cfg.get("sampler") or {}
+    over = {k: tuple(v) if isinstance(v, list) else v for k, v in sampler.items() if k not in SUITE_ONLY}
+    config = SamplerConfig(n_bodies=tuple(cfg["n_bodies"]), steps=int(cfg["steps"]), dt=float(d.get("dt", 0.1)),
+                           **{k: tuple(v) for k, v in ranges.items()} | over)
+    seed = int(cfg["seed"]) if sampler.get("stream") is None else [int(cfg["seed"]), int(sampler["stream"])]
+    return sample_scenes(config, int(cfg["n_scenes"]), seed=seed)
 
 
 def scene_set_label(cfg: dict) -> str:
     over = cfg.get("sampler") or {}
     kind = {"pileup": "pile-up", "aimed": "aimed"}.get(over.get("layout"), "boxed" if over.get("box") else "free-space")
-    extra = ", ".join(f"{k} {v}" for k, v in over.items() if k != "layout" and k not in SUITE_ONLY)
-    return f"{kind} scenes of {'/'.join(map(str, cfg['n_bodies']))} bodies" + (f" ({extra})" if extra else "")
+    rough = "rough " if over.get("friction") is not None or over.get("spin") else ""
+    extra = ", ".join(_label_part(k, v) for k, v in over.items() if k != "layout" and k not in SUITE_ONLY)
+    stream = f", seed stream {over['stream']}" if over.get("stream") is not None else ""
+    return (f"{rough}{kind} scenes of {'/'.join(map(str, cfg['n_bodies']))} bodies"
+            + (f" ({extra}{stream})" if extra or stream else ""))
+
+
+def _label_part(key: str, value) -> str:
+    """``key value``; a mixture as its components, ``40 %: restitution [1.0, 1.0]``."""
+    if key != "mixture":
+        return f"{key} {value}"
+    parts = [f"{100 * float(c['share']):g} %: " + " ".join(f"{k} {v}" for k, v in c.items() if k != "share")
+             if isinstance(c, dict) else str(c) for c in value]
+    return f"mixture ({'; '.join(parts)})"
 
 
 # --- the GNN variants -------------------------------------------------------------------
@@ -204,9 +222,13 @@ def _sequential(roll, scenes, repeats: int) -> float:
     return float(sum(_best(lambda s=s: roll(s), repeats) for s in scenes))
 
 
-def _row(method, kind, device, batch, frames, seconds, accuracy, **extra) -> dict:
+def _row(method, kind, device, batch, frames, seconds, scores: dict, **extra) -> dict:
+    """One table row; ``scores`` the aggregate of the method's rollouts: its accuracy, and its
+    spin_accuracy where the scenes are rough (no such key for smooth scenes)."""
     row = {"method": method, "kind": kind, "device": device, "batch": batch,
-           "scene_frames_per_s": frames / seconds, "latency_ms": None, "accuracy": accuracy}
+           "scene_frames_per_s": frames / seconds, "latency_ms": None, "accuracy": scores["accuracy"]}
+    if "spin_accuracy" in scores:
+        row["spin_accuracy"] = scores["spin_accuracy"]
     if batch == 1:
         row["latency_ms"] = seconds / frames * 1e3
     row.update(extra)
@@ -216,18 +238,37 @@ def _row(method, kind, device, batch, frames, seconds, accuracy, **extra) -> dic
 def measure_engine(name: str, spec: dict, scenes, truths, cfg: dict) -> dict:
     """One row: accuracy over every scene, speed from a sequential loop over ``timing_scenes``."""
     steps, run = int(cfg["steps"]), engine_runner(spec)
-    preds = truths if spec["engine"] == "exact" else [run(s, steps) for s in scenes]
+    if spec["engine"] == "exact":
+        preds = truths
+    elif spec["engine"] == "solver":  # the same frames as one scene at a time, in one batched call
+        preds = simulate(scenes, steps, "solver")
+    else:
+        preds = [run(s, steps) for s in scenes]
     timed = scenes[: int(cfg.get("timing_scenes", len(scenes)))]
     seconds = _sequential(lambda s: run(s, steps), timed, int(cfg["repeats"]))
-    return _row(name, "engine", "cpu", 1, len(timed) * steps, seconds, aggregate(scenes, truths, preds)["accuracy"],
-                preset=spec.get("preset"), substeps=spec.get("substeps"))
+    return _row(name, "engine", "cpu", 1, len(timed) * steps, seconds, aggregate(scenes, truths, preds),
+                engine=spec["engine"], preset=spec.get("preset"), substeps=spec.get("substeps"))
+
+
+def measure_solver_batches(one: dict, scenes, cfg: dict) -> list[dict]:
+    """The frame solver batched (``simulate(..., "solver")`` on B scenes, one call): a row per batch
+    size > 1, with the accuracy of its batch-1 row ``one`` (the same frames)."""
+    steps, repeats = int(cfg["steps"]), int(cfg["repeats"])
+    scores = {k: one[k] for k in ("accuracy", "spin_accuracy") if k in one}
+    rows = []
+    for b in (int(b) for b in cfg["batch_sizes"] if int(b) > 1):
+        batch = _replicate(scenes, b)
+        simulate(batch, min(steps, 2), "solver")  # warm-up at this size
+        seconds = _best(lambda: simulate(batch, steps, "solver"), repeats)
+        rows.append(_row(one["method"], "engine", "cpu", b, b * steps, seconds, scores, engine="solver"))
+    return rows
 
 
 def measure_constant_velocity(scenes, truths, cfg: dict) -> list[dict]:
     from .baselines import constant_velocity
 
     steps, repeats = int(cfg["steps"]), int(cfg["repeats"])
-    acc = aggregate(scenes, truths, constant_velocity(scenes, steps))["accuracy"]
+    acc = aggregate(scenes, truths, constant_velocity(scenes, steps))  # ω held too, on rough scenes
     rows = []
     for b in cfg["batch_sizes"]:
         b = int(b)
@@ -266,7 +307,7 @@ def measure_gnn(v: Variant, device: str, scenes, truths, cfg: dict) -> list[dict
                 batch = _replicate(scenes, b)
                 model.rollout(batch, min(steps, 2))  # warm-up at this size
                 seconds, frames = _best(lambda: model.rollout(batch, steps), repeats), b * steps
-            rows.append(_row(v.name, "gnn", device, b, frames, seconds, metrics["accuracy"], trained=v.trained,
+            rows.append(_row(v.name, "gnn", device, b, frames, seconds, metrics, trained=v.trained,
                              n_diverged=metrics["n_diverged"]))
     v.sim.to("cpu")
     return rows
@@ -301,7 +342,7 @@ def overview(rows: list[dict]) -> list[str]:
     """Where each method wins: raw speed, speed among contact-aware methods, accuracy, the front."""
     fastest = max(rows, key=lambda r: r["scene_frames_per_s"])
     fast_model = max((r for r in rows if r["kind"] != "baseline"), key=lambda r: r["scene_frames_per_s"])
-    approx = [r for r in rows if r["method"] != "exact"]
+    approx = [r for r in rows if r.get("engine") not in EXACT_ENGINES] or rows
     best_approx = max(approx, key=lambda r: (r["accuracy"], r["scene_frames_per_s"]))
     parts = [f"Speed: {_label(fastest)} wins at {_sf(fastest['scene_frames_per_s'])} scene-frames/s, with accuracy "
              f"{fastest['accuracy']:.3f}" + (" (it ignores every contact)." if fastest["kind"] == "baseline" else "."),
@@ -313,9 +354,27 @@ def overview(rows: list[dict]) -> list[str]:
     if exact is not None and best_approx["kind"] == "engine":
         q = exact["scene_frames_per_s"] / best_approx["scene_frames_per_s"]
         parts.append(f"The exact engine runs at {q:.2f}× the speed of {best_approx['method']} on these scenes.")
+    solver = [r for r in rows if r.get("engine") == "solver"]
+    if solver:
+        top = max(solver, key=lambda r: r["scene_frames_per_s"])
+        parts.append(f"The frame solver (the exact engine's physics in batched torch) scores {top['accuracy']:.3f}, "
+                     f"at {_sf(top['scene_frames_per_s'])} scene-frames/s at best (batch {top['batch']}).")
     parts.append("Pareto front (nothing both faster and more accurate): "
                  + ", ".join(_label(r) for r in pareto_front(rows)) + ".")
+    if _is_rough(rows):
+        parts.append(spin_overview(rows))
     return parts
+
+
+def spin_overview(rows: list[dict]) -> str:
+    """Rough scenes: each method's spin accuracy (its best row: spin accuracy does not depend on the batch)."""
+    best = {}
+    for r in rows:
+        if r.get("spin_accuracy") is not None and r["method"] not in best:
+            best[r["method"]] = r["spin_accuracy"]
+    ranked = sorted(best.items(), key=lambda kv: -kv[1])
+    return (f"Spin accuracy (rim-speed error ≤ {SPIN_TOL:g} m/s): "
+            + ", ".join(f"{name} {value:.3f}" for name, value in ranked) + ".")
 
 
 def _variant_verdict(v: Variant, rows: list[dict], cfg: dict) -> tuple[list[str], dict]:
@@ -382,16 +441,24 @@ def _sf(x: float) -> str:
 
 
 COLUMNS = ("method", "device", "batch", "scene-frames/s", "latency ms/frame", "accuracy", "vs corrected pymunk")
+SPIN_COLUMN = "spin accuracy"  # after accuracy, where the scenes are rough
+
+
+def _is_rough(rows: list[dict]) -> bool:
+    return any("spin_accuracy" in r for r in rows)
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    rough = _is_rough(rows)
+    columns = COLUMNS[:6] + (SPIN_COLUMN,) * rough + COLUMNS[6:]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         name = r["method"] + ("" if r.get("trained", True) or "untrained" in r["method"] else " *untrained*")
         ratio = "—" if r["ratio"] is None else f"{r['ratio']:.2f}× {r['ratio_vs'].removeprefix('pymunk-')}"
         lat = "—" if r["latency_ms"] is None else f"{r['latency_ms']:.3g}"
+        spin = (f" {r['spin_accuracy']:.3f} |" if r.get("spin_accuracy") is not None else " — |") if rough else ""
         lines.append(f"| {name} | {r['device']} | {r['batch']} | {_sf(r['scene_frames_per_s'])} | {lat} | "
-                     f"{r['accuracy']:.3f} | {ratio} |")
+                     f"{r['accuracy']:.3f} |{spin} {ratio} |")
     return "\n".join(lines) + "\n"
 
 
@@ -406,7 +473,8 @@ def _plot_points(rows: list[dict]) -> list[dict]:
     pts = list(keep.values()) + [r for r in rows if r["kind"] == "gnn" and r["batch"] == 1]
     return [{"name": f"{r['method'].removeprefix('pymunk-')} b{r['batch']}"
                      + ("" if r["device"] == "cpu" else f" {r['device']}"),
-             "frames_per_s": r["scene_frames_per_s"], "accuracy": r["accuracy"]}
+             "frames_per_s": r["scene_frames_per_s"], "accuracy": r["accuracy"],
+             "spin_accuracy": r.get("spin_accuracy")}
             for r in {id(r): r for r in pts}.values()]
 
 
@@ -420,11 +488,15 @@ def _write(result: dict, out_dir: Path) -> None:
                                                                                  "decoder", "hidden", "layers", "heads"))
                        + ("" if v["trained"] else " — **untrained (random weights)**") for v in result["variants"])
     left = "\n".join(f"- {x}" for x in result["not_measured"]) or "- nothing"
+    spin = (f"\nRough disks (friction and spin, DESIGN §1): spin accuracy is the share of body-frames whose "
+            f"rim-speed error |ω̂ − ω| r is ≤ {SPIN_TOL:g} m/s; pymunk gets each scene's friction (corrected: √μ per "
+            "shape, since pymunk multiplies the two; naive: μ per shape, so μ² per contact); constant velocity "
+            "holds ω.") if _is_rough(result["rows"]) else ""
     text = f"""# Speed against error
 
 {cfg['n_scenes']} seeded {scene_set_label(cfg)}, {cfg['steps']} frames
 of dt, seed {cfg['seed']}; truth: the exact engine; torch threads: {cfg['threads']}.
-Accuracy: share of body-frames with err ≤ {HEADLINE_TAU:g} r (DESIGN §6), over all {cfg['n_scenes']} scenes.
+Accuracy: share of body-frames with err ≤ {HEADLINE_TAU:g} r (DESIGN §6), over all {cfg['n_scenes']} scenes.{spin}
 Batch 1 = one scene at a time ({cfg.get('latency_scenes')} scenes for the GNN and the baseline,
 {cfg.get('timing_scenes')} for the engines, best of {cfg['repeats']} per scene); latency = that wall time per frame.
 Batched rows: one call on B scenes, best of {cfg['repeats']}. "vs corrected pymunk": scene-frames/s over those of the

@@ -5,12 +5,18 @@ engine as truth: free space, pile-ups, boxes, inelastic. Beside the model each s
 baselines: corrected pymunk at 100 and 1,000 substeps (on the suite's first ``baseline_scenes``
 scenes: 1,000 substeps cost ~1 ms per 20-disk frame) and the chaos floor, the exact engine
 started 1e-6 m off and scored like a prediction (all the suite's scenes: the exact engine is cheap).
+Rough suites (friction and spin, DESIGN §1) are scored the same way, their truth the exact engine with
+friction and their pymunk the corrected engine (√μ per shape), and also by spin accuracy: they get a
+table and a figure of their own. Pile-ups of one family (``pileup_8/10/20``, ``rough_pileup_8/10/20``)
+are also pooled into one row, ``pileup_pooled`` and ``rough_pileup_pooled`` (DESIGN §6: "pooled, and
+20 alone").
 """
 from __future__ import annotations
 
 import json
 import logging
 import math
+import re
 import time
 from dataclasses import fields
 from pathlib import Path
@@ -18,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from ..data.sampler import SamplerConfig, sample_scenes
-from ..metrics.figures import side_by_side_gif
+from ..metrics.figures import rough_suites_plot, side_by_side_gif
 from ..metrics.horizon import one_step_predictions
-from ..metrics.scores import aggregate
+from ..metrics.scores import SPIN_TOL, aggregate, scene_errors
 from ..physics.engines import simulate
 from ..reports.report import markdown_table, write_metrics_json, write_report
 
@@ -32,6 +38,12 @@ SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "accuracy_se", "spin_accuracy"
                  "penetration_max", "valid_time", "chaos_floor_accuracy", "chaos_floor_valid_time",
                  "baseline_scenes", "baseline_model_accuracy", "pymunk100_accuracy", "pymunk1000_accuracy",
                  "n_diverged")
+ROUGH_COLUMNS = ("suite", "n_scenes", "accuracy", "spin_accuracy", "spin_accuracy_se", "spin_error",
+                 "energy_rate", "angular_momentum_error", "angular_momentum_rate", "chaos_floor_spin_accuracy",
+                 "baseline_scenes", "baseline_model_accuracy", "baseline_model_spin_accuracy",
+                 "pymunk100_accuracy", "pymunk100_spin_accuracy", "pymunk1000_accuracy", "pymunk1000_spin_accuracy")
+ROW_KEYS = tuple(dict.fromkeys(SUITE_COLUMNS[1:] + ROUGH_COLUMNS[1:]))  # a suite row's cells, both tables
+POOLED = re.compile(r"((?:rough_)?pileup)_\d+")  # pileup_8/10/20 pool into pileup_pooled, rough ones apart
 # suite keys handed to SamplerConfig as they are (any field); the rest come from the model's data or the defaults
 SENSITIVITY_KEYS = ("offset_", "one_step_error")  # prefixes of suite_sensitivity's columns
 SAMPLER_KEYS = frozenset(f.name for f in fields(SamplerConfig))
@@ -79,10 +91,12 @@ def suite_baselines(scenes, truths, preds, n_baseline: int, substeps: tuple) -> 
     out = {"chaos_floor_accuracy": floor["accuracy"], "chaos_floor_valid_time": floor["valid_time"]}
     head, head_truths = scenes[:n_baseline], truths[:n_baseline]
     out["baseline_scenes"] = len(head)
-    out["baseline_model_accuracy"] = aggregate(head, head_truths, preds[:n_baseline])["accuracy"]
-    for k in substeps:
-        pymunk = simulate(head, None, "pymunk", substeps=int(k))
-        out[f"pymunk{int(k)}_accuracy"] = aggregate(head, head_truths, pymunk)["accuracy"]
+    scores = {"chaos_floor": floor, "baseline_model": aggregate(head, head_truths, preds[:n_baseline])}
+    out["baseline_model_accuracy"] = scores["baseline_model"]["accuracy"]
+    for k in substeps:  # the corrected engine: a rough scene's μ goes to its shapes as √μ (pymunk multiplies)
+        scores[f"pymunk{int(k)}"] = aggregate(head, head_truths, simulate(head, None, "pymunk", substeps=int(k)))
+        out[f"pymunk{int(k)}_accuracy"] = scores[f"pymunk{int(k)}"]["accuracy"]
+    out.update({f"{name}_spin_accuracy": m["spin_accuracy"] for name, m in scores.items() if "spin_accuracy" in m})
     return out
 
 
@@ -104,12 +118,14 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
                     baseline_scenes: int = 50, baseline_substeps: tuple = (100, 1000),
                     figures: dict | None = None, run_dir: Path | None = None,
                     sensitivity: tuple = ()) -> tuple[dict, list]:
-    """Every suite against the exact engine; with ``figures`` and ``run_dir``, the first scene of the
-    largest pile-up suite animated side by side (exact | model | pymunk 100) into ``figures``;
-    with ``sensitivity`` offsets (m), :func:`suite_sensitivity` too."""
-    metrics, rows = {}, []
-    piles = [n for n in suites if n.startswith("pileup")]
-    animate = max(piles, key=lambda n: max(suites[n].get("n_bodies", [0]))) if piles else None
+    """Every suite against the exact engine, then each pile-up family pooled (``pileup_pooled/*``,
+    ``rough_pileup_pooled/*``); with ``figures`` and ``run_dir``, the first scene of the largest
+    pile-up suite, smooth and rough, animated side by side (exact | model | pymunk 100) and the rough
+    suites drawn (:func:`pignn.metrics.figures.rough_suites_plot`) into ``figures``; with
+    ``sensitivity`` offsets (m), :func:`suite_sensitivity` too."""
+    metrics, rows, pools, spin_errors = {}, [], {}, {}
+    drawing = figures is not None and run_dir is not None
+    animate = animated_suites(suites) if drawing else set()
     for name, suite in suites.items():
         t0 = time.perf_counter()
         suite = suite or {}
@@ -123,15 +139,48 @@ def evaluate_suites(model, model_cfg: dict, suites: dict, n_scenes: int, seed: i
         if sensitivity:
             m.update(suite_sensitivity(model, scenes, truths, tuple(sensitivity)))
         metrics.update({f"{name}/{k}": v for k, v in m.items()})
-        if name == animate and figures is not None and run_dir is not None:
-            figures[f"Pile-up ({name}, scene 0): exact engine, this model, pymunk at 100 substeps"] = \
-                side_by_side_gif(scenes[0], {"exact engine": truths[0], "this model": preds[0],
-                                             "pymunk, 100 substeps": simulate(scenes[0], None, "pymunk")},
-                                 Path(run_dir) / "figures" / f"{name}.gif")
-        rows.append({"suite": name, **{k: m.get(k) for k in SUITE_COLUMNS[1:]},
+        if family := POOLED.fullmatch(name):
+            pools.setdefault(family.group(1), []).append((scenes, truths, preds))
+        if "spin_accuracy" in m:  # rough: the rim-speed error |ω̂ − ω| r (T, N) of each rough scene, for the figure
+            errors = (scene_errors(*a).get("spin_err") for a in zip(scenes, truths, preds))
+            spin_errors[name] = [e for e in errors if e is not None]
+        if name in animate:
+            figures.update(animate_suite(name, scenes[0], truths[0], preds[0], Path(run_dir)))
+        rows.append({"suite": name, **{k: m.get(k) for k in ROW_KEYS},
                      **{k: v for k, v in m.items() if k.startswith(SENSITIVITY_KEYS)}})
-        log.info("suite %s: accuracy %.4f (%.1f s)", name, m["accuracy"], time.perf_counter() - t0)
+        spin = f", spin accuracy {m['spin_accuracy']:.4f}" if "spin_accuracy" in m else ""
+        log.info("suite %s: accuracy %.4f%s (%.1f s)", name, m["accuracy"], spin, time.perf_counter() - t0)
+    for family, parts in sorted(pools.items()):
+        if len(parts) > 1:
+            scenes, truths, preds = ([x for part in parts for x in part[k]] for k in range(3))
+            m = aggregate(scenes, truths, preds)
+            metrics.update({f"{family}_pooled/{k}": v for k, v in m.items()})
+            rows.append({"suite": f"{family}_pooled", **{k: m.get(k) for k in ROW_KEYS}})
+    if drawing and spin_errors:
+        figures["Rough suites: accuracy and spin accuracy per suite, rim-speed error over the rollout"] = \
+            rough_suites_plot(rows, spin_errors, Path(run_dir) / "figures" / "rough_suites.png")
     return metrics, rows
+
+
+def animated_suites(suites: dict) -> set:
+    """The pile-up suite with the most bodies, smooth (``pileup*``) and rough (``rough_pileup*``): the
+    ones :func:`animate_suite` draws."""
+    chosen = set()
+    for prefix in ("pileup", "rough_pileup"):
+        piles = [n for n in suites if n.startswith(prefix)]
+        if piles:
+            chosen.add(max(piles, key=lambda n: max((suites[n] or {}).get("n_bodies", [0]))))
+    return chosen
+
+
+def animate_suite(name: str, scene, truth, pred, run_dir: Path) -> dict:
+    """{caption: GIF} of one suite scene side by side: exact | model | corrected pymunk at 100 substeps;
+    in a rough scene each disk's radius line turns with its angle."""
+    rough = truth.angular_velocities is not None
+    caption = (f"{'Rough pile-up' if rough else 'Pile-up'} ({name}, scene 0): exact engine, this model, "
+               "pymunk at 100 substeps" + ("; each disk's radius line turns with its spin" if rough else ""))
+    rollouts = {"exact engine": truth, "this model": pred, "pymunk, 100 substeps": simulate(scene, None, "pymunk")}
+    return {caption: side_by_side_gif(scene, rollouts, run_dir / "figures" / f"{name}.gif")}
 
 
 def suites_section(rows: list, baselines: bool) -> str:
@@ -141,12 +190,30 @@ def suites_section(rows: list, baselines: bool) -> str:
             "`pymunk*_accuracy` (corrected pymunk at that many substeps per frame) and "
             "`baseline_model_accuracy` (the model again) are scored on the suite's first "
             "`baseline_scenes` scenes only.\n") if baselines else ""
+    if any(r["suite"].endswith("_pooled") for r in rows):
+        note += ("\n`pileup_pooled` (`rough_pileup_pooled`): the smooth (rough) pile-up suites' scenes pooled, "
+                 "every body-frame counted once; no baselines.\n")
     extra = [k for k in (rows[0] if rows else {}) if k.startswith(SENSITIVITY_KEYS)]
     if extra:
         note += ("\nSensitivity: `offset_δ_accuracy` is the exact engine started δ m off (each coordinate "
                  "N(0, δ²)); `one_step_error_*` the model's position error one step from the true state, "
                  "over every frame.\n\n" + markdown_table(rows, ("suite", "accuracy", *extra)) + "\n")
     return markdown_table(rows, SUITE_COLUMNS) + note
+
+
+def rough_section(rows: list, baselines: bool) -> str:
+    """The rough suites' table (the rows with a ``spin_accuracy``), or "" where there are none."""
+    rough = [r for r in rows if r.get("spin_accuracy") is not None]
+    if not rough:
+        return ""
+    columns = [c for c in ROUGH_COLUMNS if baselines or not c.startswith(("chaos_floor", "baseline", "pymunk"))]
+    note = (f"\nRough disks (DESIGN §1): friction μ and spin ω; truth is the exact engine with friction. "
+            f"`spin_accuracy`: share of body-frames whose rim-speed error |ω̂ − ω| r is ≤ {SPIN_TOL:g} m/s "
+            "(`spin_error`: its mean, m/s); `angular_momentum_*`: ε_L, free-space scenes only.")
+    if baselines:
+        note += (" pymunk is the corrected engine (each shape's friction √μ, since pymunk multiplies the two), "
+                 "scored on the suite's first `baseline_scenes` scenes like the model's `baseline_model_*`.")
+    return markdown_table(rough, columns) + note + "\n"
 
 
 def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, seed: int,
@@ -172,6 +239,8 @@ def evaluate_checkpoint(checkpoint, run_dir: Path, suites: dict, n_scenes: int, 
     metrics.update(suite_metrics)
     if suites:
         sections["Suites (exact engine as truth)"] = suites_section(rows, baselines)
+        if rough := rough_section(rows, baselines):
+            sections["Rough suites (friction and spin, exact engine as truth)"] = rough
     if observed is not None:
         observed_metrics, sections["Observed suite (pignn.identify.evaluate)"] = observed_suite(observed, run_dir)
         metrics.update(observed_metrics)

@@ -3,6 +3,8 @@
 Built on ``matplotlib.figure.Figure`` with the Agg canvas, never pyplot, so no
 display is needed and no global backend is changed. Truth is drawn solid,
 prediction dashed, one colour per body; thresholds come from :mod:`.metrics`.
+In the animations a rough scene's disks (DESIGN §1, ``Trajectory.angles``) carry a radius line from
+the centre at the disk's angle (pointing along +x at frame 0), so their spin shows; smooth disks have none.
 """
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from .scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, scene_errors
+from .scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, SPIN_TOL, scene_errors
 
 LOG_FLOOR = 1e-12  # errors below this are drawn at it on log axes (0 has no logarithm)
 DPI = 120
@@ -109,9 +111,37 @@ def trajectory_plot(scene, truth, pred, path, title: str | None = None) -> Path:
     return save_figure(trajectory_figure(scene, truth, pred, title), path)
 
 
+def spin_segments(positions, radii, angles) -> np.ndarray:
+    """Each disk's radius line at its angle: (N, 2, 2) as [[centre], [rim point]] per disk, the rim point
+    at centre + r (cos θ, sin θ). positions (N, 2) m, radii (N,) m, angles (N,) rad."""
+    pos, theta = np.asarray(positions, dtype=float), np.asarray(angles, dtype=float)
+    rim = pos + np.asarray(radii, dtype=float)[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    return np.stack([pos, rim], axis=1)
+
+
+def _spin_lines(ax, traj, radii, colors, **style) -> list:
+    """One radius line per disk for a rough trajectory (it has ``angles``), none for a smooth one."""
+    if getattr(traj, "angles", None) is None:
+        return []
+    return [ax.plot([], [], color=c, solid_capstyle="round", **style)[0] for c in colors]
+
+
+def _move_spin_lines(lines, traj, k: int, radii) -> None:
+    """Put each of ``lines`` at frame ``k`` of ``traj`` (hidden where the frame is not finite)."""
+    if not lines:
+        return
+    segments = spin_segments(traj.positions[k], radii, traj.angles[k])
+    for line, seg in zip(lines, segments):
+        if np.isfinite(seg).all():
+            line.set_data(seg[:, 0], seg[:, 1])
+        else:
+            line.set_data([], [])
+
+
 def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: int = 60,
                 fps: int = 10) -> Path:
-    """Animated GIF of a rollout: truth filled, prediction as dashed rings (pillow writer).
+    """Animated GIF of a rollout: truth filled, prediction as dashed rings (pillow writer); a rough
+    rollout's disks carry their radius line (truth solid and dark, prediction in the disk's colour).
 
     About ``px_per_m`` pixels per metre (100 px per 5 m); at most ``max_frames`` frames,
     evenly subsampled from the T+1 of the rollout.
@@ -132,14 +162,18 @@ def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: in
     true_disks = [ax.add_patch(Circle(P[0, i], r[i], color=c, alpha=0.6)) for i, c in enumerate(colors)]
     pred_disks = [ax.add_patch(Circle(Ph[0, i], r[i], fill=False, color=c, lw=1.5, ls="--"))
                   for i, c in enumerate(colors)]
+    true_lines = _spin_lines(ax, truth, r, ["0.1"] * scene.n, lw=2.0)
+    pred_lines = _spin_lines(ax, pred, r, colors, lw=2.0, ls="--")
     label = ax.text(lo[0], hi[1], "", va="top", fontsize=8)
 
     def draw(k):
         for i in range(scene.n):
             true_disks[i].center = P[k, i]
             pred_disks[i].center = Ph[k, i] if np.isfinite(Ph[k, i]).all() else (np.nan, np.nan)
+        _move_spin_lines(true_lines, truth, k, r)
+        _move_spin_lines(pred_lines, pred, k, r)
         label.set_text(f" t = {k * truth.dt:.1f} s")
-        return true_disks + pred_disks + [label]
+        return true_disks + pred_disks + true_lines + pred_lines + [label]
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,8 +184,9 @@ def rollout_gif(scene, truth, pred, path, px_per_m: float = 20.0, max_frames: in
 def side_by_side_gif(scene, rollouts: dict, path, px_per_m: float = 14.0, max_frames: int = 51,
                      fps: int = 8) -> Path:
     """Animated GIF of one scene rolled out by several methods, one panel each, same view and clock:
-    ``rollouts`` maps a panel title to a Trajectory. Overlapping disks are drawn red-edged, so a
-    method that lets disks pass through each other shows it at once."""
+    ``rollouts`` maps a panel title to a Trajectory. The overlap of the deepest pair is in each title,
+    red past PENETRATION_TOL, so a method that lets disks pass through each other shows it at once; a
+    rough rollout's disks carry their radius line."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     from ..physics.quantities import penetration
@@ -172,18 +207,20 @@ def side_by_side_gif(scene, rollouts: dict, path, px_per_m: float = 14.0, max_fr
         ax.axis("off")
         _draw_box(ax, scene.box)
         disks = [ax.add_patch(Circle(P[0, i], r[i], color=c, alpha=0.7)) for i, c in enumerate(colors)]
+        lines = _spin_lines(ax, rollouts[name], r, ["0.1"] * scene.n, lw=2)
         title = ax.set_title(name, fontsize=16)
-        panels.append((P, disks, title, name))
+        panels.append((P, disks, lines, title, name))
 
     def draw(f):
         out = []
-        for P, disks, title, name in panels:
+        for P, disks, lines, title, name in panels:
             for i, d in enumerate(disks):
                 d.center = P[f, i] if np.isfinite(P[f, i]).all() else (np.nan, np.nan)
+            _move_spin_lines(lines, rollouts[name], f, r)
             depth = float(penetration(P[f], r))
             title.set_text(f"{name}\nt = {f * scene.dt:.1f} s, overlap {depth:.2f} r")
             title.set_color("red" if depth > PENETRATION_TOL else "black")
-            out += disks + [title]
+            out += disks + lines + [title]
         return out
 
     path = Path(path)
@@ -366,10 +403,24 @@ def parameter_counts_plot(module, path) -> Path:
 
 
 def pareto_plot(rows: Sequence[Mapping], path) -> Path:
-    """Speed against accuracy; rows of {name, frames_per_s, accuracy}; log x; Pareto front joined."""
-    fig = new_figure(6.4, 4.4)
-    ax = fig.add_subplot()
-    pts = [(float(r["frames_per_s"]), float(r["accuracy"]), str(r["name"])) for r in rows]
+    """Speed against accuracy; rows of {name, frames_per_s, accuracy}; log x; Pareto front joined.
+    Rows that also hold a ``spin_accuracy`` (rough scenes) get a second panel: speed against it."""
+    spin = [r for r in rows if r.get("spin_accuracy") is not None]
+    fig = new_figure(12.0 if spin else 6.4, 4.4)
+    panels = [("accuracy", f"accuracy (err ≤ {HEADLINE_TAU:g} r)", rows, "Speed against accuracy")]
+    if spin:
+        panels.append(("spin_accuracy", f"spin accuracy (rim-speed error ≤ {SPIN_TOL:g} m/s)", spin,
+                       "Speed against spin accuracy"))
+    for k, (key, label, these, title) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        _pareto_panel(ax, [(float(r["frames_per_s"]), float(r[key]), str(r["name"])) for r in these])
+        ax.set(xscale="log", xlabel="scene-frames per second", ylabel=label, title=title)
+        ax.grid(alpha=0.3, which="both")
+    return save_figure(fig, path)
+
+
+def _pareto_panel(ax, pts) -> None:
+    """(speed, score, name) points, each labelled, the Pareto front joined."""
     for fps, acc, name in pts:
         ax.plot(fps, acc, "o", ms=7)
         ax.annotate(name, (fps, acc), xytext=(4, 4), textcoords="offset points", fontsize=8)
@@ -380,7 +431,48 @@ def pareto_plot(rows: Sequence[Mapping], path) -> Path:
         ax.step([p[0] for p in front], [p[1] for p in front], where="pre", color="0.4", ls="--",
                 lw=1, label="Pareto front")
         ax.legend(fontsize=8)
-    ax.set(xscale="log", xlabel="scene-frames per second", ylabel=f"accuracy (err ≤ {HEADLINE_TAU:g} r)",
-           title="Speed against accuracy")
-    ax.grid(alpha=0.3, which="both")
+
+
+ROUGH_BARS = (("accuracy", "model: accuracy", "tab:green", None),
+              ("spin_accuracy", "model: spin accuracy", "tab:orange", None),
+              ("pymunk100_accuracy", "pymunk 100: accuracy", "tab:green", "//"),
+              ("pymunk100_spin_accuracy", "pymunk 100: spin accuracy", "tab:orange", "//"))
+
+
+def rough_suites_plot(rows: Sequence[Mapping], spin_errors: Mapping[str, Sequence[np.ndarray]], path) -> Path:
+    """Rough suites at a glance. Left: per suite (the rows with a ``spin_accuracy``) bars of the model's
+    accuracy and spin accuracy, and corrected pymunk at 100 substeps' (hatched) where the row holds them.
+    Right: the model's rim-speed error |ω̂ − ω| r over the rollout per suite, median (solid) and 90th
+    percentile (dotted) over body-frames, with the SPIN_TOL line. spin_errors: suite -> [(T, N) m/s]."""
+    rough = [r for r in rows if r.get("spin_accuracy") is not None]
+    bars = [b for b in ROUGH_BARS if any(r.get(b[0]) is not None for r in rough)]
+    fig = new_figure(12.0, 4.4)
+    left, right = fig.subplots(1, 2)
+    x, width = np.arange(len(rough)), 0.8 / max(len(bars), 1)
+    for j, (key, label, color, hatch) in enumerate(bars):
+        values = [np.nan if r.get(key) is None else r[key] for r in rough]
+        drawn = left.bar(x + (j - (len(bars) - 1) / 2) * width, values, width, color=color, label=label,
+                         alpha=0.55 if hatch else 0.9, hatch=hatch, edgecolor="white" if hatch is None else "0.3")
+        left.bar_label(drawn, labels=["" if np.isnan(v) else f"{v:.0%}" for v in values], fontsize=7,
+                       rotation=90, padding=2)
+    left.set(xticks=x, ylim=(0, 1.25), ylabel="share of body-frames",
+             title=f"Rough suites: err ≤ {HEADLINE_TAU:g} r and rim-speed error ≤ {SPIN_TOL:g} m/s")
+    left.set_xticklabels([r["suite"] for r in rough], rotation=20, ha="right", fontsize=8)
+    left.set_yticks(np.linspace(0, 1, 6))
+    left.legend(fontsize=7, loc="upper center", ncol=2)
+    for c, (name, errors) in zip(_colors(len(spin_errors)), spin_errors.items()):
+        if not errors:
+            continue
+        k, samples = _per_frame([{"spin_err": e} for e in errors], "spin_err")
+        samples = [v[np.isfinite(v)] for v in samples]  # a diverged rollout's inf: counted in spin_accuracy
+        q = np.array([np.percentile(v, [50, 90]) if len(v) else [np.nan] * 2 for v in samples])
+        right.plot(k, q[:, 0], color=c, lw=1.8, label=f"{name}: median")
+        right.plot(k, q[:, 1], color=c, lw=1.0, ls=":", label=f"{name}: 90th percentile")
+    right.axhline(SPIN_TOL, color="k", lw=1.2)
+    right.annotate(f"{SPIN_TOL:g} m/s (spin accuracy)", (1, SPIN_TOL), fontsize=7, xytext=(2, 2),
+                   textcoords="offset points")
+    right.set(xlabel="frame k", ylabel="rim-speed error |ω̂ − ω| r (m/s)", ylim=(0, None),
+              title="The model's rim-speed error over the rollout")
+    right.grid(alpha=0.3, which="both")
+    right.legend(fontsize=6, ncol=2)
     return save_figure(fig, path)

@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from ..metrics.scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, VALID_TAU
+from ..metrics.scores import ACCURACY_TAUS, CONSERVATION_TOL, HEADLINE_TAU, PENETRATION_TOL, SPIN_TOL, VALID_TAU
 from ..physics.scene import atomic_write_text
 
 # accuracy_se and compliance_se are of the whole set only: the other rows show '—'
@@ -83,6 +83,10 @@ For a test scene with truth P(k), V(k) and prediction P̂(k), V̂(k), k = 1..T, 
 - `valid_time`: k*/T with k* the first frame where any body's err > {VALID_TAU:g} r (1.0 if none),
   averaged over scenes.
 - `n_diverged`: rollouts flagged diverged or holding non-finite values (their errors count as inf).
+- Rough scenes (friction and spin, DESIGN §1): E includes ½ Σ I ω² (I = ½ m r²); `spin_accuracy`: share of
+  body-frames whose rim-speed error |ω̂_i(k) − ω_i(k)| r_i is ≤ {SPIN_TOL:g} m/s (`spin_error`: its mean, m/s);
+  `angular_momentum_error`: ε_L(k) = |L̂(k) − L(k)| / (Σ m_i |p_i(0) × v_i(0)| + Σ I_i |ω_i(0)|), free space only,
+  `angular_momentum_rate` the share of its frames with ε_L ≤ {CONSERVATION_TOL:g}.
 """
 
 

@@ -13,7 +13,7 @@ PRIOR_ACCURACY_FLOOR = 0.99
 CV_ACCURACY_CEILING = 0.95  # these scenes have contacts: a method that ignores them must lose accuracy
 
 
-def _bench_cfg(**changes) -> dict:
+def _bench_cfg(scene_set: str | None = None, **changes) -> dict:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from omegaconf import OmegaConf
@@ -21,6 +21,7 @@ def _bench_cfg(**changes) -> dict:
     from tests.conftest import CONF
 
     overrides = ["model.hidden=16", "model.heads=2", "model.layers=1", "checkpoints=[]", "shipped=false"]
+    overrides += [f"bench_scenes={scene_set}"] if scene_set else []
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         cfg = OmegaConf.to_container(hydra_compose("bench", overrides=overrides), resolve=True)
     cfg.pop("hydra", None)
@@ -59,6 +60,8 @@ def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
     assert all(r["scene_frames_per_s"] > 0 and 0 <= r["accuracy"] <= 1 for r in rows)
     assert all((r["latency_ms"] is not None) == (r["batch"] == 1) for r in rows)
     assert by["exact", 1]["ratio_vs"] is not None  # corrected pymunk at 100 substeps matches the truth here
+    assert by["solver", 1]["accuracy"] == by["solver", 4]["accuracy"] == 1.0  # the solver is exact to round-off
+    assert not any("spin_accuracy" in r for r in rows)  # smooth scenes: no spin column
     md = (tmp_path / "bench.md").read_text()
     assert "| exact | cpu | 1 |" in md and "## Verdict" in md
     if not torch.cuda.is_available():
@@ -144,7 +147,8 @@ def test_bench_config_composes():
 
 @pytest.mark.parametrize("scene_set, suite", [("aimed", "aimed"), ("free", "free"), ("pileup", "pileup_20"),
                                               ("box", "box_elastic"), ("crowded_box", "crowded_box"),
-                                              ("inelastic", "inelastic")])
+                                              ("inelastic", "inelastic"), ("rough_aimed", "rough_aimed"),
+                                              ("rough_pileup", "rough_pileup_20"), ("rough_box", "rough_box")])
 def test_each_bench_scene_set_is_a_design_suite(scene_set, suite):
     """The scene sets are written once (conf/scene_suites/design.yaml): a bench scene set is an
     evaluate suite, drawn at the bench's body count."""
@@ -169,3 +173,33 @@ def test_test_data_default_is_the_default_dataset():
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         evaluate = OmegaConf.to_container(compose("evaluate", overrides=["test_data=default"]), resolve=True)
     assert evaluate["test_data"] == compose_run()["data"]
+
+
+ROUGH_ENGINES = ("exact", "solver", "pymunk-naive-1", "pymunk-corrected-100")
+
+
+def test_rough_bench_scene_set_reports_spin_accuracy(tmp_path, tiny_variant):
+    """bench_scenes=rough_aimed: the suite's rough scenes from its own seed stream (``stream`` goes to the
+    seed, not to SamplerConfig), and every row's spin accuracy beside its accuracy."""
+    from pignn.benches.bench import bench_scenes, run_bench
+    from pignn.data.sampler import SamplerConfig, sample_scenes
+
+    cfg = _bench_cfg("rough_aimed", n_scenes=3, steps=10, batch_sizes=[1, 3], latency_scenes=1, timing_scenes=2,
+                     repeats=1)
+    cfg["engines"] = {k: cfg["engines"][k] for k in ROUGH_ENGINES}
+    scenes = bench_scenes(cfg)
+    assert all(s.is_rough and s.n == 5 for s in scenes)
+    spec = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["sampler"].items() if k != "stream"}
+    same = sample_scenes(SamplerConfig(**{**spec, "n_bodies": (5,), "steps": 10}), 3, [0, cfg["sampler"]["stream"]])
+    assert [s.friction for s in scenes] == [s.friction for s in same]
+    result = run_bench(cfg, tmp_path, variants=[tiny_variant])
+    by = {(r["method"], r["batch"]): r for r in result["rows"]}
+    assert set(by) >= {(m, 1) for m in ROUGH_ENGINES} | {("solver", 3), ("gnn tiny", 1), ("gnn tiny", 3)}
+    assert all(0.0 <= r["spin_accuracy"] <= 1.0 for r in result["rows"])
+    # the truth, the solver (exact to round-off) and corrected pymunk with friction agree on the spin
+    for method in ("exact", "solver", "pymunk-corrected-100"):
+        assert by[method, 1]["spin_accuracy"] >= 0.95, method
+    md = (tmp_path / "bench.md").read_text()
+    assert "| accuracy | spin accuracy |" in md and "rough aimed scenes of 5 bodies" in md
+    assert "Spin accuracy (rim-speed error ≤ 0.1 m/s)" in result["verdict"]
+    assert json.loads((tmp_path / "bench.json").read_text())["rows"][0]["spin_accuracy"] == 1.0

@@ -11,9 +11,10 @@ import pignn
 from pignn.data.sampler import SamplerConfig, sample_scenes
 from pignn.model.checkpoint import SHIPPED, load_model
 from pignn.physics.scene import Scene
-from tests.conftest import REPO
+from tests.conftest import REPO, SHARED
 
 HEAD_ON = Scene([[-2.0, 0.0], [2.0, 0.0]], [[1.5, 0.0], [-1.5, 0.0]], [1.0, 1.0], [0.5, 0.5])
+ROUGH_OBLIQUE = SHARED / "scenes" / "rough_oblique.json"
 pytestmark = pytest.mark.skipif(not SHIPPED.is_file(), reason="no shipped checkpoint")
 
 
@@ -107,7 +108,8 @@ def test_predict_runs_on_the_named_device(tmp_path):
     HEAD_ON.to_json(src)
     r = run(f"scene={src}", f"out={out}", "device=cpu", "steps=5")
     assert r.returncode == 0, r.stderr
-    assert len(json.loads(out.read_text())["positions"]) == 6
+    traj = json.loads(out.read_text())
+    assert len(traj["positions"]) == 6 and "angular_velocities" not in traj and "angles" not in traj  # smooth
 
 
 @pytest.mark.parametrize("value, needle", [("cuda:99", "device=cuda:99: "), ("banana", "expected a torch device")])
@@ -135,3 +137,18 @@ def test_predict_hydra_errors_are_one_line(tmp_path, arg, needle):
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("pignn.predict: error: ") and needle in lines[0]
     assert [p.name for p in tmp_path.iterdir()] == ["s.json"]
+
+
+@pytest.mark.skipif(not ROUGH_OBLIQUE.is_file(), reason="shared/scenes/ is not beside the repository")
+def test_predict_on_a_rough_scene_writes_its_spin_and_draws_it(tmp_path):
+    """rough_oblique.json (μ 0.4, ω [3, -1] rad/s): out= holds ω and the angles per frame, and the GIF
+    is drawn (each disk's radius line at its angle: tests/metrics/test_figures.py)."""
+    out, gif = tmp_path / "t.json", tmp_path / "a.gif"
+    r = run(f"scene={ROUGH_OBLIQUE}", f"out={out}", f"gif={gif}", "steps=10")
+    assert r.returncode == 0, r.stderr
+    traj = json.loads(out.read_text())
+    omega, angles = np.array(traj["angular_velocities"]), np.array(traj["angles"])
+    assert omega.shape == angles.shape == (11, 2)
+    np.testing.assert_array_equal(omega[0], Scene.from_json(ROUGH_OBLIQUE).angular_velocities)
+    assert np.array_equal(angles[0], [0.0, 0.0]) and np.all(np.sign(angles[-1]) == [1, -1])  # turned as spun
+    assert gif.read_bytes()[:3] == b"GIF"

@@ -137,3 +137,70 @@ def test_every_report_figure_draws_a_truth_frame_that_overlaps(tmp_path):
     nonempty_png(F.error_growth_plot([scene], [truth], [truth], tmp_path / "growth.png"))
     nonempty_png(F.error_histogram([scene], [truth], [truth], tmp_path / "hist.png"))
     assert F.rollout_gif(scene, truth, truth, tmp_path / "roll.gif").stat().st_size > 1000
+
+
+def _gif_frames(path) -> list:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        frames = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            frames.append(np.asarray(im.convert("RGB"), dtype=np.int16))
+    return frames
+
+
+def test_spin_segments_point_along_each_disks_angle():
+    pos, r, theta = np.array([[1.0, 2.0], [-3.0, 0.5]]), np.array([0.5, 0.25]), np.array([0.0, np.pi / 2])
+    seg = F.spin_segments(pos, r, theta)
+    assert seg.shape == (2, 2, 2)
+    np.testing.assert_allclose(seg[:, 0], pos)  # from the centre ...
+    np.testing.assert_allclose(seg[:, 1], [[1.5, 2.0], [-3.0, 0.75]], atol=1e-15)  # ... to the rim at θ
+
+
+def test_rough_rollout_gif_turns_each_disks_radius_line_with_its_angle(tmp_path):
+    """Two disks at rest, one spinning: against the same scene with no spin the GIF is the same at
+    frame 0 (angle 0 for both) and differs after it, where the line has turned by ω t."""
+    from pignn.physics.engines import simulate
+
+    def scene(omega):
+        return Scene([[-1.5, 0.0], [1.5, 0.0]], [[0.0, 0.0], [0.0, 0.0]], [1.0, 1.0], [0.8, 0.8], steps=4,
+                     friction=0.3, angular_velocities=[omega, 0.0])
+
+    spinning, still = scene(np.pi / 2), scene(0.0)  # a quarter turn a second: 9° a frame
+    truth = simulate(spinning, engine="exact")
+    np.testing.assert_allclose(truth.angles[:, 0], np.pi / 2 * truth.dt * np.arange(5), atol=1e-12)
+    np.testing.assert_allclose(F.spin_segments(truth.positions[4], spinning.radii, truth.angles[4])[0, 1],
+                               [-1.5 + 0.8 * np.cos(0.2 * np.pi), 0.8 * np.sin(0.2 * np.pi)], atol=1e-12)
+    a = _gif_frames(F.rollout_gif(spinning, truth, truth, tmp_path / "spin.gif", px_per_m=40))
+    b = _gif_frames(F.rollout_gif(still, simulate(still, engine="exact"), simulate(still, engine="exact"),
+                                  tmp_path / "still.gif", px_per_m=40))
+    assert len(a) == len(b) == 5
+    assert np.array_equal(a[0], b[0])
+    half = a[0].shape[1] // 2
+    for x, y in zip(a[1:], b[1:]):  # the change is the left disk's line; the right disk does not spin
+        changed = np.abs(x - y).sum(axis=-1) > 0  # (a GIF's per-frame palette moves a few pixels anywhere)
+        left, right = int(changed[:, :half].sum()), int(changed[:, half:].sum())
+        assert left > 50 and left > 3 * right, (left, right)
+    # a smooth scene draws no line: its frame 0 lacks the still rough scene's radius lines
+    smooth = Scene(still.positions, still.velocities, still.masses, still.radii, steps=4)
+    c = _gif_frames(F.rollout_gif(smooth, constant_velocity(smooth), constant_velocity(smooth),
+                                  tmp_path / "smooth.gif", px_per_m=40))
+    assert (np.abs(c[0] - b[0]).sum(axis=-1) > 0).sum() > 50
+
+
+def test_rough_side_by_side_gif_and_suite_figures(tmp_path):
+    from pignn.physics.engines import simulate
+
+    scene = Scene([[-1.5, 0.1], [1.5, 0.0]], [[1.0, 0.0], [-1.0, 0.0]], [1.0, 2.0], [0.5, 0.4], steps=6,
+                  friction=0.4, angular_velocities=[3.0, -1.0])
+    runs = {"exact": simulate(scene, engine="exact"), "pymunk": simulate(scene, engine="pymunk")}
+    assert F.side_by_side_gif(scene, runs, tmp_path / "sbs.gif").read_bytes()[:3] == b"GIF"
+    rows = [{"suite": "rough_aimed", "accuracy": 0.9, "spin_accuracy": 0.6, "pymunk100_accuracy": 1.0,
+             "pymunk100_spin_accuracy": 1.0}, {"suite": "rough_pooled", "accuracy": 0.8, "spin_accuracy": 0.5},
+            {"suite": "aimed", "accuracy": 0.95, "spin_accuracy": None}]
+    errors = {"rough_aimed": [np.abs(np.random.default_rng(0).normal(0, 0.1, (6, 2)))]}
+    nonempty_png(F.rough_suites_plot(rows, errors, tmp_path / "rough.png"))
+    speed = [{"name": "exact", "frames_per_s": 2e4, "accuracy": 1.0, "spin_accuracy": 1.0},
+             {"name": "gnn", "frames_per_s": 3e5, "accuracy": 0.8, "spin_accuracy": 0.6}]
+    nonempty_png(F.pareto_plot(speed, tmp_path / "pareto.png"))
