@@ -46,6 +46,10 @@ from ..physics.neighbours import dot
 FORMS = ("bounded", "free")
 CONTACT_DIM = {"bounded": 9, "free": 5}  # the pair-frame features x, without the context
 MIN_APPROACH = 1e-12  # m/s: the unit a is never 0 (a contact only fires while approaching)
+# per-contact cap on the gradient that reaches (g, β) in training: through a resting or grazing contact
+# later in the frame, the contact time's derivative (~1/√disc) can pass 1e38, which overflows the head's
+# float32 (seen once in 400 steps of the shipped recipe, whose e = 0 contacts leave pairs touching at rest)
+OUTPUT_GRAD_CAP = 1e6
 
 
 def pair_frame_features(c: Contacts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -83,7 +87,8 @@ def slip_frame_features(c: Contacts, use_friction: bool = True) -> tuple[Tensor,
 class _ClampPassingGradient(torch.autograd.Function):
     """x clamped to [lo, hi] exactly, with the gradient of the identity (a straight-through clamp):
     a contact whose output sits past a bound still learns (a plain clamp's zero gradient there would
-    freeze it, and at the start of training half the outputs lie below 0)."""
+    freeze it, and at the start of training half the outputs lie below 0). The gradient is capped at
+    ``OUTPUT_GRAD_CAP`` per contact."""
 
     @staticmethod
     def forward(x: Tensor, lo: float, hi: float) -> Tensor:
@@ -95,7 +100,7 @@ class _ClampPassingGradient(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad: Tensor):
-        return grad, None, None
+        return torch.nan_to_num(grad, nan=0.0).clamp(-OUTPUT_GRAD_CAP, OUTPUT_GRAD_CAP), None, None
 
 
 def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
