@@ -49,7 +49,14 @@ EXPERIMENTS = {
     "ablation_frame": lambda c: c["model"]["kinematics"] == "frame" and c["model"]["prior"] is False
                                 and c["model"]["impulse_form"] == "polar",
     "shipped": lambda c: c["data"]["engine"] == "exact" and len(c["data"]["mixture"]) >= 4
-                         and c["data"]["restitution"][0] < 1 and c["model"]["kinematics"] == "events",
+                         and c["data"]["restitution"][0] < 1 and c["model"]["kinematics"] == "events"
+                         and any(m.get("friction") for m in c["data"]["mixture"])
+                         and min(m.get("restitution", [1.0])[0] for m in c["data"]["mixture"]) == 0.0,
+    # the rough recipe of the ablations, and its two rough arms
+    "rough": lambda c: c["data"]["engine"] == "exact" and c["data"]["friction"] == [0.05, 0.8]
+                       and c["data"]["spin"] == 2.0,
+    "ablation_nofriction": lambda c: c["model"]["response_friction"] is False,
+    "ablation_gat": lambda c: c["model"]["conv"] == "gat",
     "paper": lambda c: (c["data"]["n_train"], c["data"]["n_test"], c["data"]["n_bodies"]) == (50000, 10000, [2, 3, 4, 5]),
     "hybrid": lambda c: c["model"]["prior"] is True and c["model"]["kinematics"] == "frame"
                         and c["data"]["box"] is not None and 0 < c["data"]["box_share"] < 1,

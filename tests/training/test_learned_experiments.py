@@ -6,7 +6,7 @@ from pignn.training.run import train
 from tests.conftest import TINY, compose
 
 ARMS = ["ablation_noattn", "ablation_nophys", "ablation_fullgraph", "ablation_nodedecoder", "ablation_frame",
-        "paper_model"]
+        "paper_model", "ablation_nofriction", "ablation_gat", "rough"]
 
 
 @pytest.mark.parametrize("name", ARMS)
