@@ -43,7 +43,7 @@ REBUILD = -5  # the body reaches the edge of its neighbour circle: it is anchore
 SKIN_RADII = 4.0  # the list's skin 2h, in mean radii (measured on the scale bench: 2 and 8 cost more)
 LIST_SLACK = 1e-9  # m; a pair within r_i + r_j + 2h + this is listed, so round-off drops none
 GRID_MARGIN = 0.25  # the anchor grid reaches this share of the scene's extent past it (free space spreads)
-ROW_ROOM = 2.0  # a row holds this × the longest row at the last full build (+ ROW_SPARE); past it, a rebuild
+ROW_ROOM = 1.5  # a row holds this × the longest row at the last full build (+ ROW_SPARE); past it, a rebuild
 ROW_SPARE = 8
 # A small scene that nothing of comes within GUARD_GAP of touching before the frame ends just flies: in
 # free flight a receding pair never approaches, and round-off moves a body by ~1e-15 m a frame, so the
@@ -119,7 +119,7 @@ def _kick(vel, spin, mass, radius, e, mu, rough, round_off, first, second, nx, n
     no spin) for normal n and u = v_second − v_first; velocities and, rough, spins updated in place."""
     m2 = mass[second]
     m_r = m2 if first < 0 else m2 / (1.0 - m2 / -mass[first])  # m₁m₂/(m₁+m₂), as the torch kernel writes it
-    j_n = ((-1.0 - e[second]) * m_r) * (ux * nx + uy * ny)
+    j_n = ((-1.0 - e) * m_r) * (ux * nx + uy * ny)
     jx, jy = j_n * nx, j_n * ny
     tx, ty = -ny, nx
     if rough:
@@ -127,7 +127,7 @@ def _kick(vel, spin, mass, radius, e, mu, rough, round_off, first, second, nx, n
         if first >= 0:
             slip = slip - spin[first] * radius[first]
         slip = slip - spin[second] * radius[second]
-        bound = mu[second] * j_n
+        bound = mu * j_n
         j_t = max(min(-(m_r / 3.0) * slip, bound), -bound)
         jx, jy = jx + j_t * tx, jy + j_t * ty
     if first >= 0:
@@ -233,10 +233,10 @@ def _small_frame(p, v, w, turn, m, r, e, mu, lo, hi, a, b, boxed, span, rough, c
         if t_pair <= t_wall:
             dx, dy = p[pj, 0] - p[pi, 0], p[pj, 1] - p[pi, 1]
             d = max(math.sqrt(dx * dx + dy * dy), 1e-300)
-            _kick(v, w, m, r, e, mu, rough, round_off, pi, pj, dx / d, dy / d, v[pj, 0] - v[pi, 0],
+            _kick(v, w, m, r, e[pi], mu[pi], rough, round_off, pi, pj, dx / d, dy / d, v[pj, 0] - v[pi, 0],
                   v[pj, 1] - v[pi, 1])
         else:
-            _kick(v, w, m, r, e, mu, rough, round_off, -1, wb, WALL_NORMALS[ws, 0], WALL_NORMALS[ws, 1],
+            _kick(v, w, m, r, e[wb], mu[wb], rough, round_off, -1, wb, WALL_NORMALS[ws, 0], WALL_NORMALS[ws, 1],
                   v[wb, 0], v[wb, 1])
         fired += 1
 
@@ -257,19 +257,19 @@ class BigState:
     frame's start), its next event, the tournament tree over them, the anchors and rows of the
     neighbour list (rows (N, room), counts (N,)) and the anchor grid (cells as linked lists).
 
-    pos, vel (N, 2), spin (N,) the scene at frame 0; mass, radius, e, mu (N,); box (4,) (NaN: free
-    space). :meth:`frame` advances it by ``dt`` (one compiled call)."""
+    pos, vel (N, 2), spin (N,) the scene at frame 0; mass, radius (N,); the scene's e and μ; box (4,)
+    (NaN: free space). :meth:`frame` advances it by ``dt`` (one compiled call)."""
 
     def __init__(self, pos, vel, spin, mass, radius, e, mu, box, rough: bool):
         n = len(mass)
         self.p, self.v, self.w = np.array(pos, np.float64), np.array(vel, np.float64), np.array(spin, np.float64)
         self.angle, self.t_loc = np.zeros(n), np.zeros(n)
-        self.m, self.r, self.e, self.mu, self.box, self.rough = mass, radius, e, mu, box, rough
+        self.m, self.r, self.e, self.mu, self.box, self.rough = mass, radius, float(e), float(mu), box, rough
         self.next_t, self.partner = np.full(n, math.inf), np.full(n, NONE, np.int64)
         size = 1 << max(n - 1, 0).bit_length()  # leaves of the tournament tree
         self.tree_t, self.tree_i = np.full(2 * size, math.inf), np.full(2 * size, -1, np.int64)
         self.h = 0.5 * SKIN_RADII * float(radius.mean()) if n else 0.0
-        self.anchor, self.rows, self.count = np.zeros((n, 2)), np.zeros((n, 1), np.int64), np.zeros(n, np.int64)
+        self.anchor, self.rows, self.count = np.zeros((n, 2)), np.zeros((n, 1), np.int32), np.zeros(n, np.int64)
         self.grid = np.zeros(5)  # x0, y0, cell side, nx, ny
         self.head, self.after, self.before, self.cell = (np.zeros(1, np.int64), np.zeros(n, np.int64),
                                                         np.zeros(n, np.int64), np.zeros(n, np.int64))
@@ -294,13 +294,10 @@ def _big_frame(p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, m, r, e, mu,
     """The event loop of :meth:`BigState.frame`, from its fields; returns (contacts, rows, head, full
     rebuilds, bodies anchored again)."""
     n = len(m)
-    lo, hi = np.empty((n, 2)), np.empty((n, 2))
-    for i in range(n):
-        lo[i, 0], lo[i, 1], hi[i, 0], hi[i, 1] = box[0] + r[i], box[1] + r[i], box[2] - r[i], box[3] - r[i]
     boxed, rebuilds, anchored, fired = box[0] == box[0], 0, 0, 0
     stale = np.empty(n, np.int64)  # bodies whose next event named one that changed
     if n and (not started or _off_grid(anchor, grid)):
-        rows, head = _rebuild(0.0, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, hi, boxed, rough,
+        rows, head = _rebuild(0.0, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, box, boxed, rough,
                               anchor, h, count, grid, after, before, cell, tol)
         rebuilds += 1
     while n:
@@ -310,9 +307,9 @@ def _big_frame(p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, m, r, e, mu,
         code = partner[k]
         if code == REBUILD:
             anchored += 1
-            if not _reanchor(k, t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, hi, boxed, rough,
+            if not _reanchor(k, t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, box, boxed, rough,
                              anchor, h, rows, count, grid, head, after, before, cell, stale, tol):
-                rows, head = _rebuild(t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, hi, boxed,
+                rows, head = _rebuild(t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, box, boxed,
                                       rough, anchor, h, count, grid, after, before, cell, tol)
                 rebuilds += 1
             continue
@@ -338,10 +335,10 @@ def _big_frame(p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, m, r, e, mu,
                     partner[b], stale[waiting] = NONE, b  # NONE: each is found once
                     waiting += 1
         for a in range(i, j + 1, max(j - i, 1)):
-            _refresh(a, t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, anchor, h, tol)
+            _refresh(a, t, p, v, r, t_loc, next_t, partner, box, boxed, rows, count, anchor, h, tol)
             _climb(tree_t, tree_i, next_t, a)
         for q in range(waiting):
-            _refresh(stale[q], t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, anchor, h, tol)
+            _refresh(stale[q], t, p, v, r, t_loc, next_t, partner, box, boxed, rows, count, anchor, h, tol)
             _climb(tree_t, tree_i, next_t, stale[q])
     for i in range(n):  # the frame's end, and the clocks shifted so that the next frame starts at 0
         dt = span - t_loc[i]
@@ -366,7 +363,7 @@ def _sync(i, t, p, v, w, th, t_loc, rough):
 
 
 @njit(cache=True)
-def _refresh(i, t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, anchor, h, tol):
+def _refresh(i, t, p, v, r, t_loc, next_t, partner, box, boxed, rows, count, anchor, h, tol):
     """Body i's next event from time t: its earliest listed pair (the lowest partner on a tie), then a
     wall, then its exit from its circle; stored as a time and a partner code."""
     xi, yi = p[i, 0] + v[i, 0] * (t - t_loc[i]), p[i, 1] + v[i, 1] * (t - t_loc[i])
@@ -379,7 +376,8 @@ def _refresh(i, t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, 
         if tt < best or (tt == best and tt < math.inf and j < who):
             best, who = tt, j
     if boxed:
-        tw, side = _wall_time(xi, yi, v[i, 0], v[i, 1], lo[i, 0], lo[i, 1], hi[i, 0], hi[i, 1], tol)
+        tw, side = _wall_time(xi, yi, v[i, 0], v[i, 1], box[0] + r[i], box[1] + r[i], box[2] - r[i], box[3] - r[i],
+                              tol)
         if tw < best:
             best, who = tw, -side - 1
     te = _exit_time(xi - anchor[i, 0], yi - anchor[i, 1], v[i, 0], v[i, 1], h)
@@ -423,7 +421,7 @@ def _climb(tree_t, tree_i, next_t, i):
 
 # --- the neighbour list: anchors, their grid, the rows ---------------------------------------------
 @njit(cache=True)
-def _rebuild(t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, hi, boxed, rough, anchor, h, count,
+def _rebuild(t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, box, boxed, rough, anchor, h, count,
              grid, after, before, cell, tol):
     """Every body flown to t and anchored there; the grid laid over the anchors, the rows made, every
     next event found and the tree built. Returns the rows and the grid's cell heads."""
@@ -432,15 +430,15 @@ def _rebuild(t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, hi, 
         _sync(i, t, p, v, w, th, t_loc, rough)
         anchor[i, 0], anchor[i, 1] = p[i, 0], p[i, 1]
     head = _lay_grid(anchor, r, h, grid, after, before, cell)
-    longest, rows = 0, np.empty((1, 1), np.int64)
+    longest, rows = 0, np.empty((1, 1), np.int32)
     for i in range(n):  # how long the rows are, to size them
         longest = max(longest, _row(i, anchor, r, h, grid, head, after, cell, rows, count, 0))
-    rows = np.empty((n, int(ROW_ROOM * longest) + ROW_SPARE), np.int64)
+    rows = np.empty((n, int(ROW_ROOM * longest) + ROW_SPARE), np.int32)
     for i in range(n):
         count[i] = _row(i, anchor, r, h, grid, head, after, cell, rows, count, 1)
     size = len(tree_t) // 2
     for i in range(n):
-        _refresh(i, t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, anchor, h, tol)
+        _refresh(i, t, p, v, r, t_loc, next_t, partner, box, boxed, rows, count, anchor, h, tol)
     for i in range(size):
         tree_t[size + i], tree_i[size + i] = (next_t[i], i) if i < n else (math.inf, -1)
     for node in range(size - 1, 0, -1):
@@ -536,7 +534,7 @@ def _row(i, anchor, r, h, grid, head, after, cell, out, count, fill):
 
 
 @njit(cache=True)
-def _reanchor(i, t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, hi, boxed, rough, anchor, h, rows,
+def _reanchor(i, t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, box, boxed, rough, anchor, h, rows,
               count, grid, head, after, before, cell, stale, tol):
     """Body i reached its circle at t: anchored where it is, its row made anew (it leaves its old
     partners' rows and joins its new ones'), and its next event and those of the bodies that waited
@@ -562,9 +560,9 @@ def _reanchor(i, t, p, v, w, th, t_loc, next_t, partner, tree_t, tree_i, r, lo, 
     if made < 0:
         return False
     count[i] = made
-    _refresh(i, t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, anchor, h, tol)
+    _refresh(i, t, p, v, r, t_loc, next_t, partner, box, boxed, rows, count, anchor, h, tol)
     _climb(tree_t, tree_i, next_t, i)
     for q in range(waiting):
-        _refresh(stale[q], t, p, v, r, t_loc, next_t, partner, lo, hi, boxed, rows, count, anchor, h, tol)
+        _refresh(stale[q], t, p, v, r, t_loc, next_t, partner, box, boxed, rows, count, anchor, h, tol)
         _climb(tree_t, tree_i, next_t, stale[q])
     return True

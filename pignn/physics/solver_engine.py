@@ -162,8 +162,7 @@ def _big_scene(s: Scene, steps: int, cap: int) -> tuple[Trajectory, int, int]:
     w, a = np.empty((steps + 1, n)), np.zeros((steps + 1, n))
     p[0], v[0], w[0] = s.positions, s.velocities, s.angular_velocities
     state = compiled_loop.BigState(p[0], v[0], w[0], np.ascontiguousarray(s.masses, np.float64),
-                                   np.ascontiguousarray(s.radii, np.float64), np.full(n, float(s.restitution)),
-                                   np.full(n, float(s.friction)),
+                                   np.ascontiguousarray(s.radii, np.float64), s.restitution, s.friction,
                                    np.full(4, np.nan) if s.box is None else np.array(s.box, np.float64), rough)
     events = 0
     for f in range(1, steps + 1):
