@@ -73,10 +73,19 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
     small_scenes: 100    # the per-body reference: this many sparse scenes of small_n disks, one solver batch
     small_n: 10
     target_ratio: 1.5    # 1,000 sparse disks cost at most this × per body
-    max_exponent: 1.2
+    max_exponent: 1.1    # issue 39 ("≤ 1.1, kept"; issue 19 asked 1.2)
     pymunk_substeps: 100
     repeats: 5           # best of this many runs (best of 3 once read pymunk-100 40 % slow at 1,000 crowded disks)
     long_s: 5.0          # s; one run past this is enough
+    compiled:            # issue 39: the compiled path (solver) beside the torch path and pymunk-100, side by side
+      paired_engines: [solver, solver-torch, pymunk-100]   # the three scenes again, round-robin in one child
+      ratio_targets: [[1000, crowded, 0.33], [3000, crowded, 0.25], [10000, sparse, 0.05]]   # × pymunk-100's time
+      aimed_scenes: 1020   # one batch of aimed scenes (0: no such row)
+      aimed_n: 5
+      aimed_frames: 50     # the horizon T of DESIGN §1
+      aimed_engines: [solver, solver-torch, pymunk-100]
+      aimed_pymunk_scenes: 64   # pymunk runs one scene at a time: its scene-frames/s from this many
+      aimed_target: 2.0e6  # scene-frames/s
 
 hydra:
   run:

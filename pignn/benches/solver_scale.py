@@ -16,6 +16,14 @@ Rows: the issue's three scenes (solver, exact, pymunk-100, the hybrid model); th
 crowded and sparse (solver, exact), with the exponent of a least-squares fit of log time on log N;
 the 100,000-disk sparse scene (solver, exact); and the per-body reference, ``small_scenes`` scenes
 of ``small_n`` sparse disks in one solver batch, against the 1,000-disk sparse scene.
+
+Issue 39's rows (``compiled``): ``solver`` is the engine as it runs (the compiled path where numba is
+installed), ``solver-torch`` the torch frame solver (``solver_engine.rollout(compiled=False)``).
+*paired*: the three scenes again, ``paired_engines`` measured round-robin in one child (each round runs
+every engine once; best of ``repeats`` rounds), so that a ratio of two of them shares the machine's
+state; their peak RSS is the child's, shared, so it is left out. *aimed*: a batch of ``aimed_scenes``
+aimed ``aimed_n``-disk scenes for ``aimed_frames`` frames, scene-frames/s, the same way (pymunk-100,
+one scene at a time, on the first ``aimed_pymunk_scenes`` of them).
 """
 from __future__ import annotations
 
@@ -34,7 +42,8 @@ from .measuring import in_child, memory_mb, torch_threads
 
 log = logging.getLogger(__name__)
 
-COLORS = {"solver": "C0", "exact": "C3", "pymunk-100": "C2", "hybrid": "C1"}
+COLORS = {"solver": "C0", "exact": "C3", "pymunk-100": "C2", "hybrid": "C1", "solver-torch": "C4"}
+PAIRED = ("paired", "aimed")  # the sweeps of issue 39's side-by-side rows
 
 
 def issue_scene(n: int, kind: str, sc: dict, seed: int) -> Scene:
@@ -51,6 +60,10 @@ def _runner(engine: str, sc: dict):
 
     if engine == "solver":
         return lambda scenes, frames: simulate(scenes, steps=frames, engine="solver")
+    if engine == "solver-torch":
+        from ..physics.solver_engine import rollout
+
+        return lambda scenes, frames: rollout(scenes, [frames] * len(scenes), compiled=False)
     if engine == "exact":
         return lambda scenes, frames: simulate(scenes, steps=frames, engine="exact")
     if engine == "pymunk-100":
@@ -84,6 +97,36 @@ def measure(engine: str, scenes: list[Scene], truths: list, sc: dict) -> dict:
     log.info("solver scale: %s, %d scene(s), %d bodies", engine, len(scenes), n)
     return {"engine": engine, "bodies": n, "scenes": len(scenes), "frames": frames, **in_child(work),
             "contacts_per_frame": sum(t.collisions + (t.wall_collisions or 0) for t in truths) / frames}
+
+
+def measure_paired(engines, scenes: list[Scene], truths: list, sc: dict, frames: int,
+                   subsets: dict | None = None) -> list[dict]:
+    """Several engines on one batch in one forked child, round-robin (see the module docstring); an
+    engine in ``subsets`` runs on that many of the scenes only. One row per engine, with scene-frames/s."""
+    repeats, long_s, subsets = int(sc["repeats"]), float(sc["long_s"]), subsets or {}
+
+    def work():
+        runs = {e: _runner(e, sc) for e in engines}
+        mine = {e: scenes[: subsets.get(e, len(scenes))] for e in engines}
+        for e, run in runs.items():
+            run(mine[e][:1], 1)  # warm-up: lazy imports, the compiled path's cache, first kernels
+        best, trajs = {e: math.inf for e in engines}, {}
+        for _ in range(repeats):
+            for e, run in runs.items():
+                if e in trajs and best[e] > long_s:
+                    continue  # one run past long_s is enough
+                t0 = time.perf_counter()
+                trajs[e] = run(mine[e], frames)
+                best[e] = min(best[e], time.perf_counter() - t0)
+        return {e: {"seconds": best[e], "scenes": len(mine[e]), **score(trajs[e], truths, mine[e])} for e in engines}
+
+    n = sum(s.n for s in scenes)
+    log.info("solver scale: %s side by side, %d scene(s), %d bodies", ", ".join(engines), len(scenes), n)
+    out = in_child(work)
+    return [{"engine": e, "bodies": sum(s.n for s in scenes[: r["scenes"]]), "frames": frames, "peak_mb": None, **r,
+             "scene_frames_per_s": r["scenes"] * frames / r["seconds"],
+             "contacts_per_frame": sum(t.collisions + (t.wall_collisions or 0) for t in truths[: r["scenes"]]) / frames}
+            for e, r in out.items()]
 
 
 def score(trajs, truths, scenes) -> dict:
@@ -144,6 +187,28 @@ def _measure(sc: dict, seed: int) -> list[dict]:
     point("peak", int(sc["peak_n"]), "sparse", sc["sweep_engines"])
     small = [issue_scene(int(sc["small_n"]), "sparse", sc, seed + 1 + k) for k in range(int(sc["small_scenes"]))]
     point("reference", int(sc["small_n"]), "sparse", ["solver"], small)
+    if "compiled" in sc:
+        rows += _compiled_rows(sc, seed)
+    return rows
+
+
+def _compiled_rows(sc: dict, seed: int) -> list[dict]:
+    """Issue 39's rows: the three scenes paired, and the batch of aimed scenes (module docstring)."""
+    from ..data.sampler import SamplerConfig, sample_scenes
+    from ..physics.exact import rollout
+
+    cc, frames, rows = sc["compiled"], int(sc["frames"]), []
+    for n, kind in sc["scenes"]:
+        scenes = [issue_scene(int(n), kind, sc, seed)]
+        rows += [{"sweep": "paired", "kind": kind, "n": int(n), **r}
+                 for r in measure_paired(cc["paired_engines"], scenes, [rollout(scenes[0], frames)], sc, frames)]
+    count, n, aimed_frames = int(cc["aimed_scenes"]), int(cc["aimed_n"]), int(cc["aimed_frames"])
+    if count:
+        scenes = sample_scenes(SamplerConfig(n_bodies=[n], layout="aimed"), count, seed)
+        truths = [rollout(s, aimed_frames) for s in scenes]
+        rows += [{"sweep": "aimed", "kind": "aimed", "n": n, **r}
+                 for r in measure_paired(cc["aimed_engines"], scenes, truths, sc, aimed_frames,
+                                         {"pymunk-100": int(cc["aimed_pymunk_scenes"])})]
     return rows
 
 
@@ -156,9 +221,10 @@ def _fits(rows: list[dict]) -> dict:
     return fits
 
 
-def _row(rows, engine, n, kind, scenes=1):
+def _row(rows, engine, n, kind, scenes=1, sweep=None):
+    """The row of ``engine`` on the scene; ``sweep``: one of PAIRED's (None: any other)."""
     return next((r for r in rows if r["engine"] == engine and r["n"] == n and r["kind"] == kind
-                 and r["scenes"] == scenes), None)
+                 and r["scenes"] == scenes and (r["sweep"] == sweep if sweep else r["sweep"] not in PAIRED)), None)
 
 
 def targets(result: dict, sc: dict) -> list[dict]:
@@ -191,6 +257,27 @@ def targets(result: dict, sc: dict) -> list[dict]:
         q = (big["seconds"] / big["bodies"]) / (ref["seconds"] / ref["bodies"])
         goal = f"1000 sparse per body ≤ {sc['target_ratio']}× {sc['small_scenes']} × {sc['small_n']}"
         out.append({"target": goal, "value": q, "unit": "×", "met": q <= float(sc["target_ratio"])})
+    return out + (compiled_targets(rows, sc) if "compiled" in sc else [])
+
+
+def compiled_targets(rows: list[dict], sc: dict) -> list[dict]:
+    """Issue 39's targets from the paired and aimed rows: the solver's time against pymunk-100's on each
+    scene, and the aimed batch's scene-frames/s (the torch path beside it, for the record)."""
+    cc, out = sc["compiled"], []
+    for n, kind, goal in cc["ratio_targets"]:
+        mine, them = (_row(rows, e, int(n), kind, sweep="paired") for e in ("solver", "pymunk-100"))
+        if mine and them:
+            q = mine["seconds"] / them["seconds"]
+            out.append({"target": f"{n} {kind}: solver ≤ {goal}× pymunk-100, side by side", "value": q,
+                        "unit": "× its time", "met": q <= float(goal)})
+    count = int(cc["aimed_scenes"])
+    for engine in ("solver", "solver-torch"):
+        r = _row(rows, engine, int(cc["aimed_n"]), "aimed", count, sweep="aimed")
+        if r:
+            goal = float(cc["aimed_target"])
+            out.append({"target": f"{engine}, {count} aimed {cc['aimed_n']}-disk scenes × {cc['aimed_frames']} "
+                                  f"frames ≥ {goal:,.0f} scene-frames/s", "value": r["scene_frames_per_s"],
+                        "unit": "scene-frames/s", "met": r["scene_frames_per_s"] >= goal})
     return out
 
 
@@ -204,6 +291,8 @@ def markdown(result: dict, sc: dict) -> str:
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result["rows"]:
         scene = f"{r['scenes']} × {r['n']} {r['kind']}" if r["scenes"] > 1 else f"{r['n']} {r['kind']}"
+        if r["frames"] != int(sc["frames"]):
+            scene += f" ({r['frames']} frames)"
         lines.append(f"| {r['sweep']} | {scene} | {r['engine']} | {r['bodies']} | {_f(r['seconds'])} | "
                      f"{r['accuracy']:.4f} | {r['max_err']:.2g} | {r['penetration']:.2g} | {_f(r['peak_mb'])} | "
                      f"{_f(r['contacts_per_frame'])} |")
