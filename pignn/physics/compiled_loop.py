@@ -153,11 +153,12 @@ def small_rollout(pos, vel, spin, mass, radius, e, mu, box, starts, steps, rows,
     box (B, 4) rows (NaN: free space); starts (B + 1,) each scene's first body; steps (B,); rows (B + 1,)
     where each scene's frames start in the outputs (Σ (steps + 1) × bodies before it); rough: track
     spins (a smooth batch never touches them); cap: contacts a scene may take in one frame.
-    Returns positions, velocities (R, 2) and spins, angles (R,), scene by scene, each scene's block its
-    frames (steps + 1, n) in order (a reshape gives its trajectory, no copy), contacts per scene (B,), and
-    per scene the first frame past the cap (−1: none; the frames after it are left 0)."""
-    n_rows = rows[-1]
-    out_p, out_v, out_w, out_a = np.zeros((n_rows, 2)), np.zeros((n_rows, 2)), np.zeros(n_rows), np.zeros(n_rows)
+    Returns positions, velocities (R, 2) and spins, angles (R,) (rough only: (0,) for a smooth batch),
+    scene by scene, each scene's block its frames (steps + 1, n) in order (a reshape gives its trajectory,
+    no copy), contacts per scene (B,), and per scene the first frame past the cap (−1: none; the frames
+    after it are left 0)."""
+    n_rows, spun = rows[-1], rows[-1] if rough else 0
+    out_p, out_v, out_w, out_a = np.zeros((n_rows, 2)), np.zeros((n_rows, 2)), np.zeros(spun), np.zeros(spun)
     count, capped = np.zeros(len(steps), np.int64), np.full(len(steps), -1, np.int64)
     p, v, w, turn = pos.copy(), vel.copy(), spin.copy(), np.zeros(len(mass))
     lo, hi = np.empty((len(mass), 2)), np.empty((len(mass), 2))
@@ -166,7 +167,7 @@ def small_rollout(pos, vel, spin, mass, radius, e, mu, box, starts, steps, rows,
         for i in range(a, b):
             lo[i, 0], lo[i, 1] = box[s, 0] + radius[i], box[s, 1] + radius[i]
             hi[i, 0], hi[i, 1] = box[s, 2] - radius[i], box[s, 3] - radius[i]
-        _keep(out_p, out_v, out_w, out_a, rows[s], p, v, w, turn, a, b)
+        _keep(out_p, out_v, out_w, out_a, rows[s], p, v, w, turn, a, b, rough)
         safe = 0.0  # nothing known yet: the first frame looks
         for f in range(1, steps[s] + 1):
             for i in range(a, b):
@@ -182,19 +183,20 @@ def small_rollout(pos, vel, spin, mass, radius, e, mu, box, starts, steps, rows,
                 capped[s] = f
                 break
             at = rows[s] + f * (b - a)
-            for i in range(a, b):  # the angle so far: the last frame's plus the turn of this one
+            for i in range(a, b if rough else a):  # the angle so far: the last frame's plus this one's turn
                 turn[i] = turn[i] + out_a[at - (b - a) + i - a]
-            _keep(out_p, out_v, out_w, out_a, at, p, v, w, turn, a, b)
+            _keep(out_p, out_v, out_w, out_a, at, p, v, w, turn, a, b, rough)
     return out_p, out_v, out_w, out_a, count, capped
 
 
 @njit(cache=True)
-def _keep(out_p, out_v, out_w, out_a, at, p, v, w, angle, a, b):
-    """Bodies a..b−1 of (p, v, ω, angle) into the outputs' rows from ``at``."""
+def _keep(out_p, out_v, out_w, out_a, at, p, v, w, angle, a, b, rough):
+    """Bodies a..b−1 of (p, v, and rough, ω and angle) into the outputs' rows from ``at``."""
     for i in range(a, b):
         row = at + i - a
         out_p[row, 0], out_p[row, 1], out_v[row, 0], out_v[row, 1] = p[i, 0], p[i, 1], v[i, 0], v[i, 1]
-        out_w[row], out_a[row] = w[i], angle[i]
+        if rough:
+            out_w[row], out_a[row] = w[i], angle[i]
 
 
 @njit(cache=True)
