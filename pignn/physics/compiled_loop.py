@@ -49,7 +49,6 @@ ROW_SPARE = 8
 # free flight a receding pair never approaches, and round-off moves a body by ~1e-15 m a frame, so the
 # frames it skips are those whose scan would find nothing (bit for bit the same frames, tested)
 GUARD_GAP = 1e-7  # m
-GUARD_WALL = 1e-6  # s; a wall time this far past the frame bounds its guard without the guard's own sum
 WALL_NORMALS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])  # into the box, sides 0..3
 
 
@@ -220,11 +219,8 @@ def _small_frame(p, v, w, turn, m, r, e, mu, lo, hi, a, b, boxed, span, rough, c
                 t, side = _wall_time(p[i, 0], p[i, 1], v[i, 0], v[i, 1], lo[i, 0], lo[i, 1], hi[i, 0], hi[i, 1], tol)
                 if t < t_wall:
                     t_wall, wb, ws = t, i, side
-                if t <= span - clock + GUARD_WALL:
-                    guard = min(guard, _wall_guard(p[i, 0], p[i, 1], v[i, 0], v[i, 1], lo[i, 0], lo[i, 1],
-                                                   hi[i, 0], hi[i, 1], GUARD_GAP, tol))
-                else:
-                    guard = min(guard, t - GUARD_WALL)
+                guard = min(guard, _wall_guard(p[i, 0], p[i, 1], v[i, 0], v[i, 1], lo[i, 0], lo[i, 1], hi[i, 0],
+                                               hi[i, 1], GUARD_GAP, tol))
         t_next = min(t_pair, t_wall)
         left = span - clock
         if fired == cap or not t_next <= left:

@@ -100,15 +100,16 @@ def _compiled_chunk(scenes: list[Scene], steps: list[int], first: int) -> list[T
     out: list[Trajectory | None] = [None] * len(scenes)
     over: list[tuple[int, int, str]] = []  # (frame, scene, what) of each scene past its cap
     cap = frame_solver.MAX_EVENTS_PER_FRAME  # read here: the torch path's cap, wherever it is set
-    small = [k for k, s in enumerate(scenes) if s.n <= SPLIT_MIN_BODIES]
+    sizes = [len(s.positions) for s in scenes]
+    small = [k for k, n in enumerate(sizes) if n <= SPLIT_MIN_BODIES]
     if small:
         trajs, capped = _small_batch([scenes[k] for k in small], [steps[k] for k in small], cap)
         out = _placed(out, small, trajs)
         # a small scene's frame is one window, one contact an iteration: the torch path's words hold
         over += [(f, small[k], f"{cap} event iterations in one window of the frame")
                  for k, f in enumerate(capped) if f >= 0]
-    for k, s in enumerate(scenes):
-        if s.n > SPLIT_MIN_BODIES:
+    for k, (s, n) in enumerate(zip(scenes, sizes)):
+        if n > SPLIT_MIN_BODIES:
             out[k], frame, big_cap = _big_scene(s, steps[k], cap)
             if frame >= 0:
                 over.append((frame, k, f"{big_cap} contacts in the frame"))
