@@ -100,7 +100,7 @@ class _ClampPassingGradient(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad: Tensor):
-        return torch.nan_to_num(grad, nan=0.0).clamp(-OUTPUT_GRAD_CAP, OUTPUT_GRAD_CAP), None, None
+        return grad.clamp(-OUTPUT_GRAD_CAP, OUTPUT_GRAD_CAP), None, None  # a NaN stays NaN: the run stops on it
 
 
 def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
@@ -122,6 +122,9 @@ class ContactResponse(nn.Module):
         self.wall = nn.Parameter(torch.zeros(context))
         self.head = nn.Sequential(nn.Linear(CONTACT_DIM[form] + 2 * context, hidden), nn.SiLU(),
                                   nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 2))
+        if form == "bounded":  # start from contacts that keep their energy (g = β = 1), not from dead stops (0)
+            with torch.no_grad():
+                self.head[-1].bias.fill_(1.0)
 
     def forward(self, c: Contacts, h: Tensor | None) -> Tensor:
         return self._bounded(c, h) if self.form == "bounded" else self._free(c, h)
