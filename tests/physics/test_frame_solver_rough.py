@@ -13,6 +13,15 @@ F64 = torch.float64
 FRAME_TOL = 1e-9  # m, m/s, rad/s, rad: the solver against the exact engine after 20–50 frames of chaos
 
 
+@pytest.fixture(autouse=True)
+def torch_frame_solver(monkeypatch):
+    """These tests hold the torch frame solver itself: ``simulate(engine="solver")`` runs it, not the
+    compiled path (which ``test_compiled_loop.py`` holds to it)."""
+    from pignn.physics import solver_engine
+
+    monkeypatch.setattr(solver_engine, "COMPILED", False)
+
+
 def _rough(scene: Scene, rng, mu=(0.05, 0.8), spin=2.0, e=None) -> Scene:
     return Scene(scene.positions, scene.velocities, scene.masses, scene.radii,
                  scene.restitution if e is None else e, scene.box, scene.steps, scene.dt,

@@ -15,6 +15,15 @@ from pignn.physics.scene import Scene
 from .test_frame_solver import ROUND_OFF, _batch
 
 
+@pytest.fixture(autouse=True)
+def torch_frame_solver(monkeypatch):
+    """These tests hold the torch frame solver itself: ``simulate(engine="solver")`` runs it, not the
+    compiled path (which ``test_compiled_loop.py`` holds to it)."""
+    from pignn.physics import solver_engine
+
+    monkeypatch.setattr(solver_engine, "COMPILED", False)
+
+
 def _one_frame(scene, response=None, **kw):
     return fs.resolve_frame(*_batch([scene], [(scene.positions, scene.velocities)]), 0.1, 1, response=response, **kw)
 
