@@ -40,7 +40,9 @@ from numba import njit
 
 NONE = -6  # a body's next-event partner codes: >= 0 a body, -1..-4 the walls xmin, ymin, xmax, ymax
 REBUILD = -5  # the body reaches the edge of its neighbour circle: it is anchored again
-SKIN_RADII = 4.0  # the list's skin 2h, in mean radii (measured on the scale bench: 2 and 8 cost more)
+SKIN_RADII = 4.0  # the list's skin 2h, at least, in mean radii (crowded boxes: 2 and 8 cost more)
+ROW_TARGET = 8.0  # a sparse scene's skin grows until a row holds about this many (fewer bodies anchored again:
+# 1,000 / 10,000 disks at packing 0.05, 10 frames, 2.2 / 28 ms at 4 mean radii, 1.5 / 17 at 12)
 LIST_SLACK = 1e-9  # m; a pair within r_i + r_j + 2h + this is listed, so round-off drops none
 GRID_MARGIN = 0.25  # the anchor grid reaches this share of the scene's extent past it (free space spreads)
 ROW_ROOM = 1.5  # a row holds this × the longest row at the last full build (+ ROW_SPARE); past it, a rebuild
@@ -266,7 +268,7 @@ class BigState:
         self.next_t, self.partner = np.full(n, math.inf), np.full(n, NONE, np.int64)
         size = 1 << max(n - 1, 0).bit_length()  # leaves of the tournament tree
         self.tree_t, self.tree_i = np.full(2 * size, math.inf), np.full(2 * size, -1, np.int64)
-        self.h = 0.5 * SKIN_RADII * float(radius.mean()) if n else 0.0
+        self.h = _half_skin(self.p, radius, box)
         self.anchor, self.rows, self.count = np.zeros((n, 2)), np.zeros((n, 1), np.int32), np.zeros(n, np.int64)
         self.grid = np.zeros(5)  # x0, y0, cell side, nx, ny
         self.head, self.after, self.before, self.cell = (np.zeros(1, np.int64), np.zeros(n, np.int64),
@@ -283,6 +285,17 @@ class BigState:
             pos, vel, spin, angle)
         self.started, self.rebuilds, self.anchored = True, self.rebuilds + rebuilds, self.anchored + anchored
         return fired
+
+
+def _half_skin(pos: np.ndarray, radius: np.ndarray, box: np.ndarray) -> float:
+    """h: SKIN_RADII mean radii of skin, or in a sparse scene as much as lets a row hold ~ROW_TARGET
+    bodies (from the mean density: the box's area, or the bounding box of the bodies in free space)."""
+    if not len(radius):
+        return 0.0
+    r = float(radius.mean())
+    lo, hi = (box[:2], box[2:]) if box[0] == box[0] else (pos.min(0), pos.max(0))
+    density = len(radius) / max(float(np.prod(hi - lo)), len(radius) * math.pi * r * r)
+    return 0.5 * max(SKIN_RADII * r, math.sqrt(ROW_TARGET / (math.pi * density)) - 2.0 * r)
 
 
 @njit(cache=True)
