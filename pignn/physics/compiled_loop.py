@@ -421,12 +421,16 @@ def _pick(tree_t, tree_i, node):
 
 @njit(cache=True)
 def _climb(tree_t, tree_i, next_t, i):
-    """Body i's event changed: mend the tree on its way to the root (O(log N), times kept in the nodes)."""
+    """Body i's event changed: mend the tree on its way to the root (times kept in the nodes), up to the
+    first node whose winner stays as it was (every node above it then does too)."""
     node = len(tree_t) // 2 + i
     tree_t[node] = next_t[i]
     node //= 2
     while node >= 1:
+        t, k = tree_t[node], tree_i[node]
         _pick(tree_t, tree_i, node)
+        if tree_t[node] == t and tree_i[node] == k:
+            return
         node //= 2
 
 
