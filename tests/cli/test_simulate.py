@@ -52,6 +52,10 @@ BAD_FILES = {
     "steps_zero": (scene(steps=0), ["'steps'"]),
     "dt_negative": (scene(dt=-0.1), ["'dt'"]),
     "dt_zero": (scene(dt=0), ["'dt'"]),
+    "friction_negative": (scene(friction=-0.2), ["'friction'", ">= 0"]),
+    "spin_nan": (scene(angular_velocities=[0.0, math.nan, 1.0]), ["body 1", "'angular_velocities'", "not finite"]),
+    "spin_length": (scene(angular_velocities=[1.0, 2.0]), ["body 2", "'angular_velocities'", "2 entries for 3"]),
+    "spin_string": (scene(angular_velocities=[1.0, "2", 0.0]), ["body 1", "'angular_velocities'"]),
 }
 
 
@@ -342,3 +346,21 @@ def test_the_output_file_gets_the_users_umask(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "t.json").stat().st_mode & 0o777 == 0o644
+
+
+@pytest.mark.parametrize("engine", ["exact", "solver", "pymunk"])
+def test_a_rough_scene_gives_spins_and_angles_in_every_engine(tmp_path, capsys, engine):
+    """rough_oblique.json (μ = 0.4, both disks spinning): every engine writes ω and the angles, and they
+    agree with the exact engine (the solver to round-off, pymunk at 100 substeps to its ~1e-2)."""
+    src = write(tmp_path / "s.json", scene(positions=[[-1.5, 0.0], [1.5, 0.45], [0.0, 4.0]], friction=0.4,
+                                           angular_velocities=[3.0, -1.0, 0.5]))
+    out = tmp_path / f"{engine}.json"
+    code, _, err = run_main(capsys, [f"scene={src}", f"engine={engine}", f"out={out}"])
+    assert code == 0, err
+    got = json.loads(out.read_text())
+    from pignn import Scene, simulate
+
+    truth = simulate(Scene.from_json(src), engine="exact")
+    tol = 2e-2 if engine == "pymunk" else 1e-9
+    assert abs(np.array(got["angular_velocities"]) - truth.angular_velocities).max() < tol
+    assert abs(np.array(got["angles"]) - truth.angles).max() < tol
