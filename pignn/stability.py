@@ -1,5 +1,5 @@
 """usage: python -m pignn.stability [checkpoint=PATH] [frames=N] [scenes=N] [bodies=N] [seed=N]
-                                [correction=false] [device=cpu|cuda|cuda:N]
+                                [restitution=E] [layout=box|aimed] [correction=false] [device=cpu|cuda|cuda:N]
 
 How long a learned rollout stays physical: elastic 5-body scenes in a 10 m box, rolled out far
 past the training horizon, each scored by the first frame at which its energy (translational, plus
@@ -13,6 +13,8 @@ whole rollout in %, the diverged rollouts and the seconds.
   scenes=      scenes rolled out, one batch (default 32)
   bodies=      disks per scene (default 5)
   seed=        the scene draw (default 0)
+  restitution= every scene's e (default 1: elastic, where any drift is the model's)
+  layout=      box (default: 5 disks in a 10 m box) or aimed (free space, aimed to collide)
   correction=  false: the prior alone, without the learned correction (needs model.prior=true);
                true: with it; default: as the checkpoint says
   device=      where the model runs (default cpu)
@@ -30,14 +32,16 @@ from pignn.cli.hydra_app import command
 
 @command("pignn.stability", "stability", usage=__doc__)
 def main(args: dict) -> None:
-    from pignn.benches.stability import stable_frames, summary_line
+    from pignn.benches.stability import LAYOUTS, stable_frames, summary_line
     from pignn.model.checkpoint import load_model
 
     counts = {k: values.positive_int(k, args[k]) for k in ("frames", "scenes", "bodies")}
     seed = values.integer("seed", args["seed"])
     model = load_model(values.path("checkpoint", args["checkpoint"]), device=values.device("device", args["device"]),
                        correction=values.boolean("correction", args["correction"]))
-    out = stable_frames(model, counts["frames"], counts["scenes"], counts["bodies"], seed)
+    e = values.fraction("restitution", args["restitution"])
+    layout = values.choice("layout", args["layout"], LAYOUTS)
+    out = stable_frames(model, counts["frames"], counts["scenes"], counts["bodies"], seed, e, layout)
     print(f"pignn.stability: {summary_line(out)}")
 
 

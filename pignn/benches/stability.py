@@ -21,7 +21,9 @@ from ..data.sampler import STREAMS, SamplerConfig, sample_scenes
 from ..physics.quantities import kinetic_energy
 
 ENERGY_DRIFT_TOL = 0.01  # the issue's "drifts more than 1 %"
+RISE_TOL = 1e-9  # relative to E(0): a frame whose energy passes the frame before's by more has risen
 BOX = (-5.0, -5.0, 5.0, 5.0)  # m
+LAYOUTS = ("box", "aimed")  # 5 disks in the 10 m box (elastic: the hard case), or aimed in free space
 UP, DOWN, DIVERGED = "up", "down", "diverged"  # the per-scene directions; None: never drifted
 
 
@@ -51,7 +53,8 @@ def first_drift(scene, traj, frames: int) -> tuple[int, str | None, np.ndarray]:
     return first, direction, change
 
 
-def stable_frames(model, frames: int, n_scenes: int, bodies: int, seed: int) -> dict:
+def stable_frames(model, frames: int, n_scenes: int, bodies: int, seed: int, restitution: float = 1.0,
+                  layout: str = "box") -> dict:
     """Per-scene frames before a 1 % energy drift (``frames`` if never) and its direction, and a summary,
     for ``n_scenes`` scenes of ``bodies`` disks drawn from ``seed`` (the defaults: ``conf/cli/stability.yaml``).
 
@@ -59,19 +62,26 @@ def stable_frames(model, frames: int, n_scenes: int, bodies: int, seed: int) -> 
     ``"diverged"`` or None). Summary: ``drifted_up``, ``drifted_down`` and ``never_drifted`` count scenes
     by direction (a drift on the last frame has ``first_drift == frames`` but is not "never");
     ``max_gain`` and ``max_loss`` are the largest (E(k) − E(0)) / E(0) and (E(0) − E(k)) / E(0) over
-    every frame of every scene (≥ 0, frame 0 included; NaN frames skipped).
+    every frame of every scene (≥ 0, frame 0 included; NaN frames skipped); ``frame_rises`` counts the
+    scenes where some frame's energy passed the frame before's by more than ``RISE_TOL`` E(0).
+    ``restitution`` is every scene's e; ``layout`` one of ``LAYOUTS``.
     """
-    cfg = SamplerConfig(n_bodies=(bodies,), box=BOX, steps=frames)
+    if layout not in LAYOUTS:
+        raise ValueError(f"stability: layout must be one of {', '.join(LAYOUTS)}, got {layout!r}")
+    where = {"box": BOX} if layout == "box" else {"layout": "aimed"}
+    cfg = SamplerConfig(n_bodies=(bodies,), steps=frames, restitution=(restitution, restitution), **where)
     scenes = sample_scenes(cfg, n_scenes, [seed, STREAMS["stability"]])
     t0 = time.perf_counter()
     preds = model.rollout(scenes, steps=frames)
     seconds = time.perf_counter() - t0
     firsts, directions, changes = zip(*(first_drift(s, p, frames) for s, p in zip(scenes, preds)))
+    rises = sum(bool((np.diff(c) > RISE_TOL).any()) for c in changes)
     firsts, change = np.array(firsts), np.concatenate(changes)
     return {"frames": frames, "scenes": n_scenes, "bodies": bodies, "min": int(firsts.min()),
             "median": float(np.median(firsts)), "never_drifted": directions.count(None),
             "drifted_up": directions.count(UP), "drifted_down": directions.count(DOWN),
             "max_gain": float(np.nanmax(change, initial=0.0)), "max_loss": float(np.nanmax(-change, initial=0.0)),
+            "frame_rises": rises, "restitution": restitution, "layout": layout,
             "diverged": int(sum(p.diverged for p in preds)), "seconds": round(seconds, 1),
             "first_drift": firsts.tolist(), "direction": list(directions)}
 

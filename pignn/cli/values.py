@@ -53,6 +53,13 @@ def integer(key: str, value) -> int | None:
     return value
 
 
+def fraction(key: str, value) -> float | None:
+    """A number in [0, 1] (``restitution=``)."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1):
+        _refuse(key, value, "expected a number in [0, 1]")
+    return None if value is None else float(value)
+
+
 def boolean(key: str, value) -> bool | None:
     """A switch: true or false."""
     if value is not None and not isinstance(value, bool):

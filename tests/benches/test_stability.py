@@ -1,5 +1,6 @@
 """The stability probe counts frames before a 1 % energy drift, tells a gain from a loss, counts spin
 energy when the rollout has it, and never crashes on divergence."""
+import pytest
 import numpy as np
 
 from pignn.benches.stability import rollout_energy, stable_frames, summary_line
@@ -108,3 +109,38 @@ def test_rollout_energy_adds_half_i_omega_squared():
     e_rot = 0.5 * (0.5 * 2.0 * 0.25 * 16.0 + 0.5 * 1.0 * 1.0 * 4.0)  # ½ I ω², I = ½ m r²
     np.testing.assert_allclose(e, [e_trans, e_trans + e_rot], rtol=1e-15)
     assert np.allclose(rollout_energy(scene, Trajectory(np.zeros((2, 2, 2)), vel)), e_trans)
+
+
+class _ExactModel:
+    """The exact engine behind the model API: energy never rises from frame to frame."""
+
+    def rollout(self, scenes, steps):
+        from pignn.physics.engines import simulate
+
+        return simulate(scenes, steps, "exact")
+
+
+class _Pumping(_ExactModel):
+    """The exact frames with every velocity after frame 5 scaled by 1.5: a rise past RISE_TOL in each scene."""
+
+    def rollout(self, scenes, steps):
+        trajs = super().rollout(scenes, steps)
+        for t in trajs:
+            t.velocities[6:] *= 1.5
+        return trajs
+
+
+def test_inelastic_aimed_scenes_count_the_frames_whose_energy_rose():
+    from pignn.benches.stability import stable_frames
+
+    exact = stable_frames(_ExactModel(), 30, 4, 5, 0, restitution=0.8, layout="aimed")
+    assert exact["frame_rises"] == 0 and exact["layout"] == "aimed" and exact["restitution"] == 0.8
+    assert exact["drifted_up"] == 0 and exact["drifted_down"] >= 1  # e = 0.8 loses energy at each contact
+    assert stable_frames(_Pumping(), 30, 4, 5, 0, restitution=0.8, layout="aimed")["frame_rises"] == 4
+
+
+def test_an_unknown_layout_is_refused():
+    from pignn.benches.stability import stable_frames
+
+    with pytest.raises(ValueError, match="layout must be one of box, aimed"):
+        stable_frames(_ExactModel(), 5, 1, 2, 0, layout="ring")
