@@ -21,6 +21,10 @@ the nodes of a crowded box) costs no message passing.
 
 Training goes through the event loop: the solver is differentiable in what the response
 returns, so the loss on the state at the end of the frame reaches every contact's impulse.
+Without a gradient (rollouts, evaluation, benches) a batch of small scenes runs the same loop compiled
+(``physics/compiled_rounds.py``, numba): one compiled call per round of contacts between two response
+calls, the same frames to round-off. ``compiled = False`` on a simulator, or ``COMPILED = False`` here,
+asks for the torch loop; without numba it is the only one.
 """
 from __future__ import annotations
 
@@ -36,6 +40,13 @@ from .simulator import LearnedSimulator
 from .spec import SimulatorSpec
 from .state import State, StepOutput
 
+try:
+    from ..physics import compiled_rounds
+except ImportError:  # numba missing: the torch loop, with no error
+    compiled_rounds = None
+
+COMPILED = compiled_rounds is not None  # False: every simulator's frames through the torch loop
+
 
 class EventSimulator(LearnedSimulator):
     """:class:`LearnedSimulator`'s graph and network, with the decoder replaced by a contact
@@ -47,6 +58,7 @@ class EventSimulator(LearnedSimulator):
         super().__init__(spec, **changes)
         self.decoder = ContactResponse(self.spec.hidden, self.spec.hidden, self.spec.response,
                                        self.spec.response_friction)
+        self.compiled = True  # without a gradient, small scenes' rounds compiled (the same frames); False: torch
 
     @property
     def turns_disks(self) -> bool:
@@ -60,14 +72,21 @@ class EventSimulator(LearnedSimulator):
         g = self.preprocess(state)
         context = LazyContext(self, g, len(state.pos))
         response = lambda contacts: self.decoder(contacts, context.covering(contacts))
-        ev = resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch,
-                           state.box, self.dt, state.num_scenes, response=response, neighbours=state.neighbours,
-                           spin=state.spin, friction=state.friction)
+        solve = compiled_rounds.resolve_frame if self._compiled_frame(state) else resolve_frame
+        ev = solve(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch, state.box,
+                   self.dt, state.num_scenes, response=response, neighbours=state.neighbours, spin=state.spin,
+                   friction=state.friction)
         pos, vel = clamp_to_box(ev.pos, state), ev.vel  # no safety net reads e (DESIGN §4)
         # edge_index: the graph's body-body edges (what message passing ran on, and what the collision
         # loss checks for overlap); pairs: the ones that touched inside the frame
         return StepOutput(pos, vel, ev.vel - state.vel.double(), g.edge_index, int(g.edge_index.shape[1]), ev.pos,
                           ev.pairs, ev.pair_impulse, ev.wall_body, ev.wall_side, ev.wall_impulse, ev.spin, ev.turn)
+
+    def _compiled_frame(self, state: State) -> bool:
+        """Run this frame's rounds compiled? Only where no gradient is asked (training keeps the torch
+        loop) and the batch is one the compiled rounds handle (small scenes on the CPU)."""
+        return (self.compiled and COMPILED and not torch.is_grad_enabled()
+                and compiled_rounds.handles(state.pos, state.batch))
 
     @torch.no_grad()
     def attention_weights(self, state: State) -> tuple[Tensor, list]:
