@@ -89,11 +89,6 @@ def resolve_frame(pos: Tensor, vel: Tensor, mass: Tensor, radius: Tensor, restit
     return out
 
 
-def _array(x: Tensor) -> np.ndarray:
-    """A float64 copy the kernels may write to."""
-    return np.array(x.detach().double().numpy(), dtype=np.float64)
-
-
 class _Rounds:
     """One frame [0, dt] of a batch of small scenes, round by round (see the module docstring).
 
@@ -104,25 +99,21 @@ class _Rounds:
 
     def __init__(self, pos, vel, mass, radius, restitution, batch, box, dt, b, response, spin, friction):
         self.dt, self.b, self.response, self.rough = float(dt), b, response, spin is not None
-        self.p0, self.v0 = _array(pos), _array(vel)
+        self.p0, self.v0 = _copy(pos), _copy(vel)
         n = len(self.p0)
-        self.w0 = _array(spin) if self.rough else np.zeros(n)
-        self.m, self.r, self.e = _array(mass), _array(radius), _array(restitution)
-        self.mu = _array(friction) if self.rough else np.zeros(n)
+        self.w0 = _copy(spin) if self.rough else np.zeros(n)
+        self.m, self.r, self.e = _view(mass), _view(radius), _view(restitution)
+        self.mu = _view(friction) if self.rough else self.w0
         self.body_scene = batch.numpy()
-        self.starts = np.searchsorted(self.body_scene, np.arange(b + 1)).astype(np.int64)
-        rows = np.full((b, 4), np.nan) if box is None else _array(box)
-        self.boxed = np.isfinite(rows[:, 0])
-        self.lo, self.hi = _wall_limits(rows, self.r, self.starts)
-        self.pi, self.pj, self.pair_start = _pairs_of(self.starts)
-        self.bound, self.limit = _bounds(self.v0, self.w0, self.m, self.r, self.starts, self.rough, SKIN_SPEEDS)
-        self.candidate = np.empty(len(self.pi), np.bool_)
-        self.links = _candidates(self.p0, self.r, self.pi, self.pj, self.bound * self.dt, self.candidate)
+        rows = np.full((b, 4), np.nan) if box is None else _view(box)
+        (self.starts, self.boxed, self.lo, self.hi, self.pi, self.pj, self.pair_start, self.bound, self.limit,
+         self.candidate, self.links) = _setup(self.p0, self.v0, self.w0, self.m, self.r, rows, self.body_scene, b,
+                                              self.rough, SKIN_SPEEDS, self.dt)
         self.p, self.v, self.w = self.p0.copy(), self.v0.copy(), self.w0.copy()
         self.turn, self.peak = np.zeros(n), _speed(self.v0)
         self.clock = np.zeros(b)
         self.capped, self.re_solved = np.zeros(b, np.bool_), np.zeros(b, np.bool_)
-        self.records: list[tuple] = []  # per round (scene (K,), key (K,), pairs in it, J (K, 2), time (K,))
+        self.records: list[tuple] = []  # per round: its contacts' ints (4, K), impulses (K, 2), times (K,)
 
     def solve(self) -> FrameEvents:
         self._run(np.arange(self.b, dtype=np.int64))
@@ -151,23 +142,23 @@ class _Rounds:
         self.peak[bodies] = _speed(self.v0)[bodies]
         self.clock[scenes], self.capped[scenes] = 0.0, False
         kept = []
-        for scene, key, pairs, jv, time in self.records:
-            keep = ~np.isin(scene, scenes)
+        for ints, jv, time in self.records:
+            keep = ~np.isin(ints[2], scenes)
             if keep.all():
-                kept.append((scene, key, pairs, jv, time))
+                kept.append((ints, jv, time))
             elif keep.any():
-                kept.append((scene[keep], key[keep], int(keep[:pairs].sum()), jv[keep], time[keep]))
+                kept.append((ints[:, keep], jv[keep], time[keep]))
         self.records = kept
 
     def _run(self, units: np.ndarray) -> None:
         """The rounds of the scenes ``units`` (ascending) from their clocks to the frame's end, or to the cap."""
         ints, normal, impulse = np.zeros((4, 0), np.int64), np.zeros((0, 2)), np.zeros((0, 2))
         for _ in range(frame_solver.MAX_EVENTS_PER_FRAME):
-            ints, normal, rel_vel, scalars, pairs, units = self._round(units, ints, normal, impulse, True)
+            ints, normal, rel_vel, scalars, units = self._round(units, ints, normal, impulse, True)
             if not ints.shape[1]:
                 return
             impulse = self._respond(ints, normal, rel_vel, scalars)
-            self.records.append((ints[2], ints[3], pairs, impulse, scalars[-1]))
+            self.records.append((ints, impulse, scalars[-1]))
         self._round(units, ints, normal, impulse, False)  # the cap: the last impulses, the rest of the frame flown
         self.capped[units] = True
 
@@ -187,36 +178,30 @@ class _Rounds:
 
     def _events(self) -> FrameEvents:
         """The frame's contacts summed per pair and per wall (keys ascending), as the torch solver gives them."""
-        n = len(self.p)
-        pair, wall = _merged(self.records, True), _merged(self.records, False)
-        scene = np.concatenate([rec[0] for rec in self.records]) if self.records else np.zeros(0, np.int64)
+        if self.records:
+            ints, jv, time = (np.concatenate(x, axis=-1 if k == 0 else 0) for k, x in enumerate(zip(*self.records)))
+        else:
+            ints, jv, time = np.zeros((4, 0), np.int64), np.zeros((0, 2)), np.zeros(0)
+        pairs, walls, count = _summed(ints, jv, time, len(self.p), self.b)
         t = torch.from_numpy
         rough = (t(self.w), t(self.turn)) if self.rough else (None, None)
-        return FrameEvents(t(self.p), t(self.v), t(np.stack([pair[0] // n, pair[0] % n])), *map(t, pair[1:]),
-                           t(wall[0] // 4), t(wall[0] % 4), *map(t, wall[1:]),
-                           t(np.bincount(scene, minlength=self.b).astype(np.int64)), t(self.capped),
+        return FrameEvents(t(self.p), t(self.v), *map(t, pairs), *map(t, walls), t(count), t(self.capped),
                            t(self.re_solved), *rough)
+
+
+def _copy(x: Tensor) -> np.ndarray:
+    """A float64 copy the kernels may write to."""
+    return np.array(x.detach().double().numpy(), dtype=np.float64)
+
+
+def _view(x: Tensor) -> np.ndarray:
+    """Float64 values the kernels only read (no copy where they are float64 already)."""
+    return np.ascontiguousarray(x.detach().double().numpy())
 
 
 def _speed(v: np.ndarray) -> np.ndarray:
     """|v| (N,) of (N, 2), as ``neighbours.safe_norm`` computes it."""
     return np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])
-
-
-def _merged(records: list[tuple], pairs: bool) -> tuple[np.ndarray, ...]:
-    """Pair (or wall) records summed per key in event order: keys ascending (K,), impulse and shift
-    −Σ t J (K, 2), first time (K,) (``frame_windows.merged``)."""
-    parts = [(key[:k], jv[:k], time[:k]) if pairs else (key[k:], jv[k:], time[k:])
-             for _, key, k, jv, time in records]
-    if not parts:
-        return np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
-    key, jv, time = (np.concatenate(x) for x in zip(*parts))
-    keys, at = np.unique(key, return_inverse=True)
-    impulse, shift, first = np.zeros((len(keys), 2)), np.zeros((len(keys), 2)), np.full(len(keys), np.inf)
-    np.add.at(impulse, at, jv)  # in record order: each pair's contacts summed in event order
-    np.add.at(shift, at, -(time[:, None] * jv))
-    np.minimum.at(first, at, time)
-    return keys, impulse, shift, first
 
 
 def _stamped(*kernels) -> None:
@@ -232,6 +217,53 @@ def _stamped(*kernels) -> None:
 
 
 # --- kernels --------------------------------------------------------------------------------------
+@njit(cache=True)
+def _setup(p, v, w, m, r, rows, body_scene, b, rough, skin, dt):
+    """What a frame keeps fixed: each scene's first body (B + 1,), which scenes are boxed (B,), where each
+    centre meets its walls lo, hi (N, 2), the pairs pi, pj (P,) and where each scene's start (B + 1,), the
+    speed bounds and limits (N,), which pairs are candidates (P,) and how many."""
+    starts = np.searchsorted(body_scene, np.arange(b + 1))
+    boxed = np.isfinite(rows[:, 0])
+    lo, hi = _wall_limits(rows, r, starts)
+    pi, pj, pair_start = _pairs_of(starts)
+    bound, limit = _bounds(v, w, m, r, starts, rough, skin)
+    candidate = np.empty(len(pi), np.bool_)
+    links = _candidates(p, r, pi, pj, bound * dt, candidate)
+    return starts, boxed, lo, hi, pi, pj, pair_start, bound, limit, candidate, links
+
+
+@njit(cache=True)
+def _summed(ints, jv, time, n, b):
+    """A frame's records (ints (4, R) as :func:`_round` gives them, impulses (R, 2), times (R,), in event
+    order) summed per pair and per wall in event order (``frame_windows.merged``): for each, (i, j) (2, P) or
+    body, side (W,), then impulse and shift −Σ t J (·, 2) and first time, keys ascending; and contacts
+    per scene (B,)."""
+    wall = ints[0] < 0
+    sort_key = np.where(wall, ints[3], ints[3] + 4 * n)  # walls (body·4 + side < 4N) before pairs
+    order = np.argsort(sort_key, kind="mergesort")  # stable: each key's contacts stay in event order
+    keys, width = np.empty(len(order), np.int64), 4
+    impulse, shift, first = np.zeros((len(order), 2)), np.zeros((len(order), 2)), np.full(len(order), np.inf)
+    count, walls, k, last = np.zeros(b, np.int64), 0, -1, -1
+    for q in range(len(order)):
+        at = order[q]
+        count[ints[2, at]] += 1
+        if sort_key[at] != last:
+            k, last = k + 1, sort_key[at]
+            keys[k] = ints[3, at]
+            walls += wall[at]
+        impulse[k, 0] += jv[at, 0]
+        impulse[k, 1] += jv[at, 1]
+        shift[k, 0] += -(time[at] * jv[at, 0])
+        shift[k, 1] += -(time[at] * jv[at, 1])
+        first[k] = min(first[k], time[at])
+    k += 1
+    pair_keys, wall_keys = keys[walls:k], keys[:walls]
+    pairs = (np.stack((pair_keys // n, pair_keys % n)), impulse[walls:k].copy(), shift[walls:k].copy(),
+             first[walls:k].copy())
+    return pairs, (wall_keys // width, wall_keys % width, impulse[:walls].copy(), shift[:walls].copy(),
+                   first[:walls].copy()), count
+
+
 @njit(cache=True)
 def _pairs_of(starts):
     """Every pair i < j of each scene, scene by scene in (i, j) order (the torch solver's candidate order):
@@ -310,7 +342,7 @@ def _round(p, v, w, turn, peak, clock, m, r, e, mu, lo, hi, boxed, starts, pi, p
     (K', 2) applied, then every scene of ``units`` to its next contact (``advance``; else the rest of the
     frame flown: the cap). Returns this round's contacts, pairs then walls, each in the order of ``units``:
     ints (4, K) first (−1: a wall), second, scene, key (i·N + j or body·4 + side); normal, rel_vel (K, 2);
-    the SCALARS rows (9, K); how many are pairs; the scenes that stopped at a contact (still running)."""
+    the SCALARS rows (9, K); the scenes that stopped at a contact (still running)."""
     for k in range(done.shape[1]):
         _apply(v, w, peak, m, r, done[0, k], done[1, k], normal_done[k, 0], normal_done[k, 1], impulse[k, 0],
                impulse[k, 1], rough, round_off)
@@ -363,8 +395,7 @@ def _round(p, v, w, turn, peak, clock, m, r, e, mu, lo, hi, boxed, starts, pi, p
         _contact(ints, normal, rel_vel, scalars, at_pair + q, -1, i, s, i * 4 + side, WALL_NORMALS[side, 0],
                  WALL_NORMALS[side, 1], v[i, 0], v[i, 1], math.inf, m[i], e[i], mu[i], 0.0, w[i], 0.0, r[i], clock[s])
     k = at_pair + n_walls
-    return (ints[:, :k].copy(), normal[:k].copy(), rel_vel[:k].copy(), scalars[:, :k].copy(), at_pair,
-            running[:stopped].copy())
+    return ints[:, :k].copy(), normal[:k].copy(), rel_vel[:k].copy(), scalars[:, :k].copy(), running[:stopped].copy()
 
 
 @njit(cache=True)
@@ -398,4 +429,4 @@ def _apply(v, w, peak, m, r, first, second, nx, ny, jx, jy, rough, round_off):
     peak[second] = max(peak[second], math.sqrt(v[second, 0] * v[second, 0] + v[second, 1] * v[second, 1]))
 
 
-_stamped(_pairs_of, _wall_limits, _bounds, _candidates, _round, _contact, _apply)
+_stamped(_setup, _summed, _pairs_of, _wall_limits, _bounds, _candidates, _round, _contact, _apply)
