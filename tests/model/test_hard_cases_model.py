@@ -28,10 +28,10 @@ from pignn.data.sampler import SamplerConfig, sample_scenes
 MOMENTUM_TOL = 1e-6  # relative to Σ m|v(0)|, free space, impulse decoder
 BALLISTIC_TOL = 1e-9  # m; a body with no possible contact moves as p0 + v0 t
 WALL_TOL = 1e-9  # relative to the radius; keep_in_box clamps every body inside
-ENERGY_GAIN_TOL = 3e-3  # relative; the shipped learned model, elastic scenes, over the case's own steps
-# Where contacts come at once the learned response gains energy (a known limit, README): measured 4.5e-2
-# (a disk squeezed between two at once), 2.2e-2 (nearly at once) and 5.5e-3 (a tiny disk and a huge one)
-KNOWN_GAIN = {"squeezed_simultaneous": 0.05, "squeezed_near_simultaneous": 0.025, "tiny_and_huge": 0.007}
+# relative; the shipped model's response cannot create energy (model/response.py), so no elastic hard case
+# may end a frame above its initial energy beyond round-off: a disk squeezed between two at once included
+# (the earlier, unbounded response gained 4.5 % there)
+ENERGY_GAIN_TOL = 1e-12
 NOT_TRAINED = "random weights (no shipped checkpoint): energy and contact quality need training"
 
 
@@ -127,10 +127,19 @@ def test_500_frame_rollout_is_finite(model, case):
 
 
 def test_divergence_is_a_flag_and_a_warning_not_nan(model):
-    """Force a blow-up (a huge decoder bias) on a copy of the model: flagged, warned, finite."""
+    """Force a blow-up (a huge decoder bias) on a copy of the model: flagged, warned, finite. The
+    shipped response cannot blow up (its outputs are bounded: a huge bias makes every contact exactly
+    elastic), so the blow-up is forced on the same model with the unbounded response."""
     import copy
+    from dataclasses import replace
+
+    from pignn.model.event_simulator import EventSimulator
 
     sim = copy.deepcopy(model.model.simulator)
+    if getattr(sim, "turns_disks", False):
+        free = EventSimulator(replace(sim.spec, response="free"))
+        free.normaliser.load_state_dict(sim.normaliser.state_dict())
+        sim = free
     with torch.no_grad():
         last = [m for m in sim.decoder.modules() if isinstance(m, torch.nn.Linear)][-1]
         last.bias.fill_(1e12)
@@ -141,14 +150,33 @@ def test_divergence_is_a_flag_and_a_warning_not_nan(model):
     assert np.isfinite(traj.positions).all() and np.isfinite(traj.velocities).all()
 
 
+def test_a_huge_bias_leaves_the_bounded_response_exactly_elastic(model):
+    """The same blow-up on the shipped response: its rebound and slip sit at their bounds, so an elastic
+    box of disks keeps its energy exactly (no flag, no warning)."""
+    import copy
+
+    sim = copy.deepcopy(model.model.simulator)
+    if not getattr(sim, "turns_disks", False):
+        pytest.skip("the shipped response is not the bounded one")
+    with torch.no_grad():
+        last = [m for m in sim.decoder.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.bias.fill_(1e12)
+    scene = HARD_CASES["dense_box"]()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        traj = PretrainedModel.from_simulator(sim).rollout(scene, steps=20)
+    energy = q.kinetic_energy(traj.velocities, scene.masses)
+    assert not traj.diverged and np.abs(energy / energy[0] - 1).max() < 1e-12
+
+
 @pytest.mark.parametrize("case", ELASTIC)
 def test_no_energy_gain_trained(model, case):
     if not model.trained:
         pytest.skip(NOT_TRAINED)
     scene, traj, _ = _rollout(model, case)
     assert not traj.diverged
-    energy = q.kinetic_energy(traj.velocities, scene.masses)
-    assert energy.max() <= energy[0] * (1 + KNOWN_GAIN.get(case, ENERGY_GAIN_TOL))
+    energy = q.kinetic_energy(traj.velocities, scene.masses)  # ω starts at 0: spin can only hold energy lost here
+    assert energy.max() <= energy[0] * (1 + ENERGY_GAIN_TOL)
 
 
 @pytest.mark.parametrize("case", ["near_miss", "touching_at_rest", "touching_comoving"])
