@@ -305,8 +305,9 @@ def _test_split_metrics(model, cfg, run_dir, figures, sections, test_data: dict 
 
 # --- sweeps ------------------------------------------------------------------------------
 
-SWEEP_METRICS = ("accuracy", "compliance", "energy_rate", "momentum_error", "accuracy_5body")
-SWEEP_SUITE_METRICS = ("accuracy", "compliance")  # per suite of sweep_suites, as SUITE/accuracy ...
+SWEEP_METRICS = ("accuracy", "spin_accuracy", "compliance", "energy_rate", "momentum_error", "accuracy_5body")
+# per suite of sweep_suites, as SUITE/accuracy ...; a column no job has (spins of smooth runs) is left out
+SWEEP_SUITE_METRICS = ("accuracy", "spin_accuracy", "compliance")
 SWEEP_CACHE = "sweep_suites.json"  # a job's suite scores, beside its metrics.json
 
 
@@ -389,6 +390,7 @@ def collect_sweep(sweep_dirs, run_dir: Path, suites: dict | None = None, n_scene
                 row[key] = f"{mean:.4g} ± {spread:.2g}" if len(values) > 1 else f"{mean:.4g}"
                 row[f"_{key}"] = (mean, spread)
         rows.append(row)
+    columns = tuple(key for key in columns if any(key in row for row in rows))
     _sweep_chart(rows, list(suites), Path(run_dir) / "sweep.png")
     table = markdown_table(rows, ("variant", "seeds") + columns)
     where = ", ".join(map(str, dirs))
