@@ -13,7 +13,9 @@ between two of its calls is one compiled call (:func:`_round`) for a batch of sm
     until no scene has a contact left before the frame ends
 
 The rounds are the torch loop's (``event_loop.EventLoop`` over a batch of small scenes): the same
-contacts in the same response calls, in the same order, and the same arithmetic in the same order.
+contacts in the same response calls, in the same order, and the same arithmetic in the same order (but
+for the last bit of a square root: torch's vectorised root of a float64 is not correctly rounded in
+about 1 % of cases, measured here, so a normal or a speed may differ by an ulp).
 That is what keeps the frames equal to round-off: a float32 network's answer for one contact
 depends in the last bit on which other contacts share its call (at 1–3 rows, measured here).
 So the compiled rounds also keep the torch frame solver's bookkeeping that decides the calls: each
@@ -49,8 +51,9 @@ from .exact import APPROACH_TOL
 from .frame_solver import (ON_CAP, RAISE_SPEEDS, SKIN_SPEEDS, SPEED_TOL, SPLIT_MIN_BODIES, FrameCapError,
                            FrameEvents)
 
+# the rows of a round's float table (K,) each: the Contacts fields of that name, and each contact's time
 SCALARS = ("m_first", "m_second", "restitution", "friction", "spin_first", "spin_second", "r_first", "r_second",
-           "time")  # the rows of a round's float table (K,) each, what Contacts reads and the contact's time
+           "time")
 
 
 def handles(pos: Tensor, batch: Tensor) -> bool:
@@ -103,7 +106,7 @@ class _Rounds:
         n = len(self.p0)
         self.w0 = _copy(spin) if self.rough else np.zeros(n)
         self.m, self.r, self.e = _view(mass), _view(radius), _view(restitution)
-        self.mu = _view(friction) if self.rough else self.w0
+        self.mu = _view(friction) if self.rough else np.zeros(n)
         self.body_scene = batch.numpy()
         rows = np.full((b, 4), np.nan) if box is None else _view(box)
         (self.starts, self.boxed, self.lo, self.hi, self.pi, self.pj, self.pair_start, self.bound, self.limit,
@@ -169,19 +172,21 @@ class _Rounds:
 
     def _respond(self, ints, normal, rel_vel, scalars) -> np.ndarray:
         """The response's impulse on each contact's second body (K, 2), float64, from a round's arrays."""
-        s = torch.from_numpy(scalars)
+        rows = dict(zip(SCALARS, torch.from_numpy(scalars)))
+        rows.pop("time")
+        if not self.rough:
+            rows = {k: rows[k] for k in ("m_first", "m_second", "restitution")}
         first, second, scene = torch.from_numpy(ints[:3])
-        rough = (s[3], s[4], s[5], s[6], s[7]) if self.rough else ()
-        c = Contacts(torch.from_numpy(normal), torch.from_numpy(rel_vel), s[0], s[1], s[2], first, second, scene,
-                     *rough)
+        c = Contacts(torch.from_numpy(normal), torch.from_numpy(rel_vel), first=first, second=second, scene=scene,
+                     **rows)
         return np.ascontiguousarray(self.response(c).detach().numpy(), dtype=np.float64)
 
     def _events(self) -> FrameEvents:
         """The frame's contacts summed per pair and per wall (keys ascending), as the torch solver gives them."""
+        ints, jv, time = np.zeros((4, 0), np.int64), np.zeros((0, 2)), np.zeros(0)
         if self.records:
-            ints, jv, time = (np.concatenate(x, axis=-1 if k == 0 else 0) for k, x in enumerate(zip(*self.records)))
-        else:
-            ints, jv, time = np.zeros((4, 0), np.int64), np.zeros((0, 2)), np.zeros(0)
+            rounds, impulses, times = zip(*self.records)
+            ints, jv, time = np.concatenate(rounds, axis=1), np.concatenate(impulses), np.concatenate(times)
         pairs, walls, count = _summed(ints, jv, time, len(self.p), self.b)
         t = torch.from_numpy
         rough = (t(self.w), t(self.turn)) if self.rough else (None, None)
@@ -348,31 +353,17 @@ def _round(p, v, w, turn, peak, clock, m, r, e, mu, lo, hi, boxed, starts, pi, p
                impulse[k, 1], rough, round_off)
     u, n = len(units), len(m)
     ints, normal, rel_vel, scalars = np.empty((4, u), np.int64), np.empty((u, 2)), np.empty((u, 2)), np.empty((9, u))
-    running, at_pair, walls = np.empty(u, np.int64), 0, np.empty((3, u), np.int64)
-    stopped, n_walls = 0, 0
+    running, walls, stopped, n_pairs, n_walls = np.empty(u, np.int64), np.empty((3, u), np.int64), 0, 0, 0
     for q in range(u):
         s = units[q]
-        a, b = starts[s], starts[s + 1]
-        left = span - clock[s]
+        a, b, left = starts[s], starts[s + 1], span - clock[s]
         if not advance:
             _fly(p, v, w, turn, left, rough, a, b)
             continue
-        t_pair, kp = math.inf, -1
-        for k in range(pair_start[s], pair_start[s + 1]):
-            if candidate[k]:
-                i, j = pi[k], pj[k]
-                t = _pair_time(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], v[j, 0] - v[i, 0], v[j, 1] - v[i, 1],
-                               r[i] + r[j], tol)
-                if t < t_pair:
-                    t_pair, kp = t, k
-        t_wall, wb, ws = math.inf, -1, -1
-        if boxed[s]:
-            for i in range(a, b):
-                t, side = _wall_time(p[i, 0], p[i, 1], v[i, 0], v[i, 1], lo[i, 0], lo[i, 1], hi[i, 0], hi[i, 1], tol)
-                if t < t_wall:
-                    t_wall, wb, ws = t, i, side
+        t_pair, kp, t_wall, wb, ws = _next_contact(p, v, r, lo, hi, boxed[s], a, b, pi, pj, pair_start[s],
+                                                   pair_start[s + 1], candidate, tol)
         t_next = min(t_pair, t_wall)
-        if not t_next <= left:
+        if not t_next <= left:  # none before the frame ends: the scene is done
             _fly(p, v, w, turn, left, rough, a, b)
             clock[s] = span
             continue
@@ -384,18 +375,40 @@ def _round(p, v, w, turn, peak, clock, m, r, e, mu, lo, hi, boxed, starts, pi, p
             i, j = pi[kp], pj[kp]
             dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
             d = max(math.sqrt(dx * dx + dy * dy), 1e-300)
-            _contact(ints, normal, rel_vel, scalars, at_pair, i, j, s, i * n + j, dx / d, dy / d, v[j, 0] - v[i, 0],
+            _contact(ints, normal, rel_vel, scalars, n_pairs, i, j, s, i * n + j, dx / d, dy / d, v[j, 0] - v[i, 0],
                      v[j, 1] - v[i, 1], m[i], m[j], e[i], mu[i], w[i], w[j], r[i], r[j], clock[s])
-            at_pair += 1
+            n_pairs += 1
         else:
             walls[0, n_walls], walls[1, n_walls], walls[2, n_walls] = wb, ws, s
             n_walls += 1
     for q in range(n_walls):  # walls after every pair, as the torch loop concatenates them
         i, side, s = walls[0, q], walls[1, q], walls[2, q]
-        _contact(ints, normal, rel_vel, scalars, at_pair + q, -1, i, s, i * 4 + side, WALL_NORMALS[side, 0],
+        _contact(ints, normal, rel_vel, scalars, n_pairs + q, -1, i, s, i * 4 + side, WALL_NORMALS[side, 0],
                  WALL_NORMALS[side, 1], v[i, 0], v[i, 1], math.inf, m[i], e[i], mu[i], 0.0, w[i], 0.0, r[i], clock[s])
-    k = at_pair + n_walls
+    k = n_pairs + n_walls
     return ints[:, :k].copy(), normal[:k].copy(), rel_vel[:k].copy(), scalars[:, :k].copy(), running[:stopped].copy()
+
+
+@njit(cache=True)
+def _next_contact(p, v, r, lo, hi, boxed, a, b, pi, pj, k0, k1, candidate, tol):
+    """A scene's (bodies a..b−1, pairs k0..k1−1) next contact from now: the earliest candidate pair
+    (time, pair index) and the earliest wall (time, body, side); the lowest index wins a tie, as the
+    torch loop's argmin does. inf and −1 where there is none."""
+    t_pair, kp = math.inf, -1
+    for k in range(k0, k1):
+        if candidate[k]:
+            i, j = pi[k], pj[k]
+            t = _pair_time(p[j, 0] - p[i, 0], p[j, 1] - p[i, 1], v[j, 0] - v[i, 0], v[j, 1] - v[i, 1], r[i] + r[j],
+                           tol)
+            if t < t_pair:
+                t_pair, kp = t, k
+    t_wall, wb, ws = math.inf, -1, -1
+    if boxed:
+        for i in range(a, b):
+            t, side = _wall_time(p[i, 0], p[i, 1], v[i, 0], v[i, 1], lo[i, 0], lo[i, 1], hi[i, 0], hi[i, 1], tol)
+            if t < t_wall:
+                t_wall, wb, ws = t, i, side
+    return t_pair, kp, t_wall, wb, ws
 
 
 @njit(cache=True)
@@ -429,4 +442,4 @@ def _apply(v, w, peak, m, r, first, second, nx, ny, jx, jy, rough, round_off):
     peak[second] = max(peak[second], math.sqrt(v[second, 0] * v[second, 0] + v[second, 1] * v[second, 1]))
 
 
-_stamped(_setup, _summed, _pairs_of, _wall_limits, _bounds, _candidates, _round, _contact, _apply)
+_stamped(_setup, _summed, _pairs_of, _wall_limits, _bounds, _candidates, _round, _next_contact, _contact, _apply)
