@@ -51,7 +51,8 @@ def _rough(scenes, seed):
 
 def _chains():
     three = Scene([[0.0, 0.0], [1.05, 0.0], [2.1, 0.0]], [[4.0, 0.0], [0.0, 0.0], [0.0, 0.0]], [1.0] * 3, [0.5] * 3)
-    wall = Scene([[0.0, 0.0], [1.05, 0.0]], [[5.0, 0.0], [0.0, 0.0]], [1.0, 1.0], [0.5, 0.5], box=(-2.0, -2.0, 1.65, 2.0))
+    wall = Scene([[0.0, 0.0], [1.05, 0.0]], [[5.0, 0.0], [0.0, 0.0]], [1.0, 1.0], [0.5, 0.5],
+                 box=(-2.0, -2.0, 1.65, 2.0))
     cradle = Scene([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]], [[2.0, 0.0], [0.0, 0.0], [0.0, 0.0], [-1.0, 0.0]],
                    [1.0, 2.0, 1.0, 3.0], [0.5] * 4, restitution=0.5)  # touching at t = 0: simultaneous contacts
     return [three, wall, cradle]
@@ -73,7 +74,8 @@ CASES = {
     "walls": lambda: _sampled(5, 8, 14, box=(0.0, 0.0, 10.0, 10.0)),
     "e = 0.5": lambda: _sampled(5, 8, 15, layout="aimed", restitution=(0.5, 0.5)),
     "rough": lambda: _rough(_sampled(5, 6, 16, layout="aimed", restitution=(0.5, 1.0))
-                            + _sampled(5, 4, 17, box=(0.0, 0.0, 10.0, 10.0)) + _sampled(10, 2, 18, layout="pileup"), 19),
+                            + _sampled(5, 4, 17, box=(0.0, 0.0, 10.0, 10.0))
+                            + _sampled(10, 2, 18, layout="pileup"), 19),
     "mixed batch": lambda: (_sampled(5, 4, 22, layout="aimed") + _sampled(20, 2, 23, layout="pileup")
                             + _sampled(5, 3, 24, box=(0.0, 0.0, 10.0, 10.0))),
 }
@@ -118,7 +120,8 @@ def test_each_compiled_frame_ends_where_the_torch_loops_does(case, form, monkeyp
             ours, theirs = sim(state), twin(state)
             assert _worst(ours, theirs) <= SAME
             contacts += theirs.pairs.shape[1] + len(theirs.wall_body)
-            state = replace(state, pos=theirs.pos, vel=theirs.vel, spin=state.spin if theirs.spin is None else theirs.spin)
+            spin = state.spin if theirs.spin is None else theirs.spin
+            state = replace(state, pos=theirs.pos, vel=theirs.vel, spin=spin)
     assert len(calls) == 6 and contacts > 0
 
 
