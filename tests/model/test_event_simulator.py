@@ -15,7 +15,7 @@ import torch
 
 from pignn.model.api import state_from_scenes
 from pignn.model.event_simulator import EventSimulator, LazyContext
-from pignn.model.response import ContactResponse, pair_frame_features
+from pignn.model.response import ContactResponse, pair_frame_features, slip_frame_features
 from pignn.physics.frame_solver import Contacts, eq4_response
 from pignn.physics.scene import Scene
 
@@ -89,9 +89,12 @@ def _head_on(e):
 def test_the_response_conserves_the_pairs_momentum_and_depends_on_e_only_as_input():
     torch.manual_seed(0)
     response = ContactResponse(hidden=16, context=0)
+    with torch.no_grad():  # off the bounds g = β = 1 it starts at, where every e gives the same elastic contact
+        response.head[-1].bias.fill_(0.5)
     for e in (0.3, 1.0):
-        x, *_ = pair_frame_features(_head_on(e))
-        assert float(x[0, 2]) == e  # e is a feature of the network's input
+        x, *_ = slip_frame_features(_head_on(e))
+        assert float(x[0, 4]) == e  # e is a feature of the network's input
+        assert float(pair_frame_features(_head_on(e))[0][0, 2]) == e  # and of the free form's
     j1, j2 = response(_head_on(0.3), None), response(_head_on(1.0), None)
     assert not torch.allclose(j1, j2)  # e reaches the output through the network
     # a network that learned eq. 4 (g = e, tau = 0) reproduces it; random weights do not
