@@ -33,8 +33,9 @@ SUITES = {  # name -> (sampler, scenes)
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus ~0.01
 FLOORS = {
-    # the learned PI-GNN (+experiment=shipped): measured 1.0, 1.0, 1.0, 0.6643, 1.0
-    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.65, "inelastic": 0.99},
+    # the learned PI-GNN (+experiment=shipped, two stages, smooth and rough disks): measured 1.0, 1.0, 1.0, 0.6175,
+    # 1.0 (the smooth-only model before it: 0.6643 in the crowded box)
+    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.605, "inelastic": 0.99},
     # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
     # the paper's own model (+experiment=paper_model, paper_model_finetune, paper_model_rollout, then
@@ -109,3 +110,78 @@ def test_the_hybrid_prior_alone_is_the_exact_engine_frame_by_frame():
             one = prior.rollout(s.with_state_unchecked(t.positions[k], t.velocities[k]), steps=1)
             np.testing.assert_allclose(one.positions[1], t.positions[k + 1], atol=1e-9)
             np.testing.assert_allclose(one.velocities[1], t.velocities[k + 1], atol=1e-9)
+
+
+# --- rough disks and the range of e (the shipped model covers smooth and rough disks, e in [0, 1]) ------------
+ROUGH = dict(layout="aimed", friction=(0.05, 0.8), spin=2.0,
+             mixture=((0.4, {"restitution": ELASTIC}), (0.6, {"restitution": (0.5, 1.0)})))  # DESIGN §6 rough
+ROUGH_SUITES = {
+    "rough_aimed": (SamplerConfig(**ROUGH), 12),
+    "rough_pileup_10": (SamplerConfig(n_bodies=(10,), **ROUGH), 4),
+    "rough_box": (SamplerConfig(n_bodies=(5,), box=(-5.0, -5.0, 5.0, 5.0), **ROUGH), 6),
+}
+# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9657, 0.909 / 0.8775,
+# 0.9273 / 0.866), minus ~0.01
+ROUGH_FLOORS = {"rough_aimed": (0.99, 0.955), "rough_pileup_10": (0.90, 0.865),
+                "rough_box": (0.915, 0.855)}
+
+
+@functools.lru_cache(maxsize=None)
+def rough_suite(name):
+    cfg, count = ROUGH_SUITES[name]
+    scenes = sample_scenes(cfg, count, SEED)
+    return scenes, simulate(scenes, None, "exact")
+
+
+@needs_shipped
+@pytest.mark.parametrize("name", sorted(ROUGH_SUITES))
+def test_the_shipped_model_meets_its_rough_floors(name):
+    """Friction and spin against the exact rough engine: a response that ignores μ, or the slip's
+    spin terms, loses the spins (and with them the positions after oblique contacts)."""
+    scenes, truths = rough_suite(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        preds = load_model().rollout(scenes)
+    metrics = aggregate(scenes, truths, preds)
+    accuracy, spin = ROUGH_FLOORS[name]
+    assert metrics["accuracy"] >= accuracy and metrics["spin_accuracy"] >= spin, (
+        metrics["accuracy"], metrics["spin_accuracy"])
+
+
+def _head_on(e: float, m2: float, speed: float, box=None):
+    from pignn import Scene
+
+    return Scene([[-1.0, 0.0], [1.0, 0.0]], [[speed, 0.0], [-speed, 0.0]], [1.0, m2], [0.5, 0.5],
+                 restitution=e, box=box, steps=20)
+
+
+@needs_shipped
+@pytest.mark.parametrize("m2, speed", [(1.0, 1.0), (3.0, 2.5), (0.3, 0.6)])
+def test_at_e_zero_the_disks_do_not_bounce(m2, speed):
+    """e = 0: the normal separation speed after the hit is at most 1 % of the approach speed."""
+    traj = load_model().rollout(_head_on(0.0, m2, speed))
+    separation = traj.velocities[-1, 1, 0] - traj.velocities[-1, 0, 0]
+    assert abs(separation) <= 0.01 * 2 * speed, separation
+
+
+@needs_shipped
+@pytest.mark.parametrize("e", [0.25, 0.5, 0.75, 1.0])
+def test_the_rebound_follows_e(e):
+    """A head-on hit leaves at e times its approach speed (a response whose rebound ignores e fails)."""
+    traj = load_model().rollout(_head_on(e, 2.0, 1.5))
+    separation = traj.velocities[-1, 1, 0] - traj.velocities[-1, 0, 0]
+    assert abs(separation - e * 3.0) <= 0.02 * 3.0, (separation, e * 3.0)
+
+
+@needs_shipped
+@pytest.mark.parametrize("friction", [0.05, 0.8])
+def test_the_spins_after_an_oblique_hit_follow_the_friction(friction):
+    """The same spinning oblique hit at low and high μ: the exact spins after it differ by far more than
+    0.1 m/s at the rim, and the learned ones follow each (a response that ignores μ fails one of them)."""
+    from pignn import Scene
+
+    scene = Scene([[-1.5, 0.0], [1.5, 0.45]], [[2.0, 0.0], [-1.0, 0.0]], [1.0, 2.5], [0.5, 0.4], restitution=0.9,
+                  friction=friction, angular_velocities=[8.0, -2.0], steps=20)
+    truth, pred = simulate(scene, 20, "exact"), load_model().rollout(scene)
+    rim = np.abs(pred.angular_velocities[-1] - truth.angular_velocities[-1]) * scene.radii
+    assert rim.max() <= 0.1, rim
