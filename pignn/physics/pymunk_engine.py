@@ -185,44 +185,26 @@ def rollout(scene: Scene, steps: int | None = None, preset: str | PymunkSettings
     settings = settings_for(preset, substeps, **overrides)
     steps = scene.steps if steps is None else int(steps)
     space, bodies, contacts = build_space(scene, settings)
-    if scene.is_rough:
-        return _rough_rollout(scene, steps, settings, space, bodies, contacts)
+    rough = scene.is_rough  # only a rough scene's disks turn: its ω and angles are read each frame too
     h = scene.dt / settings.substeps
     pos = np.empty((steps + 1, scene.n, 2))
     vel = np.empty((steps + 1, scene.n, 2))
+    spin = np.empty((steps + 1, scene.n)) if rough else None
+    angle = np.empty((steps + 1, scene.n)) if rough else None
     pos[0], vel[0] = scene.positions, scene.velocities
+    if rough:
+        spin[0], angle[0] = scene.angular_velocities, [b.angle for b in bodies]
     start = time.perf_counter()
     for k in range(1, steps + 1):
         for _ in range(settings.substeps):
             space.step(h)
         pos[k] = [tuple(b.position) for b in bodies]
         vel[k] = [tuple(b.velocity) for b in bodies]
+        if rough:
+            spin[k] = [b.angular_velocity for b in bodies]
+            angle[k] = [b.angle for b in bodies]
     elapsed = time.perf_counter() - start
-    return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0], wall_collisions=contacts[1],
-                      us_per_frame=elapsed / steps * 1e6)
-
-
-def _rough_rollout(scene: Scene, steps: int, settings: PymunkSettings, space: pymunk.Space,
-                   bodies: list, contacts: list) -> Trajectory:
-    """:func:`rollout`'s loop for a rough scene: positions and velocities, plus ω and the angle
-    turned since frame 0, each (steps+1, N). Apart, so that a smooth scene's loop stays as it was."""
-    h = scene.dt / settings.substeps
-    pos = np.empty((steps + 1, scene.n, 2))
-    vel = np.empty((steps + 1, scene.n, 2))
-    spin = np.empty((steps + 1, scene.n))
-    angle = np.empty((steps + 1, scene.n))
-    pos[0], vel[0], spin[0] = scene.positions, scene.velocities, scene.angular_velocities
-    angle0 = np.array([b.angle for b in bodies])
-    start = time.perf_counter()
-    for k in range(1, steps + 1):
-        for _ in range(settings.substeps):
-            space.step(h)
-        pos[k] = [tuple(b.position) for b in bodies]
-        vel[k] = [tuple(b.velocity) for b in bodies]
-        spin[k] = [b.angular_velocity for b in bodies]
-        angle[k] = [b.angle for b in bodies]
-    elapsed = time.perf_counter() - start
-    angle[0] = angle0
-    angle -= angle0
+    if rough:
+        angle -= angle[0]  # the angle turned since frame 0
     return Trajectory(pos, vel, dt=scene.dt, collisions=contacts[0], wall_collisions=contacts[1],
                       us_per_frame=elapsed / steps * 1e6, angular_velocities=spin, angles=angle)
