@@ -56,7 +56,7 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
   radius: [0.3, 0.5]     # m; narrower than the sampler's so that 0.4 packing fits a jittered lattice
   exact_steps: 5         # frames of the exact engine per size (ms per frame = wall / frames)
   repeats: 5             # best of this many (and of at least 1 s of runs) after a warm-up
-  parts: [graphs, solver]  # graphs: the GNN graph kinds above; solver: the frame solver at scale (issue 19)
+  parts: [graphs, solver]  # graphs: the GNN graph kinds above; solver: the frame solver at scale
   solver:                # pignn/benches/solver_scale.py: one big scene, solver beside exact and pymunk-100
     frames: 10
     radius: [0.2, 0.4]   # m
@@ -64,7 +64,7 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
     velocity_sigma: 1.0  # m/s, N(0, σ²) per axis
     crowded_packing: 0.3   # in the box that just encloses the lattice
     sparse_packing: 0.05   # free space
-    scenes: [[1000, crowded], [3000, crowded], [10000, sparse]]   # the issue's three scenes
+    scenes: [[1000, crowded], [3000, crowded], [10000, sparse]]   # the three scale scenes
     scene_engines: [solver, exact, pymunk-100, hybrid]
     sweep_n: [1000, 3000, 10000, 30000]   # crowded and sparse: the fitted exponent
     sweep_engines: [solver, exact]
@@ -73,11 +73,11 @@ scale:                   # suite=scale: one LearnedSimulator frame (no grad) per
     small_scenes: 100    # the per-body reference: this many sparse scenes of small_n disks, one solver batch
     small_n: 10
     target_ratio: 1.5    # 1,000 sparse disks cost at most this × per body
-    max_exponent: 1.1    # issue 39 ("≤ 1.1, kept"; issue 19 asked 1.2)
+    max_exponent: 1.1    # time ∝ N^k over the crowded sweep: k at most this
     pymunk_substeps: 100
     repeats: 5           # best of this many runs (best of 3 once read pymunk-100 40 % slow at 1,000 crowded disks)
     long_s: 5.0          # s; one run past this is enough
-    compiled:            # issue 39: the compiled path (solver) beside the torch path and pymunk-100, side by side
+    compiled:            # the compiled path (solver) beside the torch path and pymunk-100, side by side
       paired_engines: [solver, solver-torch, pymunk-100]   # the three scenes again, round-robin in one child
       ratio_targets: [[1000, crowded, 0.33], [3000, crowded, 0.25], [10000, sparse, 0.05]]   # × pymunk-100's time
       aimed_scenes: 1020   # one batch of aimed scenes (0: no such row)

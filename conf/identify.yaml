@@ -1,4 +1,4 @@
-# The identify room's settings (pignn/identify/config.py): the fit's budget (issue 18) and the held-out
+# The identify room's settings (pignn/identify/config.py): the fit's budget and the held-out
 # observed suite. The same numbers serve pignn.identify(...), its command (python -m pignn.identify
 # ... [screen=K] [starts=K] [iterations=K], conf/cli/identify.yaml) and the evaluation.
 fit:

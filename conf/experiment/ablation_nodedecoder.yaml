@@ -1,8 +1,8 @@
 # @package _global_
 # python -m pignn.train +experiment=ablation_nodedecoder   (the paper's per-node Δv, no prior)
 # The node decoder outputs Δv in the global frame, so its inputs must carry the scene's orientation:
-# with the invariant features every input is rotation-invariant and the decoder is blind (issue 11 §1;
-# config validation refuses that pair). The paper's features [p, v, m, r] / [d, θ] carry it.
+# with the invariant features every input is rotation-invariant and the decoder is blind
+# (config validation refuses that pair). The paper's features [p, v, m, r] / [d, θ] carry it.
 # For Δv in the pair frame instead, use model.decoder=equivariant with the invariant features.
 name: ablation_nodedecoder
 graph:

@@ -5,7 +5,7 @@
 # Trained as learned simulators are (GNS): one-step windows with input noise, outputs in units of
 # the fitted RMS speed (Normaliser.vel_scale), and enough contact-free windows to learn Δv = 0.
 # pignn/pretrained/paper.ckpt: this recipe, then resumed (ckpt_path=.../last.ckpt) with
-# trainer.max_epochs=62 callbacks.early_stopping=null: 62 epochs, test accuracy 0.761 (issue 11).
+# trainer.max_epochs=62 callbacks.early_stopping=null: 62 epochs, test accuracy 0.761.
 defaults:
   - override /graph: full
 name: paper_model

@@ -354,7 +354,7 @@ def collect_sweep(sweep_dirs, run_dir: Path, suites: dict | None = None, n_scene
     """One row per variant of one or more multirun folders (jobs that differ only in seed are pooled).
 
     With ``suites`` every job's tested checkpoint is also scored on each suite against the exact
-    engine (pile-ups: where the issue-11 ablations can matter), ``n_scenes`` scenes each."""
+    engine (pile-ups: where the ablations can matter), ``n_scenes`` scenes each."""
     import yaml
 
     dirs = [sweep_dirs] if isinstance(sweep_dirs, (str, Path)) else list(sweep_dirs)

@@ -102,7 +102,7 @@ def _full_edges(n_per_scene: int, scenes: int = 1) -> int:
     return scenes * n_per_scene * (n_per_scene - 1)
 
 
-SCALE_PARTS = ("graphs", "solver")  # scale.parts: the graph kinds' cost, and the frame solver at scale (issue 19)
+SCALE_PARTS = ("graphs", "solver")  # scale.parts: the graph kinds' cost, and the frame solver at scale
 
 
 def run_scale_bench(cfg: dict, out_dir) -> dict:

@@ -1,4 +1,4 @@
-"""The frame solver at scale (issue 19): one big scene, beside the exact engine and pymunk-100.
+"""The frame solver at scale: one big scene, beside the exact engine and pymunk-100.
 
 ``run_solver_scale(cfg, out_dir)`` takes the plain dict of ``conf/bench.yaml`` (its ``scale.solver``
 block, ``seed``, ``threads``) and writes ``solver_scale.md``, ``solver_scale.json`` and
@@ -12,12 +12,13 @@ each in a forked child (``measuring.in_child``) after a one-frame warm-up there 
 - ``accuracy``: share of body-frames within 0.5 r of the exact engine (``metrics.HEADLINE_TAU``),
   ``max_err`` the largest distance (m), ``penetration`` the deepest overlap / min r over frames.
 
-Rows: the issue's three scenes (solver, exact, pymunk-100, the hybrid model); the N sweep,
+Rows: the three scale scenes (1,000 and 3,000 crowded disks, 10,000 sparse: solver, exact, pymunk-100,
+the hybrid model); the N sweep,
 crowded and sparse (solver, exact), with the exponent of a least-squares fit of log time on log N;
 the 100,000-disk sparse scene (solver, exact); and the per-body reference, ``small_scenes`` scenes
 of ``small_n`` sparse disks in one solver batch, against the 1,000-disk sparse scene.
 
-Issue 39's rows (``compiled``): ``solver`` is the engine as it runs (the compiled path where numba is
+The compiled path's rows (``compiled``): ``solver`` is the engine as it runs (the compiled path where numba is
 installed), ``solver-torch`` the torch frame solver (``solver_engine.rollout(compiled=False)``).
 *paired*: the three scenes again, ``paired_engines`` measured round-robin in one child (each round runs
 every engine once; best of ``repeats`` rounds), so that a ratio of two of them shares the machine's
@@ -43,11 +44,11 @@ from .measuring import in_child, memory_mb, torch_threads
 log = logging.getLogger(__name__)
 
 COLORS = {"solver": "C0", "exact": "C3", "pymunk-100": "C2", "hybrid": "C1", "solver-torch": "C4"}
-PAIRED = ("paired", "aimed")  # the sweeps of issue 39's side-by-side rows
+PAIRED = ("paired", "aimed")  # the sweeps of the side-by-side rows (compiled, torch, pymunk-100)
 
 
-def issue_scene(n: int, kind: str, sc: dict, seed: int) -> Scene:
-    """Issue 19's scene of ``n`` disks; ``kind`` crowded (boxed, packing 0.3) or sparse (free, 0.05)."""
+def scale_scene(n: int, kind: str, sc: dict, seed: int) -> Scene:
+    """The scale scene of ``n`` disks; ``kind`` crowded (boxed, packing 0.3) or sparse (free, 0.05)."""
     packing = float(sc["crowded_packing"] if kind == "crowded" else sc["sparse_packing"])
     rng = np.random.default_rng([seed, n, kind == "crowded"])
     return lattice_scene(n, packing, rng, radius=tuple(sc["radius"]), mass=tuple(sc["mass"]),
@@ -169,7 +170,7 @@ def _measure(sc: dict, seed: int) -> list[dict]:
     frames, rows, done = int(sc["frames"]), [], {}
 
     def point(sweep: str, n: int, kind: str, engines, scenes=None):
-        scenes = scenes or [issue_scene(n, kind, sc, seed)]
+        scenes = scenes or [scale_scene(n, kind, sc, seed)]
         truths = [rollout(s, frames) for s in scenes]
         for engine in engines:
             key = (engine, n, kind, len(scenes))
@@ -185,7 +186,7 @@ def _measure(sc: dict, seed: int) -> list[dict]:
         for n in sc["sweep_n"]:
             point("sweep", int(n), kind, sc["sweep_engines"])
     point("peak", int(sc["peak_n"]), "sparse", sc["sweep_engines"])
-    small = [issue_scene(int(sc["small_n"]), "sparse", sc, seed + 1 + k) for k in range(int(sc["small_scenes"]))]
+    small = [scale_scene(int(sc["small_n"]), "sparse", sc, seed + 1 + k) for k in range(int(sc["small_scenes"]))]
     point("reference", int(sc["small_n"]), "sparse", ["solver"], small)
     if "compiled" in sc:
         rows += _compiled_rows(sc, seed)
@@ -193,13 +194,13 @@ def _measure(sc: dict, seed: int) -> list[dict]:
 
 
 def _compiled_rows(sc: dict, seed: int) -> list[dict]:
-    """Issue 39's rows: the three scenes paired, and the batch of aimed scenes (module docstring)."""
+    """The compiled path's rows: the three scenes paired, and the batch of aimed scenes (module docstring)."""
     from ..data.sampler import SamplerConfig, sample_scenes
     from ..physics.exact import rollout
 
     cc, frames, rows = sc["compiled"], int(sc["frames"]), []
     for n, kind in sc["scenes"]:
-        scenes = [issue_scene(int(n), kind, sc, seed)]
+        scenes = [scale_scene(int(n), kind, sc, seed)]
         rows += [{"sweep": "paired", "kind": kind, "n": int(n), **r}
                  for r in measure_paired(cc["paired_engines"], scenes, [rollout(scenes[0], frames)], sc, frames)]
     count, n, aimed_frames = int(cc["aimed_scenes"]), int(cc["aimed_n"]), int(cc["aimed_frames"])
@@ -228,7 +229,7 @@ def _row(rows, engine, n, kind, scenes=1, sweep=None):
 
 
 def targets(result: dict, sc: dict) -> list[dict]:
-    """Issue 19's targets, each with the measured value and met / missed."""
+    """The scale targets (time against exact and pymunk-100, accuracy, exponent, memory), each with the measured value and met / missed."""
     rows, out = result["rows"], []
     for n, kind in sc["scenes"]:
         mine = _row(rows, "solver", int(n), kind)
@@ -261,7 +262,7 @@ def targets(result: dict, sc: dict) -> list[dict]:
 
 
 def compiled_targets(rows: list[dict], sc: dict) -> list[dict]:
-    """Issue 39's targets from the paired and aimed rows: the solver's time against pymunk-100's on each
+    """The compiled path's targets from the paired and aimed rows: the solver's time against pymunk-100's on each
     scene, and the aimed batch's scene-frames/s (the torch path beside it, for the record)."""
     cc, out = sc["compiled"], []
     for n, kind, goal in cc["ratio_targets"]:
@@ -320,7 +321,7 @@ def _write(result: dict, out_dir: Path) -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     save_figure(fig, out_dir / "solver_scale.png")
-    text = (f"# The frame solver at scale (issue 19)\n\nOne thread, each measurement in a forked child; see "
+    text = (f"# The frame solver at scale\n\nOne thread, each measurement in a forked child; see "
             f"`pignn/benches/solver_scale.py`.\n\n{result['markdown']}\n![time against N](solver_scale.png)\n")
     atomic_write_text(out_dir / "solver_scale.md", text)
     atomic_write_text(out_dir / "solver_scale.json", json.dumps(jsonable(result), indent=2) + "\n")

@@ -20,7 +20,7 @@ import numpy as np
 from ..data.sampler import STREAMS, SamplerConfig, sample_scenes
 from ..physics.quantities import kinetic_energy
 
-ENERGY_DRIFT_TOL = 0.01  # the "drifts more than 1 %"
+ENERGY_DRIFT_TOL = 0.01  # relative: a scene "drifts" once |E(k) − E(0)| / E(0) passes this
 RISE_TOL = 1e-9  # relative to E(0): a frame whose energy passes the frame before's by more has risen
 BOX = (-5.0, -5.0, 5.0, 5.0)  # m
 LAYOUTS = ("box", "aimed")  # 5 disks in the 10 m box (elastic: the hard case), or aimed in free space

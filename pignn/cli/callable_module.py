@@ -1,4 +1,4 @@
-"""One way to make a module both ``python -m`` runnable and callable (issue 20).
+"""One way to make a module both ``python -m`` runnable and callable.
 
 ``pignn.simulate`` and ``pignn.identify`` are each a module that ``python -m`` runs *and* an API
 function of DESIGN §7. Python gives a module no ``__call__``, so the module's class is swapped for a

@@ -21,7 +21,7 @@ def lattice_scene(n: int, packing: float, rng: np.random.Generator, radius: tupl
     """``n`` disks at area fraction ``packing`` on a jittered lattice, radii U(``radius``); a Scene.
 
     Velocities: random headings at speeds U(``speed``), or N(0, ``velocity_sigma``²) per axis when
-    given (issue 19's scenes). ``boxed``: in the box that just encloses the lattice, else free space.
+    given (the scale bench's scenes). ``boxed``: in the box that just encloses the lattice, else free space.
     """
     r = rng.uniform(*radius, size=n)
     kx = math.ceil(math.sqrt(n))

@@ -1,4 +1,4 @@
-"""The baselines of issue 18, each an :class:`Estimate` from the window alone (or with the truth):
+"""The baselines of the observed-scene table, each an :class:`Estimate` from the window alone (or with the truth):
 
 - ``naive``: a two-frame finite-difference velocity, m ∝ r², e = 1;
 - ``true_fd``: the true m and e, the finite-difference velocity;

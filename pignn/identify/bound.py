@@ -1,4 +1,4 @@
-"""A linearised Cramér–Rao reference: what an efficient estimator would score (issue 18's last row).
+"""A linearised Cramér–Rao reference: what an efficient estimator would score (the last row of the observed-scene table).
 
 At the true θ (state at frame H, log m, e) the window's Jacobian J (``solver_model``) gives the
 Fisher information JᵀJ / σ² of positions seen with Gaussian noise σ. An efficient unbiased

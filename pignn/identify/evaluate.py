@@ -2,7 +2,7 @@
                                         [figures=DIR] [checkpoint=PATH] [refine=K] [rotations=K]
                                         [screen=K] [starts=K] [iterations=K]
 
-The table of issue 18 on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
+The observed-scene table on the held-out observed suite (``conf/identify.yaml`` suite: 2, 3, 5 disks,
 H = 10, every disk colliding in the window, 40 forecast frames, σ = 0 / 0.005 / 0.01 / 0.02 m):
 one row per method, and per σ the forecast accuracy, the mean |e error|, the share of colliding
 pairs with their mass ratio within 5 %, and the time per scene in-process (the learned rows read every

@@ -25,7 +25,7 @@ REACH_FRAMES = 0.6  # a pair "touched" if its smallest gap ≤ this × (|v_i| + 
 NOISE_GATE = 4.0  # σ's of gap noise allowed on top
 RAYLEIGH_MEDIAN = float(np.sqrt(2.0 * np.log(2.0)))  # median length of a 2D unit-variance Gaussian
 E_RANGE = (0.05, 1.0)  # a read-off e is clipped into this range
-E_GUESS = 0.75  # e when no contact shows it: the middle of the e the issue asks for, [0.5, 1]
+E_GUESS = 0.75  # e when no contact shows it: the middle of the observed suite's e range, [0.5, 1]
 KINK_GATE = 4.0  # a second difference above this many of its noise σ's is a velocity change
 KINK_FLOOR = 1e-9  # m: ... and above this one when there is no noise (round-off of exact frames)
 TIME_SLACK = 0.25  # frames: a contact time read off noisy incoming lines may fall this far outside its runs
@@ -193,7 +193,7 @@ def last_state(obs: Observation, seen: tuple | None = None,
 
 def last_line_state(obs: Observation, seen: tuple | None = None,
                     readings: list["PairReading"] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """pos, vel (N, 2) at frame H as :func:`last_state` reads them (the line-fit baseline of issue 18)."""
+    """pos, vel (N, 2) at frame H as :func:`last_state` reads them (the line-fit baseline of ``identify.baselines``)."""
     state = last_state(obs, seen, readings)
     return state.pos, state.vel
 

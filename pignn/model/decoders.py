@@ -27,7 +27,7 @@ residual put small spurious impulses on near misses and cost accuracy on larger 
 contacts alike: an elastic head-on contact needs a = −2 cos φ whatever the speed, where with a
 global s a 0.5 m/s contact needs a coefficient six times smaller, and as precise in relative terms,
 as a 3 m/s one (energy error ∝ relative error of a). It is a choice of units, not eq. 4: the MLP
-still has to learn a and b (issue 11, ``+experiment=learned``).
+still has to learn a and b (``+experiment=learned``).
 
 ``form="polar"`` (no prior) writes the pair's relative velocity after the frame, u' (u = dv; dv/2
 for a wall pair, whose ghost mirrors the body), as a direction and a length. The linear form's
@@ -36,13 +36,13 @@ aim = u + s (a n + b tan) gives the direction; a fifth output ℓ gives the leng
 The pair's kinetic energy in its centre-of-mass frame is ½ m_r |u|², so it is kept exactly when
 ℓ = 0 and |aim| ≥ κ|u| (an elastic contact aims at |aim| = |u|): the network has to learn a
 constant (ℓ = 0) and a direction, where the linear form needs (a, b) each to ~0.1 % (measured
-once, README issue 11: a learned 2-body contact was off by more than 1 % in energy in 9–13 % of
+once: a learned 2-body contact was off by more than 1 % in energy in 9–13 % of
 contact frames). Inside
 the core |aim| < κ|u| the map is linear in aim, so a head-on contact's u' moves continuously from
 u to −u as training carries aim through 0 (a pure direction would jump there, with no gradient on
 the way). a = b = ℓ = 0 is J = 0, the zero-initialised start. Still learned, not eq. 4: which
 pairs touch, the direction and the speed ratio (e < 1, chains) come from the MLP; momentum stays
-exact by the same ±J/m structure. Measured (seed 0, 20 epochs, issue 11): compliance 0.976 against
+exact by the same ±J/m structure. Measured (seed 0, 20 epochs): compliance 0.976 against
 0.846 for the linear form, accuracy 0.935 against 0.952 (2 bodies 0.97 against 0.99).
 
 ``node`` (the paper's): Δv_i = s · MLP(h_i)[:2] and Δp_i = s dt MLP(h_i)[2:], in the
@@ -197,7 +197,7 @@ class EquivariantNodeDecoder(nn.Module):
     (s the fitted velocity scale; the −t* term is the impulse decoder's mid-frame correction).
     Outputs live in the pair frame, so with invariant features a rotated scene gives a rotated
     Δv; the coefficients of i and j are not tied, so momentum is NOT exact by construction: it
-    separates "outputs in the pair frame" from "momentum conserved" (issue 11, §3).
+    separates "outputs in the pair frame" from "momentum conserved".
 
     h (N', H), e (2P, H) in the builders' layout [i→j ..., j→i ...], pairs (2, P) →
     Δv (N', 2), Δp (N', 2) float64, and None (no pair impulse).

@@ -7,7 +7,7 @@ same thing whatever the units:
 - velocity_l1: |v̂ − v| / v_scale per body, not squared: its gradient keeps its size as the error
   shrinks, so it keeps pushing a learned contact towards ~0.1 % where the squared term has faded
   (the linear impulse form gets that push from the energy term; the polar form, whose energy is
-  exact, does not: issue 11);
+  exact, does not);
 - energy: |E(v̂) − E(v)| / E_scale per scene (E_scale: the window's initial energy);
 - momentum: |P̂ − P| / Σ m|v| per scene (zero by construction with the impulse decoder);
 - collision: Σ over contact edges of ((r_i + r_j − d_ij)⁺ / min r)², plus wall excursions.
