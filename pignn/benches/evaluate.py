@@ -34,8 +34,7 @@ log = logging.getLogger(__name__)
 CHAOS_OFFSET = 1e-6  # m: the perturbation that defines the chaos floor
 NUDGE_TRIES = 20  # a nudge that makes disks overlap is re-drawn this often before the scene is kept as is
 SUITE_COLUMNS = ("suite", "n_scenes", "accuracy", "accuracy_se", "spin_accuracy", "compliance", "energy_rate",
-                 "momentum_error_max",
-                 "penetration_max", "valid_time", "chaos_floor_accuracy", "chaos_floor_valid_time",
+                 "momentum_error_max", "penetration_max", "valid_time", "chaos_floor_accuracy", "chaos_floor_valid_time",
                  "baseline_scenes", "baseline_model_accuracy", "pymunk100_accuracy", "pymunk1000_accuracy",
                  "n_diverged")
 ROUGH_COLUMNS = ("suite", "n_scenes", "accuracy", "spin_accuracy", "spin_accuracy_se", "spin_error",

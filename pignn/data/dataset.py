@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch_geometric.data import Data, InMemoryDataset
+from torch_geometric.data import Batch, Data, InMemoryDataset
 
 from .generation import SplitSpec, generate_split
 from .sampler import SamplerConfig
@@ -174,11 +174,23 @@ def data_to_scene(d, dt: float = 0.1, source: str = "dataset"):
                  steps=d.pos.shape[1] - 1, dt=dt, source=source, **rough)
 
 
+def rough_scenes(data) -> torch.Tensor:
+    """Which scenes (B,) of a dataset item or a PyG batch of them are rough, as ``Scene.is_rough`` says:
+    μ > 0 or a disk spinning at frame 0 (all False for a split without spins)."""
+    b = data.num_graphs if isinstance(data, Batch) else 1
+    rough = torch.zeros(b, dtype=torch.bool, device=data.pos.device)
+    if "spin" not in data:
+        return rough
+    scene = data.batch if isinstance(data, Batch) else torch.zeros(len(data.pos), dtype=torch.long, device=rough.device)
+    turning = (data.spin[:, 0] != 0) | (data.friction > 0)
+    return rough.index_put((scene[turning],), torch.tensor(True, device=rough.device))
+
+
 def data_to_truth(d, dt: float):
     """The dataset item's frames as a Trajectory (a rough scene's with its spins and angles)."""
     from ..physics.scene import Trajectory
 
-    rough = "spin" in d and bool((d.spin != 0).any() or float(d.friction[0]) > 0)
+    rough = bool(rough_scenes(d)[0])
     return Trajectory(d.pos.transpose(0, 1).numpy(), d.vel.transpose(0, 1).numpy(), dt,
                       angular_velocities=d.spin.transpose(0, 1).numpy() if rough else None,
                       angles=d.angle.transpose(0, 1).numpy() if rough else None)

@@ -11,6 +11,7 @@ from hydra.utils import instantiate
 from torch_geometric.data import Batch
 
 from ..data.datamodule import epoch_seed
+from ..data.dataset import rough_scenes
 from ..model.checkpoint import load_weights, schema_entry, simulator_from_config
 from ..model.simulator import State
 from ..physics.contact_kernel import kinetic_energy, momentum_scale, rotational_energy
@@ -189,11 +190,8 @@ class PIGNNModule(L.LightningModule):
             box = batch.box if torch.isfinite(batch.box).any() else None
             spins = {}
             if "spin" in batch:  # rough data: the spins are scored on its rough scenes
-                first = batch.ptr[:-1]
-                turning = torch.zeros(batch.num_graphs, dtype=torch.bool, device=batch.pos.device).index_put(
-                    (batch.batch[batch.spin[:, 0] != 0],), torch.tensor(True, device=batch.pos.device))
                 spins = {"true_spin": batch.spin.transpose(0, 1), "pred_spin": frames.spin,
-                         "rough": turning | (batch.friction[first] > 0)}
+                         "rough": rough_scenes(batch)}
             metric.update(frames.pos, frames.vel, batch.pos.transpose(0, 1), batch.vel.transpose(0, 1), batch.mass,
                           batch.radius, batch.batch, box, batch.restitution[batch.ptr[:-1]], **spins)
         return {k: float(v) for k, v in metric.compute().items()}
