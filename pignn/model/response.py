@@ -26,6 +26,14 @@ elastic contact repeated ten thousand times does not drift. g ≥ 0 also means a
 a contact still approaching. ``form="free"`` is the earlier response, kept for the checkpoints
 trained with it: g = softplus (unbounded) and a free tangential change τ of the relative velocity.
 
+**Noise at the bounds in training** (``output_noise`` σ, the run config's ``loss.response_noise``).
+In training, (g, β) get N(0, σ²) added before the clamps. A contact whose truth sits on a bound
+(elastic g = 1, a dead stop g = 0, frictionless β = 1) is wrong only when the noise carries its
+output back inside, so the loss pushes the raw output past the bound by a few σ, where inference
+(no noise) gives the bound exactly; inside the bounds the noise averages out. Without it, the raw
+rebounds of elastic contacts scatter about 1 by ~0.002, a fifth of them below, and over the
+thousands of contacts of a long rollout that small loss piles up past 1 % of the energy.
+
 Hard disks have g = e, and β = 1 at μ = 0; rough ones stick or slide (Coulomb: β = 0 or
 1 − 3μ(1 + e) a / |s|). Nothing in here knows that: e and μ enter only as inputs, and the
 mirror (s → −s) and the swap of the two bodies give the same contact by construction.
@@ -119,6 +127,7 @@ class ContactResponse(nn.Module):
         if form not in FORMS:
             raise ValueError(f"model.response must be one of {', '.join(FORMS)}, got {form!r}")
         self.context, self.form, self.use_friction = context, form, use_friction
+        self.output_noise = 0.0  # σ of the training noise on (g, β); set by the trainer (loss.response_noise)
         self.wall = nn.Parameter(torch.zeros(context))
         self.head = nn.Sequential(nn.Linear(CONTACT_DIM[form] + 2 * context, hidden), nn.SiLU(),
                                   nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 2))
@@ -132,6 +141,8 @@ class ContactResponse(nn.Module):
     def _bounded(self, c: Contacts, h: Tensor | None) -> Tensor:
         x, approach, slip = slip_frame_features(c, self.use_friction)
         out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
+        if self.training and self.output_noise > 0:
+            out = out + self.output_noise * torch.randn_like(out)
         rebound, keep = clamp_passing_gradient(out[:, 0], 0.0, 1.0), clamp_passing_gradient(out[:, 1], -1.0, 1.0)
         m_r = c.reduced_mass
         m_slip = tangential_mass(m_r) if c.is_rough else m_r

@@ -112,7 +112,7 @@ SCHEMA = {
     "model.conv": choice(CONVS), "model.response": choice(RESPONSE_FORMS), "model.response_friction": boolean,
     "model.impulse_scale": choice(SCALES), "model.impulse_form": choice(FORMS),
     "model.kinematics": choice(KINEMATICS), "model.prior": boolean, "model.correction": boolean,
-    **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise")}, "loss.augment": boolean,
+    **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise", "response_noise")}, "loss.augment": boolean,
     "optim.lr": number(0, strict_low=True), "optim.weight_decay": number(0),
     "optim.scheduler": choice(SCHEDULERS), "optim.min_lr_ratio": number(0, 1),
     "eval.rollout_scenes": integer(1),

@@ -58,6 +58,8 @@ class PIGNNModule(L.LightningModule):
         self.weights = {"pred": 1.0, **{term: cfg["loss"][term] for term in losses.WEIGHTED_TERMS}}
         self.noise = float(cfg["loss"]["noise"])
         self.augment = bool(cfg["loss"].get("augment", False))  # runs from before the key: off
+        if hasattr(self.sim.decoder, "output_noise"):  # the bounded response's training noise (model/response.py)
+            self.sim.decoder.output_noise = float(cfg["loss"].get("response_noise", 0.0))
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
         self.history: dict = {}

@@ -138,3 +138,70 @@ def test_a_disk_turning_model_rolls_out_a_smooth_scene_with_spins_kept_internall
     state = state_from_scenes(_scenes(False)[:1], rough=sim.turns_disks)
     frames = sim.rollout_frames(state, 3)
     assert frames.spin is not None and frames.spin.shape == (4, 2)
+
+
+def _first_frame_contacts(rough: bool) -> list:
+    """The Contacts batches the frame solver hands the response in the first frame of the scenes above."""
+    state = state_from_scenes(_scenes(rough), rough=True)
+    seen, reference = [], _random_response(0)
+
+    def spy(c):
+        seen.append(c)
+        return reference(c, None)
+
+    with torch.no_grad():
+        fs.resolve_frame(state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch, state.box,
+                         0.1, state.num_scenes, response=spy, spin=state.spin, friction=state.friction)
+    return seen
+
+
+def test_training_noise_acts_only_in_training_and_keeps_energy_from_rising():
+    resp = _random_response(3)
+    contacts = _first_frame_contacts(rough=True)
+    with torch.no_grad():
+        clean = [resp(c, None) for c in contacts]
+        resp.output_noise = 0.5
+        resp.eval()
+        assert all(torch.equal(resp(c, None), j) for c, j in zip(contacts, clean))  # inference: no noise
+        resp.train()
+        torch.manual_seed(0)
+        noisy = [resp(c, None) for c in contacts]
+    assert any(not torch.equal(a, b) for a, b in zip(noisy, clean))
+    torch.manual_seed(1)
+    worst, _ = _worst_gain(resp, rough=True)  # noise goes in before the clamps: still no gain
+    assert worst <= ENERGY_TOL, worst
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_training_noise_pushes_an_elastic_rebound_past_its_bound(noise):
+    # the elastic contacts of the first frame, trained on their outgoing normal speed from a rebound that
+    # starts below 1: without noise the raw output creeps up to 1 and stops there (the gradient vanishes at
+    # the bound), so round-off and any pull of other contacts leave it on either side; with noise σ it moves
+    # a margin past 1, where inference keeps the energy exactly
+    contacts = _first_frame_contacts(rough=False)
+    torch.manual_seed(0)
+    resp = ContactResponse(hidden=8, context=0)
+    with torch.no_grad():
+        for layer in resp.head:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+        resp.head[-1].bias.fill_(0.9)
+    resp.output_noise = noise
+    resp.train()
+    opt = torch.optim.SGD([resp.head[-1].bias], lr=0.05)
+    for _ in range(400):
+        loss = 0.0
+        for c in contacts:
+            elastic = c.restitution == 1.0
+            j_n = dot(resp(c, None), c.normal)
+            u_n = dot(c.rel_vel, c.normal)
+            error = j_n / (c.reduced_mass * u_n) + 2.0  # relative to the elastic truth J_n = −2 m_r u·n
+            loss = loss + (error[elastic] ** 2).sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    raw = resp.head[-1].bias[0].item()
+    if noise == 0.0:
+        assert abs(raw - 1.0) < 1e-3
+    else:
+        assert raw > 1.0 + noise, raw
