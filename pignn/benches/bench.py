@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -307,10 +308,37 @@ def measure_gnn(v: Variant, device: str, scenes, truths, cfg: dict) -> list[dict
                 batch = _replicate(scenes, b)
                 model.rollout(batch, min(steps, 2))  # warm-up at this size
                 seconds, frames = _best(lambda: model.rollout(batch, steps), repeats), b * steps
+            extra = _time_split(v.sim, lambda: model.rollout(batch, steps)) if b > 1 and device == "cpu" else {}
             rows.append(_row(v.name, "gnn", device, b, frames, seconds, metrics, trained=v.trained,
-                             n_diverged=metrics["n_diverged"]))
+                             n_diverged=metrics["n_diverged"], **extra))
     v.sim.to("cpu")
     return rows
+
+
+@contextmanager
+def _time_inside(module: torch.nn.Module):
+    """Seconds spent inside ``module``'s forward calls during the block, as ``spent[0]`` (CPU: synchronous)."""
+    spent, start = [0.0], [0.0]
+    pre = module.register_forward_pre_hook(lambda m, args: start.__setitem__(0, time.perf_counter()))
+    post = module.register_forward_hook(
+        lambda m, args, out: spent.__setitem__(0, spent[0] + time.perf_counter() - start[0]))
+    try:
+        yield spent
+    finally:
+        pre.remove()
+        post.remove()
+
+
+def _time_split(sim, run) -> dict:
+    """Where a learned rollout's time goes, from one more (hooked) run: the shares of message passing
+    (the graph network) and of the decoder (the contact response), and the scene-frames/s the rollout
+    would reach if message passing were its only cost (``network_floor_ratio`` × the row's speed)."""
+    with _time_inside(sim.network) as network, _time_inside(sim.decoder) as decoder:
+        t0 = time.perf_counter()
+        run()
+        total = time.perf_counter() - t0
+    return {"network_share": network[0] / total, "decoder_share": decoder[0] / total,
+            "network_floor_ratio": total / max(network[0], 1e-12)}
 
 
 def add_ratios(rows: list[dict]) -> None:
@@ -462,6 +490,19 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _time_split_lines(rows: list[dict]) -> str:
+    """Where each batched CPU GNN row's time goes (``_time_split``), as a short list; empty if none."""
+    lines = [f"- {r['method']}, batch {r['batch']}: message passing {100 * r['network_share']:.0f} %, the "
+             f"contact response {100 * r['decoder_share']:.0f} %, the rest (graph building, kinematics) "
+             f"{100 * (1 - r['network_share'] - r['decoder_share']):.0f} %; with message passing its only cost "
+             f"it would run at {_sf(r['scene_frames_per_s'] * r['network_floor_ratio'])} scene-frames/s"
+             for r in rows if "network_share" in r]
+    if not lines:
+        return ""
+    return ("\nWhere the learned model's time goes (one more run of the batched rollout with timing hooks "
+            "on the network and the decoder):\n\n" + "\n".join(lines) + "\n")
+
+
 def _plot_points(rows: list[dict]) -> list[dict]:
     """Per method and device its fastest row, and for the GNN its batch-1 row too (same accuracy:
     more points would only pile their labels up)."""
@@ -502,7 +543,7 @@ Batch 1 = one scene at a time ({cfg.get('latency_scenes')} scenes for the GNN an
 Batched rows: one call on B scenes, best of {cfg['repeats']}. "vs corrected pymunk": scene-frames/s over those of the
 fastest corrected pymunk configuration at least as accurate as the row (— where none is).
 
-{result['markdown_table']}
+{result['markdown_table']}{_time_split_lines(result['rows'])}
 ## Verdict
 
 {result['verdict']}

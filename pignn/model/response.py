@@ -112,8 +112,9 @@ class _ClampPassingGradient(torch.autograd.Function):
 
 
 def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
-    """:class:`_ClampPassingGradient`: the value of ``x.clamp(lo, hi)``, the gradient of ``x``."""
-    return _ClampPassingGradient.apply(x, lo, hi)
+    """:class:`_ClampPassingGradient`: the value of ``x.clamp(lo, hi)``, the gradient of ``x``
+    (without a gradient to record, the plain clamp: the same values, without a Function's ~80 µs a call)."""
+    return _ClampPassingGradient.apply(x, lo, hi) if torch.is_grad_enabled() else x.clamp(lo, hi)
 
 
 class ContactResponse(nn.Module):

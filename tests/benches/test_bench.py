@@ -67,6 +67,12 @@ def test_speed_bench_rows_files_and_physics(tmp_path, tiny_variant):
     if not torch.cuda.is_available():
         assert any("GPU" in note and "not measured" in note for note in result["not_measured"])
     assert any("one scene, 50 frames" in k for k in result["targets"])
+    # where the batched GNN's time goes: shares of one hooked run, each in [0, 1], together at most all of it
+    split = by["gnn tiny", 4]
+    assert 0 < split["network_share"] < 1 and 0 < split["decoder_share"] < 1
+    assert split["network_share"] + split["decoder_share"] <= 1
+    assert split["network_floor_ratio"] >= 1 and "network_share" not in by["gnn tiny", 1]
+    assert "Where the learned model's time goes" in md and "gnn tiny, batch 4: message passing" in md
 
 
 def test_speed_bench_without_checkpoint_uses_untrained_model(tmp_path):
