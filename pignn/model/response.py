@@ -27,12 +27,15 @@ a contact still approaching. ``form="free"`` is the earlier response, kept for t
 trained with it: g = softplus (unbounded) and a free tangential change τ of the relative velocity.
 
 **Noise at the bounds in training** (``output_noise`` σ, the run config's ``loss.response_noise``).
-In training, (g, β) get N(0, σ²) added before the clamps. A contact whose truth sits on a bound
-(elastic g = 1, a dead stop g = 0, frictionless β = 1) is wrong only when the noise carries its
-output back inside, so the loss pushes the raw output past the bound by a few σ, where inference
-(no noise) gives the bound exactly; inside the bounds the noise averages out. Without it, the raw
-rebounds of elastic contacts scatter about 1 by ~0.002, a fifth of them below, and over the
-thousands of contacts of a long rollout that small loss piles up past 1 % of the energy.
+In training, a raw output past its bound or within a few σ inside it gets N(0, σ²) before the
+clamp (:func:`noise_at_bounds`); outputs further inside are left alone. A contact whose truth sits
+on a bound (elastic g = 1, a dead stop g = 0, frictionless β = 1) is then wrong in training
+whenever the noise carries its output back inside, so the loss pushes the raw output a few σ past
+the bound, where inference (no noise) gives the bound exactly. Without it, the raw rebounds of
+elastic contacts scatter about 1 by ~0.002, a fifth of them below, and over the thousands of
+contacts of a long rollout that small loss piles up past 1 % of the energy. (Noise only on outputs
+already past a bound does nothing: an output that approaches the bound from inside has a
+vanishing gradient there and never crosses it.)
 
 Hard disks have g = e, and β = 1 at μ = 0; rough ones stick or slide (Coulomb: β = 0 or
 1 − 3μ(1 + e) a / |s|). Nothing in here knows that: e and μ enter only as inputs, and the
@@ -117,6 +120,21 @@ def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
     return _ClampPassingGradient.apply(x, lo, hi) if torch.is_grad_enabled() else x.clamp(lo, hi)
 
 
+# the bounds of the raw outputs (g, β), one row each
+LOWER, UPPER = torch.tensor([0.0, -1.0], dtype=torch.float64), torch.tensor([1.0, 1.0], dtype=torch.float64)
+
+
+BOUND_BAND = 3.0  # σ: the training noise reaches outputs this close to a bound, or past it
+
+
+def noise_at_bounds(out: Tensor, sigma: float) -> Tensor:
+    """Raw outputs (K, 2) of (g, β) with N(0, σ²) added to each one past its bound or within
+    ``BOUND_BAND`` σ inside it; the rest untouched (see the module docstring: noise at the bounds)."""
+    band = BOUND_BAND * sigma
+    near = (out > UPPER.to(out) - band) | (out < LOWER.to(out) + band)
+    return out + sigma * torch.randn_like(out) * near
+
+
 class ContactResponse(nn.Module):
     """Contacts (K) + per-body context (N, H) → impulse on each contact's second body (K, 2), float64.
 
@@ -143,7 +161,7 @@ class ContactResponse(nn.Module):
         x, approach, slip = slip_frame_features(c, self.use_friction)
         out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
         if self.training and self.output_noise > 0:
-            out = out + self.output_noise * torch.randn_like(out)
+            out = noise_at_bounds(out, self.output_noise)
         rebound, keep = clamp_passing_gradient(out[:, 0], 0.0, 1.0), clamp_passing_gradient(out[:, 1], -1.0, 1.0)
         m_r = c.reduced_mass
         m_slip = tangential_mass(m_r) if c.is_rough else m_r
