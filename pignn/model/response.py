@@ -35,7 +35,8 @@ the bound, where inference (no noise) gives the bound exactly. Without it, the r
 elastic contacts scatter about 1 by ~0.002, a fifth of them below, and over the thousands of
 contacts of a long rollout that small loss piles up past 1 % of the energy. (Noise only on outputs
 already past a bound does nothing: an output that approaches the bound from inside has a
-vanishing gradient there and never crosses it.)
+vanishing gradient there and never crosses it. Noise on every output, ``band=None``, also works at
+the bounds, but blurs the outputs inside them too.)
 
 Hard disks have g = e, and β = 1 at μ = 0; rough ones stick or slide (Coulomb: β = 0 or
 1 − 3μ(1 + e) a / |s|). Nothing in here knows that: e and μ enter only as inputs, and the
@@ -124,15 +125,17 @@ def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
 LOWER, UPPER = torch.tensor([0.0, -1.0], dtype=torch.float64), torch.tensor([1.0, 1.0], dtype=torch.float64)
 
 
-BOUND_BAND = 3.0  # σ: the training noise reaches outputs this close to a bound, or past it
+BOUND_BAND = 3.0  # σ: the training noise reaches outputs this close to a bound, or past it (the default)
 
 
-def noise_at_bounds(out: Tensor, sigma: float) -> Tensor:
-    """Raw outputs (K, 2) of (g, β) with N(0, σ²) added to each one past its bound or within
-    ``BOUND_BAND`` σ inside it; the rest untouched (see the module docstring: noise at the bounds)."""
-    band = BOUND_BAND * sigma
-    near = (out > UPPER.to(out) - band) | (out < LOWER.to(out) + band)
-    return out + sigma * torch.randn_like(out) * near
+def noise_at_bounds(out: Tensor, sigma: float, band: float | None = BOUND_BAND) -> Tensor:
+    """Raw outputs (K, 2) of (g, β) with N(0, σ²) added to each one past its bound or within ``band`` σ
+    inside it (``band=None``: to every output); the rest untouched (the module docstring: noise at the bounds)."""
+    noise = sigma * torch.randn_like(out)
+    if band is None:
+        return out + noise
+    near = (out > UPPER.to(out) - band * sigma) | (out < LOWER.to(out) + band * sigma)
+    return out + noise * near
 
 
 class ContactResponse(nn.Module):
@@ -147,6 +150,7 @@ class ContactResponse(nn.Module):
             raise ValueError(f"model.response must be one of {', '.join(FORMS)}, got {form!r}")
         self.context, self.form, self.use_friction = context, form, use_friction
         self.output_noise = 0.0  # σ of the training noise on (g, β); set by the trainer (loss.response_noise)
+        self.noise_band: float | None = BOUND_BAND  # which outputs it reaches (loss.response_noise_band)
         self.wall = nn.Parameter(torch.zeros(context))
         self.head = nn.Sequential(nn.Linear(CONTACT_DIM[form] + 2 * context, hidden), nn.SiLU(),
                                   nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 2))
@@ -161,7 +165,7 @@ class ContactResponse(nn.Module):
         x, approach, slip = slip_frame_features(c, self.use_friction)
         out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
         if self.training and self.output_noise > 0:
-            out = noise_at_bounds(out, self.output_noise)
+            out = noise_at_bounds(out, self.output_noise, self.noise_band)
         rebound, keep = clamp_passing_gradient(out[:, 0], 0.0, 1.0), clamp_passing_gradient(out[:, 1], -1.0, 1.0)
         m_r = c.reduced_mass
         m_slip = tangential_mass(m_r) if c.is_rough else m_r

@@ -13,6 +13,7 @@ from torch_geometric.data import Batch
 from ..data.datamodule import epoch_seed
 from ..data.dataset import rough_scenes
 from ..model.checkpoint import load_weights, schema_entry, simulator_from_config
+from ..model.response import BOUND_BAND
 from ..model.simulator import State
 from ..physics.contact_kernel import kinetic_energy, momentum_scale, rotational_energy
 from ..physics.symmetry import random_turns, turned
@@ -60,6 +61,8 @@ class PIGNNModule(L.LightningModule):
         self.augment = bool(cfg["loss"].get("augment", False))  # runs from before the key: off
         if hasattr(self.sim.decoder, "output_noise"):  # the bounded response's training noise (model/response.py)
             self.sim.decoder.output_noise = float(cfg["loss"].get("response_noise", 0.0))
+            band = cfg["loss"].get("response_noise_band", BOUND_BAND)
+            self.sim.decoder.noise_band = None if band is None else float(band)
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
         self.history: dict = {}

@@ -205,3 +205,14 @@ def test_training_noise_pushes_an_elastic_rebound_past_its_bound(noise):
         assert abs(raw - 1.0) < 1e-3
     else:
         assert raw > 1.0 + noise, raw
+
+
+def test_the_training_noise_reaches_only_outputs_near_or_past_a_bound():
+    from pignn.model.response import noise_at_bounds
+
+    #                 g: inside, near 1, past 1, near 0 | β: inside, past −1, near 1, inside
+    out = torch.tensor([[0.5, 0.0], [0.985, -1.2], [1.3, 0.98], [0.02, 0.4]], dtype=torch.float64)
+    torch.manual_seed(0)
+    moved = noise_at_bounds(out, 0.01) != out
+    assert moved.tolist() == [[False, False], [True, True], [True, True], [True, False]]
+    assert bool((noise_at_bounds(out, 0.01, band=None) != out).all())  # band=None: every output
