@@ -3,7 +3,7 @@
 
 How long a learned rollout stays physical: elastic 5-body scenes in a 10 m box, rolled out far
 past the training horizon, each scored by the first frame at which its energy (translational, plus
-rotational where the rollout spins) drifts more than 1 %, and whether that drift was a gain or a
+rotational where the model turns disks, smooth ones included) drifts more than 1 %, and whether that drift was a gain or a
 loss (``pignn.benches.stability``). Prints one summary line: the frames before a drift (min, median),
 the scenes that never drifted, drifted up and drifted down, the largest gain and loss over the
 whole rollout in %, the diverged rollouts and the seconds.

@@ -8,6 +8,8 @@ conv: transformer        # with attention: transformer (TransformerConv, edge fe
 response: bounded        # kinematics=events: bounded (energy cannot rise at a contact, for any weights; model/response.py)
                          # | free (the earlier response: unbounded rebound, free tangential change)
 response_friction: true  # false: the response does not see μ (an ablation)
+stick_zone: 0.0          # bounded response: raw slip outputs |b| ≤ this give β = 0 exactly (the contact points leave
+                         # without slip), as raw rebounds past 1 give g = 1; 0: none (model/response.py)
 decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv) | equivariant (per-node Δv
                          # summed over its edges in their pair frames: rotation-equivariant, momentum not conserved)
 kinematics: events       # events: the impulse decoder answers each contact inside the frame solver's event loop

@@ -9,7 +9,8 @@ which |E(k) − E(0)| / E(0) exceeds ``ENERGY_DRIFT_TOL``, and by the direction 
 that drift: ``"up"`` (energy gained), ``"down"`` (energy lost), ``"diverged"``
 (the rollout was held after diverging before any drift, or its energy is NaN) or
 None (never drifted). E is translational ½ Σ m |v|², plus rotational ½ Σ I ω²
-where the rollout carries angular velocities.
+where the model turns disks (``rollout(..., all_spins=True)``: a learned response that is frictionless
+only nearly turns smooth disks a little, and the energy that cannot rise counts that spin).
 """
 from __future__ import annotations
 
@@ -72,7 +73,7 @@ def stable_frames(model, frames: int, n_scenes: int, bodies: int, seed: int, res
     cfg = SamplerConfig(n_bodies=(bodies,), steps=frames, restitution=(restitution, restitution), **where)
     scenes = sample_scenes(cfg, n_scenes, [seed, STREAMS["stability"]])
     t0 = time.perf_counter()
-    preds = model.rollout(scenes, steps=frames)
+    preds = model.rollout(scenes, steps=frames, all_spins=True)  # the model's own ω: its energy includes ½ I ω²
     seconds = time.perf_counter() - t0
     firsts, directions, changes = zip(*(first_drift(s, p, frames) for s, p in zip(scenes, preds)))
     rises = sum(bool((np.diff(c) > RISE_TOL).any()) for c in changes)

@@ -67,13 +67,18 @@ class PretrainedModel:
     def dt(self) -> float:
         return self.simulator.dt
 
-    def rollout(self, scene: Scene | Sequence[Scene], steps: int | None = None
+    def rollout(self, scene: Scene | Sequence[Scene], steps: int | None = None, *, all_spins: bool = False
                 ) -> Trajectory | list[Trajectory]:
         """Roll one scene (→ Trajectory) or a list (→ list, batched) for ``steps`` frames
         (default: each scene's own ``steps``). ``Trajectory.diverged`` marks scenes the model
-        stopped trusting. Raises ValueError for a scene whose dt differs from the model's."""
+        stopped trusting. Raises ValueError for a scene whose dt differs from the model's.
+
+        Spins (``angular_velocities``, ``angles``) come for rough scenes; ``all_spins=True`` gives a
+        disk-turning model's spins for smooth scenes too: its learned response is frictionless only as
+        nearly as training made it, so a smooth disk may turn a little, and the energy with ½ I ω² is
+        the one that cannot rise."""
         if isinstance(scene, Scene):
-            return self.rollout([scene], steps)[0]
+            return self.rollout([scene], steps, all_spins=all_spins)[0]
         scenes = list(scene)
         if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0):
             raise ValueError(f"steps must be a positive integer, got {steps!r}")
@@ -83,11 +88,11 @@ class PretrainedModel:
                                  f"with dt = {self.dt:g} s")
         out: list[Trajectory] = []
         for k in range(0, len(scenes), ROLLOUT_CHUNK):
-            out.extend(self._rollout_chunk(scenes[k:k + ROLLOUT_CHUNK], steps))
+            out.extend(self._rollout_chunk(scenes[k:k + ROLLOUT_CHUNK], steps, all_spins))
         return out
 
     @torch.inference_mode()  # the trajectories leave as NumPy: no autograd bookkeeping at all
-    def _rollout_chunk(self, scenes: list[Scene], steps: int | None) -> list[Trajectory]:
+    def _rollout_chunk(self, scenes: list[Scene], steps: int | None, all_spins: bool = False) -> list[Trajectory]:
         want = [s.steps if steps is None else steps for s in scenes]
         state = state_from_scenes(scenes, self.device, self.simulator.turns_disks)
         frames = self.simulator.rollout_frames(state, max(want))
@@ -95,7 +100,7 @@ class PretrainedModel:
         spin = None if frames.spin is None else frames.spin.cpu().numpy()
         angle = None if frames.angle is None else frames.angle.cpu().numpy()
         bounds = np.concatenate([[0], np.cumsum([s.n for s in scenes])])
-        rough = lambda x, s, t, a, b: x[: t + 1, a:b].copy() if s.is_rough else None
+        rough = lambda x, s, t, a, b: x[: t + 1, a:b].copy() if x is not None and (s.is_rough or all_spins) else None
         return [Trajectory(pos[: t + 1, a:b].copy(), vel[: t + 1, a:b].copy(), dt=self.dt, diverged=bool(d),
                            angular_velocities=rough(spin, s, t, a, b), angles=rough(angle, s, t, a, b))
                 for s, t, a, b, d in zip(scenes, want, bounds[:-1], bounds[1:], frames.diverged.tolist())]

@@ -36,6 +36,7 @@ CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "correction"): True,
                        ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear",
                        ("loss", "velocity_l1"): 0.0, ("model", "kinematics"): "frame",
                        ("model", "response"): "free", ("model", "response_friction"): True,
+                       ("model", "stick_zone"): 0.0,
                        ("model", "conv"): "transformer"}
 
 

@@ -26,6 +26,12 @@ elastic contact repeated ten thousand times does not drift. g ≥ 0 also means a
 a contact still approaching. ``form="free"`` is the earlier response, kept for the checkpoints
 trained with it: g = softplus (unbounded) and a free tangential change τ of the relative velocity.
 
+**Exact sticking, if the network says so** (``stick_zone`` δ, ``model.stick_zone``; 0 by default and
+in checkpoints from before it). A raw slip output |b| ≤ δ gives β = 0 exactly (the contact points
+leave without slip), the rest is shrunk onto [−1, 1] as sign(b)(|b| − δ)/(1 − δ): sticking becomes
+a region of outputs, as keeping all the energy is, and not one point the weights approach. This
+is no friction law (nothing says when a contact sticks, or how far it slides), and |β| ≤ 1 still.
+
 **Noise at the bounds in training** (``output_noise`` σ, the run config's ``loss.response_noise``).
 In training, a raw output past its bound or within a few σ inside it gets N(0, σ²) before the
 clamp (:func:`noise_at_bounds`); outputs further inside are left alone. A contact whose truth sits
@@ -128,14 +134,26 @@ LOWER, UPPER = torch.tensor([0.0, -1.0], dtype=torch.float64), torch.tensor([1.0
 BOUND_BAND = 3.0  # σ: the training noise reaches outputs this close to a bound, or past it (the default)
 
 
-def noise_at_bounds(out: Tensor, sigma: float, band: float | None = BOUND_BAND) -> Tensor:
+def noise_at_bounds(out: Tensor, sigma: float, band: float | None = BOUND_BAND, stick_zone: float = 0.0) -> Tensor:
     """Raw outputs (K, 2) of (g, β) with N(0, σ²) added to each one past its bound or within ``band`` σ
-    inside it (``band=None``: to every output); the rest untouched (the module docstring: noise at the bounds)."""
+    inside it, and to each raw slip output within ``band`` σ of the stick zone or inside it (``band=None``:
+    to every output); the rest untouched (the module docstring: noise at the bounds)."""
     noise = sigma * torch.randn_like(out)
     if band is None:
         return out + noise
     near = (out > UPPER.to(out) - band * sigma) | (out < LOWER.to(out) + band * sigma)
+    if stick_zone > 0:
+        near[:, 1] |= out[:, 1].abs() < stick_zone + band * sigma
     return out + noise * near
+
+
+def stick_zone_passing_gradient(b: Tensor, zone: float) -> Tensor:
+    """β from the raw slip output b: 0 where |b| ≤ ``zone``, else sign(b) (|b| − zone) / (1 − zone) (so that
+    b = ±1 still gives ±1), with the gradient of the identity as the clamps have; b itself when zone = 0."""
+    if zone <= 0:
+        return b
+    shrunk = torch.sign(b) * (b.abs() - zone).clamp_min(0.0) / (1.0 - zone)
+    return b + (shrunk - b).detach() if torch.is_grad_enabled() else shrunk
 
 
 class ContactResponse(nn.Module):
@@ -144,11 +162,14 @@ class ContactResponse(nn.Module):
     ``form``: ``bounded`` (energy cannot rise; see the module docstring) or ``free`` (the earlier
     response). ``use_friction=False`` hides μ from the network (an ablation)."""
 
-    def __init__(self, hidden: int = 128, context: int = 128, form: str = "bounded", use_friction: bool = True):
+    def __init__(self, hidden: int = 128, context: int = 128, form: str = "bounded", use_friction: bool = True,
+                 stick_zone: float = 0.0):
         super().__init__()
         if form not in FORMS:
             raise ValueError(f"model.response must be one of {', '.join(FORMS)}, got {form!r}")
-        self.context, self.form, self.use_friction = context, form, use_friction
+        if not 0.0 <= stick_zone < 1.0:
+            raise ValueError(f"model.stick_zone must be in [0, 1), got {stick_zone!r}")
+        self.context, self.form, self.use_friction, self.stick_zone = context, form, use_friction, stick_zone
         self.output_noise = 0.0  # σ of the training noise on (g, β); set by the trainer (loss.response_noise)
         self.noise_band: float | None = BOUND_BAND  # which outputs it reaches (loss.response_noise_band)
         self.wall = nn.Parameter(torch.zeros(context))
@@ -165,8 +186,9 @@ class ContactResponse(nn.Module):
         x, approach, slip = slip_frame_features(c, self.use_friction)
         out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
         if self.training and self.output_noise > 0:
-            out = noise_at_bounds(out, self.output_noise, self.noise_band)
-        rebound, keep = clamp_passing_gradient(out[:, 0], 0.0, 1.0), clamp_passing_gradient(out[:, 1], -1.0, 1.0)
+            out = noise_at_bounds(out, self.output_noise, self.noise_band, self.stick_zone)
+        rebound = clamp_passing_gradient(out[:, 0], 0.0, 1.0)
+        keep = clamp_passing_gradient(stick_zone_passing_gradient(out[:, 1], self.stick_zone), -1.0, 1.0)
         m_r = c.reduced_mass
         m_slip = tangential_mass(m_r) if c.is_rough else m_r
         j_n = m_r * (rebound + 1.0) * approach

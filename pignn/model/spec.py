@@ -39,6 +39,7 @@ class SimulatorSpec:
     impulse_form: str = _key("model.impulse_form")
     response: str = _key("model.response")
     response_friction: bool = _key("model.response_friction")
+    stick_zone: float = _key("model.stick_zone")
     conv: str = _key("model.conv")
     graph_kind: str = _key("graph.kind")
     features: str = _key("graph.features")

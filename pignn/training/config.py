@@ -110,6 +110,7 @@ SCHEMA = {
     "model.hidden": integer(1), "model.layers": integer(0), "model.heads": integer(1),
     "model.attention": boolean, "model.decoder": choice(DECODERS),
     "model.conv": choice(CONVS), "model.response": choice(RESPONSE_FORMS), "model.response_friction": boolean,
+    "model.stick_zone": number(0, 0.5),
     "model.impulse_scale": choice(SCALES), "model.impulse_form": choice(FORMS),
     "model.kinematics": choice(KINEMATICS), "model.prior": boolean, "model.correction": boolean,
     **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise", "response_noise")}, "loss.augment": boolean,

@@ -40,7 +40,7 @@ class _ScaledModel:
     def __init__(self, factors, spin=None, held_from=None):
         self.factors, self.spin, self.held_from = factors, spin, held_from or {}
 
-    def rollout(self, scenes, steps):
+    def rollout(self, scenes, steps, all_spins=False):  # all_spins: its spins are always given
         k = np.arange(steps + 1)
         out = []
         for i, s in enumerate(scenes):
@@ -114,7 +114,7 @@ def test_rollout_energy_adds_half_i_omega_squared():
 class _ExactModel:
     """The exact engine behind the model API: energy never rises from frame to frame."""
 
-    def rollout(self, scenes, steps):
+    def rollout(self, scenes, steps, all_spins=False):
         from pignn.physics.engines import simulate
 
         return simulate(scenes, steps, "exact")
@@ -123,7 +123,7 @@ class _ExactModel:
 class _Pumping(_ExactModel):
     """The exact frames with every velocity after frame 5 scaled by 1.5: a rise past RISE_TOL in each scene."""
 
-    def rollout(self, scenes, steps):
+    def rollout(self, scenes, steps, all_spins=False):
         trajs = super().rollout(scenes, steps)
         for t in trajs:
             t.velocities[6:] *= 1.5

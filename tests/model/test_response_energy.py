@@ -21,9 +21,9 @@ from pignn.physics.neighbours import dot
 ENERGY_TOL = 1e-12  # relative: round-off of one contact
 
 
-def _random_response(seed: int, form: str = "bounded", gain: float = 20.0) -> ContactResponse:
+def _random_response(seed: int, form: str = "bounded", gain: float = 20.0, stick_zone: float = 0.0) -> ContactResponse:
     torch.manual_seed(seed)
-    resp = ContactResponse(hidden=16, context=0, form=form)
+    resp = ContactResponse(hidden=16, context=0, form=form, stick_zone=stick_zone)
     with torch.no_grad():
         resp.head[-1].weight.mul_(gain)
         resp.head[-1].bias.uniform_(-3.0, 3.0)
@@ -73,10 +73,11 @@ def _scenes(rough: bool) -> list[Scene]:
     return scenes
 
 
+@pytest.mark.parametrize("stick_zone", [0.0, 0.1], ids=["no-stick-zone", "stick-zone"])
 @pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
 @pytest.mark.parametrize("seed", range(6))
-def test_no_contact_and_no_frame_gains_energy_for_random_weights(seed, rough):
-    worst, contacts = _worst_gain(_random_response(seed), rough)
+def test_no_contact_and_no_frame_gains_energy_for_random_weights(seed, rough, stick_zone):
+    worst, contacts = _worst_gain(_random_response(seed, stick_zone=stick_zone), rough)
     assert contacts >= 5  # over five frames: single, chain, squeezed and wall contacts
     assert worst <= ENERGY_TOL, worst
 
@@ -216,3 +217,52 @@ def test_the_training_noise_reaches_only_outputs_near_or_past_a_bound():
     moved = noise_at_bounds(out, 0.01) != out
     assert moved.tolist() == [[False, False], [True, True], [True, True], [True, False]]
     assert bool((noise_at_bounds(out, 0.01, band=None) != out).all())  # band=None: every output
+
+
+def test_a_raw_slip_inside_the_stick_zone_sticks_exactly():
+    from pignn.model.response import stick_zone_passing_gradient
+
+    b = torch.tensor([-1.0, -0.3, -0.05, 0.0, 0.049, 0.1, 0.5, 1.0], dtype=torch.float64, requires_grad=True)
+    beta = stick_zone_passing_gradient(b, 0.05)
+    expected = torch.tensor([-1.0, -0.25 / 0.95, 0.0, 0.0, 0.0, 0.05 / 0.95, 0.45 / 0.95, 1.0], dtype=torch.float64)
+    torch.testing.assert_close(beta.detach(), expected, rtol=0, atol=1e-15)
+    beta.sum().backward()
+    assert torch.equal(b.grad, torch.ones_like(b))  # straight through: a contact inside the zone still learns
+    with torch.no_grad():
+        torch.testing.assert_close(stick_zone_passing_gradient(b, 0.05), expected, rtol=0, atol=1e-15)
+    assert stick_zone_passing_gradient(b, 0.0) is b
+
+
+def test_a_rough_contact_whose_slip_output_is_in_the_stick_zone_leaves_without_slip():
+    resp = ContactResponse(hidden=8, context=0, stick_zone=0.1)
+    with torch.no_grad():
+        for layer in resp.head:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+        resp.head[-1].bias.copy_(torch.tensor([0.5, 0.07]))  # g = 0.5, b inside the zone
+    for c in _first_frame_contacts(rough=True):
+        j = resp(c, None)
+        # the slip after the impulse: u·t changes by J_t/m_r, each spin by −r J_t/I (I = ½ m r²: r²/I = 2/m)
+        j_t = dot(j, c.tangent)
+        inv = 1.0 / c.m_second + torch.where(c.is_wall, torch.zeros_like(c.m_first), 1.0 / c.m_first)
+        slip_after = c.slip + j_t * (inv + 2.0 * inv)
+        torch.testing.assert_close(slip_after, torch.zeros_like(slip_after), rtol=0, atol=1e-12)
+
+
+def test_all_spins_gives_the_spins_a_disk_turning_model_gives_a_smooth_scene():
+    # a response that keeps only half the slip turns smooth disks too; rollout(all_spins=True) shows those
+    # spins (the energy that cannot rise counts them), the default keeps a smooth scene's Trajectory smooth
+    from pignn.model.api import PretrainedModel
+
+    sim = EventSimulator(hidden=16, layers=1, heads=2).eval()
+    with torch.no_grad():
+        sim.decoder.head[-1].weight.zero_()
+        sim.decoder.head[-1].bias.copy_(torch.tensor([1.0, 0.5]))  # g = 1, β = 0.5
+    model = PretrainedModel.from_simulator(sim)
+    scene = _scenes(False)[0]  # one oblique contact, smooth
+    assert model.rollout(scene, steps=20).angular_velocities is None
+    turned = model.rollout(scene, steps=20, all_spins=True)
+    assert turned.angular_velocities.shape == (21, 2) and np.abs(turned.angular_velocities[-1]).min() > 0.01
+    energy = 0.5 * (scene.masses * (turned.velocities**2).sum(-1)).sum(-1) \
+        + 0.5 * (scene.inertia * turned.angular_velocities**2).sum(-1)
+    assert (np.diff(energy) <= 1e-12 * energy[0]).all()

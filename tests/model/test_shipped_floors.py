@@ -33,9 +33,10 @@ SUITES = {  # name -> (sampler, scenes)
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus ~0.01
 FLOORS = {
-    # the learned PI-GNN (+experiment=shipped, four stages, smooth and rough disks): measured 1.0, 1.0, 1.0, 0.679,
-    # 1.0 (the smooth-only model before it: 0.6643 in the crowded box)
-    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.665, "inelastic": 0.99},
+    # the learned PI-GNN (+experiment=shipped, five stages, smooth and rough disks): measured 1.0, 1.0, 1.0, 0.6508,
+    # 1.0 (the smooth-only model before it: 0.6643 in the crowded box, whose four scenes are chaotic: on the 200
+    # of pignn.evaluate's crowded suite the shipped model scores 0.6872 against that model's 0.6637, README)
+    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.64, "inelastic": 0.99},
     # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
     # the paper's own model (+experiment=paper_model, paper_model_finetune, paper_model_rollout, then
@@ -120,11 +121,10 @@ ROUGH_SUITES = {
     "rough_pileup_10": (SamplerConfig(n_bodies=(10,), **ROUGH), 4),
     "rough_box": (SamplerConfig(n_bodies=(5,), box=(-5.0, -5.0, 5.0, 5.0), **ROUGH), 6),
 }
-# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9648, 0.884 / 0.828,
-# 0.9167 / 0.8493), minus ~0.01; the model before it measured 0.909 / 0.8775 and 0.9273 / 0.866 on these few
-# scenes, but less on the 200-scene rough suites of pignn.evaluate (README)
-ROUGH_FLOORS = {"rough_aimed": (0.99, 0.955), "rough_pileup_10": (0.87, 0.815),
-                "rough_box": (0.905, 0.84)}
+# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9839, 0.94 / 0.908,
+# 0.9347 / 0.8633), minus ~0.01
+ROUGH_FLOORS = {"rough_aimed": (0.99, 0.97), "rough_pileup_10": (0.93, 0.895),
+                "rough_box": (0.92, 0.85)}
 
 
 @functools.lru_cache(maxsize=None)
