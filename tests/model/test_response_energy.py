@@ -30,6 +30,17 @@ def _random_response(seed: int, form: str = "bounded", gain: float = 20.0, stick
     return resp
 
 
+def _constant_response(rebound: float, slip: float, stick_zone: float = 0.0) -> ContactResponse:
+    """A response whose raw outputs (g, b) are these two numbers for every contact (all weights zero)."""
+    resp = ContactResponse(hidden=8, context=0, stick_zone=stick_zone)
+    with torch.no_grad():
+        for layer in resp.head:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.zero_()
+        resp.head[-1].bias.copy_(torch.tensor([rebound, slip]))
+    return resp
+
+
 def contact_energy_change(c, impulse: torch.Tensor) -> torch.Tensor:
     """ΔE (K,) of each contact's two bodies from the impulse on the second (−on the first): the
     relative motion ½ m_r |u|² and, for rough contacts, ½ I ω² of both (I = ½ m r²; a wall has none)."""
@@ -116,12 +127,7 @@ def _worst_gain(resp: ContactResponse, rough: bool) -> tuple[float, int]:
 
 def test_an_elastic_output_at_the_bound_keeps_the_energy_exactly():
     # weights that put g and β past 1 on every contact: the contact is exactly elastic and frictionless
-    resp = ContactResponse(hidden=8, context=0)
-    with torch.no_grad():
-        for layer in resp.head:
-            if isinstance(layer, torch.nn.Linear):
-                layer.weight.zero_()
-        resp.head[-1].bias.fill_(5.0)
+    resp = _constant_response(5.0, 5.0)
     state = state_from_scenes(_scenes(False), rough=True)
     args = (state.pos, state.vel, state.mass, state.radius, state.restitution, state.batch)
     with torch.no_grad():
@@ -181,12 +187,7 @@ def test_training_noise_pushes_an_elastic_rebound_past_its_bound(noise):
     # a margin past 1, where inference keeps the energy exactly
     contacts = _first_frame_contacts(rough=False)
     torch.manual_seed(0)
-    resp = ContactResponse(hidden=8, context=0)
-    with torch.no_grad():
-        for layer in resp.head:
-            if isinstance(layer, torch.nn.Linear):
-                layer.weight.zero_()
-        resp.head[-1].bias.fill_(0.9)
+    resp = _constant_response(0.9, 0.9)
     resp.output_noise = noise
     resp.train()
     opt = torch.optim.SGD([resp.head[-1].bias], lr=0.05)
@@ -234,12 +235,7 @@ def test_a_raw_slip_inside_the_stick_zone_sticks_exactly():
 
 
 def test_a_rough_contact_whose_slip_output_is_in_the_stick_zone_leaves_without_slip():
-    resp = ContactResponse(hidden=8, context=0, stick_zone=0.1)
-    with torch.no_grad():
-        for layer in resp.head:
-            if isinstance(layer, torch.nn.Linear):
-                layer.weight.zero_()
-        resp.head[-1].bias.copy_(torch.tensor([0.5, 0.07]))  # g = 0.5, b inside the zone
+    resp = _constant_response(0.5, 0.07, stick_zone=0.1)  # g = 0.5, b inside the zone
     for c in _first_frame_contacts(rough=True):
         j = resp(c, None)
         # the slip after the impulse: u·t changes by J_t/m_r, each spin by −r J_t/I (I = ½ m r²: r²/I = 2/m)
