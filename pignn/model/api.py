@@ -100,7 +100,7 @@ class PretrainedModel:
         spin = None if frames.spin is None else frames.spin.cpu().numpy()
         angle = None if frames.angle is None else frames.angle.cpu().numpy()
         bounds = np.concatenate([[0], np.cumsum([s.n for s in scenes])])
-        rough = lambda x, s, t, a, b: x[: t + 1, a:b].copy() if x is not None and (s.is_rough or all_spins) else None
+        spins = lambda x, s, t, a, b: x[: t + 1, a:b].copy() if x is not None and (s.is_rough or all_spins) else None
         return [Trajectory(pos[: t + 1, a:b].copy(), vel[: t + 1, a:b].copy(), dt=self.dt, diverged=bool(d),
-                           angular_velocities=rough(spin, s, t, a, b), angles=rough(angle, s, t, a, b))
+                           angular_velocities=spins(spin, s, t, a, b), angles=spins(angle, s, t, a, b))
                 for s, t, a, b, d in zip(scenes, want, bounds[:-1], bounds[1:], frames.diverged.tolist())]

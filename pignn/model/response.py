@@ -127,8 +127,8 @@ def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
     return _ClampPassingGradient.apply(x, lo, hi) if torch.is_grad_enabled() else x.clamp(lo, hi)
 
 
-# the bounds of the raw outputs (g, β), one row each
-LOWER, UPPER = torch.tensor([0.0, -1.0], dtype=torch.float64), torch.tensor([1.0, 1.0], dtype=torch.float64)
+REBOUND_BOUNDS, SLIP_BOUNDS = (0.0, 1.0), (-1.0, 1.0)  # g ∈ [0, 1], β ∈ [−1, 1]: energy cannot rise
+LOWER, UPPER = (torch.tensor(side, dtype=torch.float64) for side in zip(REBOUND_BOUNDS, SLIP_BOUNDS))
 
 
 BOUND_BAND = 3.0  # σ: the training noise reaches outputs this close to a bound, or past it (the default)
@@ -187,8 +187,8 @@ class ContactResponse(nn.Module):
         out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
         if self.training and self.output_noise > 0:
             out = noise_at_bounds(out, self.output_noise, self.noise_band, self.stick_zone)
-        rebound = clamp_passing_gradient(out[:, 0], 0.0, 1.0)
-        keep = clamp_passing_gradient(stick_zone_passing_gradient(out[:, 1], self.stick_zone), -1.0, 1.0)
+        rebound = clamp_passing_gradient(out[:, 0], *REBOUND_BOUNDS)
+        keep = clamp_passing_gradient(stick_zone_passing_gradient(out[:, 1], self.stick_zone), *SLIP_BOUNDS)
         m_r = c.reduced_mass
         m_slip = tangential_mass(m_r) if c.is_rough else m_r
         j_n = m_r * (rebound + 1.0) * approach
