@@ -10,6 +10,8 @@ response: bounded        # kinematics=events: bounded (energy cannot rise at a c
 response_friction: true  # false: the response does not see μ (an ablation)
 stick_zone: 0.0          # bounded response: raw slip outputs |b| ≤ this give β = 0 exactly (the contact points leave
                          # without slip), as raw rebounds past 1 give g = 1; 0: none (model/response.py)
+response_features: log   # bounded response: log (its inputs also as ln(a/|s|), ln μ, ln(1 + e), so products of them are
+                         # sums for its MLP) | plain (without; checkpoints from before it)
 decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv) | equivariant (per-node Δv
                          # summed over its edges in their pair frames: rotation-equivariant, momentum not conserved)
 kinematics: events       # events: the impulse decoder answers each contact inside the frame solver's event loop

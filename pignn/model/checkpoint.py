@@ -14,6 +14,7 @@ import torch
 
 from .api import PretrainedModel
 from .event_simulator import EventSimulator
+from .response import with_log_inputs
 from .simulator import LearnedSimulator
 from .spec import SimulatorSpec
 
@@ -34,9 +35,9 @@ RENAMED_KEYS = {1: {("model", "residual"): ("model", "correction")}}
 # a checkpoint is filled in; a composed run config holds every key, and conf/ is their one source.
 CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "correction"): True, ("graph", "contact_chain"): False,
                        ("model", "impulse_scale"): "global", ("model", "impulse_form"): "linear",
-                       ("loss", "velocity_l1"): 0.0, ("model", "kinematics"): "frame",
+                       ("loss", "velocity_l1"): 0.0, ("loss", "contact"): 0.0, ("model", "kinematics"): "frame",
                        ("model", "response"): "free", ("model", "response_friction"): True,
-                       ("model", "stick_zone"): 0.0,
+                       ("model", "stick_zone"): 0.0, ("model", "response_features"): "plain",
                        ("model", "conv"): "transformer"}
 
 
@@ -61,9 +62,13 @@ def simulator_from_config(cfg: dict) -> LearnedSimulator:
 
 def load_weights(sim: LearnedSimulator, path) -> None:
     """Fine-tuning: ``sim`` takes a checkpoint's weights and feature statistics. The checkpoint's
-    architecture must be ``sim``'s: a key or shape that differs is refused, naming it."""
-    _, state = read_checkpoint(path)
+    architecture must be ``sim``'s: a key or shape that differs is refused, naming it. One change is
+    bridged: a bounded response with plain features into one with log features
+    (``model.response_features=log``), whose new inputs start at zero weight (the same function)."""
+    cfg, state = read_checkpoint(path)
     own = sim.state_dict()
+    if _gains_log_inputs(cfg, sim):
+        state = with_log_inputs(state)
     differ = sorted(set(own) ^ set(state))
     if differ:
         raise ValueError(f"config: init_from={path} has another architecture (key {differ[0]!r} differs)")
@@ -72,6 +77,12 @@ def load_weights(sim: LearnedSimulator, path) -> None:
             raise ValueError(f"config: init_from={path} has another architecture "
                              f"({key}: {tuple(value.shape)} here {tuple(own[key].shape)})")
     sim.load_state_dict(state)
+
+
+def _gains_log_inputs(cfg: dict, sim: LearnedSimulator) -> bool:
+    model = cfg.get("model") or {}
+    return (isinstance(sim, EventSimulator) and sim.spec.response_features == "log" and model.get("kinematics") == "events"
+            and model.get("response") == "bounded" and model.get("response_features") == "plain")
 
 
 def kinematics_problem(model_cfg: dict) -> str | None:

@@ -57,7 +57,8 @@ class EventSimulator(LearnedSimulator):
     def __init__(self, spec: SimulatorSpec | None = None, **changes):
         super().__init__(spec, **changes)
         self.decoder = ContactResponse(self.spec.hidden, self.spec.hidden, self.spec.response,
-                                       self.spec.response_friction, self.spec.stick_zone)
+                                       self.spec.response_friction, self.spec.stick_zone,
+                                       self.spec.response_features)
         self.compiled = True  # without a gradient, small scenes' rounds compiled (the same frames); False: torch
 
     @property

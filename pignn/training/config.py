@@ -9,7 +9,7 @@ from ..graphs.features import FEATURE_KINDS
 from ..model.checkpoint import KINEMATICS, kinematics_problem
 from ..model.decoders import DECODERS as _DECODERS, FORMS, SCALES
 from ..model.layers import CONVS
-from ..model.response import FORMS as RESPONSE_FORMS
+from ..model.response import FEATURES as RESPONSE_FEATURES, FORMS as RESPONSE_FORMS
 from .losses import WEIGHTED_TERMS
 
 ENGINES = ("pymunk", "exact")
@@ -110,7 +110,7 @@ SCHEMA = {
     "model.hidden": integer(1), "model.layers": integer(0), "model.heads": integer(1),
     "model.attention": boolean, "model.decoder": choice(DECODERS),
     "model.conv": choice(CONVS), "model.response": choice(RESPONSE_FORMS), "model.response_friction": boolean,
-    "model.stick_zone": number(0, 0.5),
+    "model.stick_zone": number(0, 0.5), "model.response_features": choice(RESPONSE_FEATURES),
     "model.impulse_scale": choice(SCALES), "model.impulse_form": choice(FORMS),
     "model.kinematics": choice(KINEMATICS), "model.prior": boolean, "model.correction": boolean,
     **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise", "response_noise")}, "loss.augment": boolean,

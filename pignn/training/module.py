@@ -63,6 +63,8 @@ class PIGNNModule(L.LightningModule):
             self.sim.decoder.output_noise = float(cfg["loss"].get("response_noise", 0.0))
             band = cfg["loss"].get("response_noise_band", BOUND_BAND)
             self.sim.decoder.noise_band = None if band is None else float(band)
+        if self.weights["contact"] > 0 and not hasattr(self.sim.decoder, "on_contact"):
+            raise ValueError("config: loss.contact needs model.kinematics=events (a response that answers each contact)")
         self._noise_gen = torch.Generator().manual_seed(int(cfg["seed"]))  # reseeded every epoch
         self.test_metrics: dict = {}
         self.history: dict = {}
@@ -83,17 +85,19 @@ class PIGNNModule(L.LightningModule):
         p_scale = momentum_scale(state.vel, state.mass, state.batch, batch.num_graphs).clamp_min(1e-12)
         totals = dict.fromkeys(losses.TERMS, 0.0)
         frames = batch.pos.shape[1] - 1
-        for k in range(1, frames + 1):
-            out = self.sim(state)
-            spins = None if state.spin is None else (out.spin, true_spin(batch, k, rough))
-            terms = losses.step_terms(out.pos_raw, out.vel, batch.pos[:, k], batch.vel[:, k], state.mass,
-                                      state.radius, state.batch, batch.num_graphs, out.edge_index,
-                                      state.box, e_scale, p_scale, spins)
-            for name, value in terms.items():
-                totals[name] = totals[name] + value / frames
-            state = State(pos=out.pos, vel=out.vel, mass=state.mass, radius=state.radius,
-                          restitution=state.restitution, batch=state.batch, box=state.box,
-                          spin=out.spin, friction=state.friction)
+        contacts = []  # loss.contact: each answer's distance from the exact engine's, this frame
+        scored = self.weights["contact"] > 0
+        if scored:
+            self.sim.decoder.on_contact = lambda c, impulse: contacts.append(losses.contact_errors(c, impulse))
+        try:
+            for k in range(1, frames + 1):
+                out = self.sim(state)
+                totals["contact"] = totals["contact"] + (torch.cat(contacts).mean() if contacts else 0.0) / frames
+                contacts.clear()
+                state = self._scored_frame(batch, k, out, state, totals, e_scale, p_scale, frames, rough)
+        finally:
+            if scored:
+                self.sim.decoder.on_contact = None
         loss = sum(self.weights[name] * value for name, value in totals.items())
         if stage == "train":
             self._check_finite(totals)
@@ -104,6 +108,18 @@ class PIGNNModule(L.LightningModule):
         self.log(f"{stage}/loss", loss.float(), batch_size=batch.num_graphs, prog_bar=True,
                  on_step=stage == "train", on_epoch=True, sync_dist=True)
         return loss.float()
+
+    def _scored_frame(self, batch, k: int, out, state, totals: dict, e_scale, p_scale, frames: int, rough: bool):
+        """Add frame k's loss terms (of the prediction ``out`` from ``state``) to ``totals``; the next state."""
+        spins = None if state.spin is None else (out.spin, true_spin(batch, k, rough))
+        terms = losses.step_terms(out.pos_raw, out.vel, batch.pos[:, k], batch.vel[:, k], state.mass,
+                                  state.radius, state.batch, batch.num_graphs, out.edge_index,
+                                  state.box, e_scale, p_scale, spins)
+        for name, value in terms.items():
+            totals[name] = totals[name] + value / frames
+        return State(pos=out.pos, vel=out.vel, mass=state.mass, radius=state.radius,
+                     restitution=state.restitution, batch=state.batch, box=state.box,
+                     spin=out.spin, friction=state.friction)
 
     def _turned(self, batch):
         """A copy of the batch with each free-space window turned about the origin, half of them

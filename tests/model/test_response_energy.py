@@ -21,9 +21,10 @@ from pignn.physics.neighbours import dot
 ENERGY_TOL = 1e-12  # relative: round-off of one contact
 
 
-def _random_response(seed: int, form: str = "bounded", gain: float = 20.0, stick_zone: float = 0.0) -> ContactResponse:
+def _random_response(seed: int, form: str = "bounded", gain: float = 20.0, stick_zone: float = 0.0,
+                     features: str = "plain") -> ContactResponse:
     torch.manual_seed(seed)
-    resp = ContactResponse(hidden=16, context=0, form=form, stick_zone=stick_zone)
+    resp = ContactResponse(hidden=16, context=0, form=form, stick_zone=stick_zone, features=features)
     with torch.no_grad():
         resp.head[-1].weight.mul_(gain)
         resp.head[-1].bias.uniform_(-3.0, 3.0)
@@ -84,11 +85,12 @@ def _scenes(rough: bool) -> list[Scene]:
     return scenes
 
 
+@pytest.mark.parametrize("features", ["plain", "log"])
 @pytest.mark.parametrize("stick_zone", [0.0, 0.1], ids=["no-stick-zone", "stick-zone"])
 @pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
 @pytest.mark.parametrize("seed", range(6))
-def test_no_contact_and_no_frame_gains_energy_for_random_weights(seed, rough, stick_zone):
-    worst, contacts = _worst_gain(_random_response(seed, stick_zone=stick_zone), rough)
+def test_no_contact_and_no_frame_gains_energy_for_random_weights(seed, rough, stick_zone, features):
+    worst, contacts = _worst_gain(_random_response(seed, stick_zone=stick_zone, features=features), rough)
     assert contacts >= 5  # over five frames: single, chain, squeezed and wall contacts
     assert worst <= ENERGY_TOL, worst
 
