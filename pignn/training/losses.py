@@ -11,7 +11,7 @@ same thing whatever the units:
 - energy: |E(v̂) − E(v)| / E_scale per scene (E_scale: the window's initial energy);
 - momentum: |P̂ − P| / Σ m|v| per scene (zero by construction with the impulse decoder);
 - collision: Σ over contact edges of ((r_i + r_j − d_ij)⁺ / min r)², plus wall excursions;
-- contact (event models): |J − J*| / (m_r |u|) per contact the learned response answers, J* the exact
+- contact (event models): |J − J*| / (m_r √(|u|² + s²)) per contact the learned response answers, J* the exact
   engine's answer to the same contact (eq. 4 along n, Coulomb along t), averaged over the frame's
   contacts. Truth at the level of one contact, from the exact engine (the data source DESIGN allows
   besides pymunk): a sliding contact is a small share of a frame's bodies, and the trajectory terms
@@ -22,10 +22,12 @@ from __future__ import annotations
 import torch
 
 from ..physics.contact_kernel import eq4_response, kinetic_energy, momentum, rotational_energy, rough_response
+from ..physics.neighbours import dot
 
 VELOCITY_SCALE = 1.0  # m/s: speeds in the default data are 0.5–3 m/s
 TERMS = ("pred", "velocity_l1", "energy", "momentum", "collision", "contact")
 WEIGHTED_TERMS = TERMS[1:]  # each weighted by conf/loss/<term>; pred has weight 1
+CONTACT_SPEED_FLOOR = 0.01  # m/s: below it a contact's relative error means nothing (loss.contact)
 L1_SMOOTH = 1e-6  # m/s: √(|x|² + ε²) − ε has a finite gradient at a zero error
 
 
@@ -75,10 +77,15 @@ def step_terms(pred_pos, pred_vel, true_pos, true_vel, mass, radius, batch, num_
 
 
 def contact_errors(c, impulse: torch.Tensor) -> torch.Tensor:
-    """|J − J*| / (m_r |u|) (K,) of each contact's impulse from the exact engine's answer J* to the same
-    contact (:func:`rough_response`, or eq. 4 for a smooth batch), J* held fixed; smooth at 0 as velocity_l1."""
+    """|J − J*| / (m_r w) (K,) of each contact's impulse from the exact engine's answer J* to the same
+    contact (:func:`rough_response`, or eq. 4 for a smooth batch), J* held fixed; smooth at 0 as velocity_l1.
+
+    w = √(|u|² + s²), floored at CONTACT_SPEED_FLOOR: the contact's speed with its slip. Divided by |u|
+    alone, a disk that spins against a resting neighbour (u ≈ 0, s large) gives an error without bound,
+    and such contacts of a crowded box would be all the term sees."""
     with torch.no_grad():
         exact = rough_response(c) if c.is_rough else eq4_response(c)
-        scale = (c.reduced_mass * c.rel_vel.norm(dim=1)).clamp_min(1e-12)
+        speed2 = dot(c.rel_vel, c.rel_vel) + (c.slip**2 if c.is_rough else 0.0)
+        scale = c.reduced_mass * speed2.sqrt().clamp_min(CONTACT_SPEED_FLOOR)
     miss = ((impulse - exact) ** 2).sum(-1) / scale**2
     return (miss + L1_SMOOTH**2).sqrt() - L1_SMOOTH

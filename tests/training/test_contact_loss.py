@@ -45,9 +45,23 @@ def test_the_exact_answer_scores_zero_and_a_wrong_one_its_relative_distance():
     assert len(exact) == 3 and c.is_rough  # the three scenes' first contacts, answered at once
     torch.testing.assert_close(losses.contact_errors(c, exact), torch.zeros(len(exact), dtype=exact.dtype),
                                rtol=0, atol=1e-9)
-    off = exact + 0.1 * c.reduced_mass[:, None] * c.rel_vel.norm(dim=1, keepdim=True) * c.tangent
+    speed = torch.sqrt((c.rel_vel**2).sum(1) + c.slip**2)  # the contact's speed, slip included
+    off = exact + 0.1 * (c.reduced_mass * speed)[:, None] * c.tangent
     torch.testing.assert_close(losses.contact_errors(c, off), torch.full((len(off),), 0.1, dtype=off.dtype),
                                rtol=0, atol=2e-6)  # the smoothing ε = 1e-6
+
+
+def test_a_disk_spinning_against_a_resting_one_has_a_bounded_error():
+    # touching, at rest relative to each other, one spinning: |u| ≈ 0, the slip 2 m/s
+    scene = Scene([[0.0, 0.0], [1.0 - 1e-9, 0.0]], [[0.0, 0.0], [-1e-7, 0.0]], [1.0, 1.0], [0.5, 0.5],
+                  friction=0.5, angular_velocities=[4.0, 0.0])
+    s = state_from_scenes([scene], rough=True)
+    seen = []
+    fs.resolve_frame(s.pos, s.vel, s.mass, s.radius, s.restitution, s.batch, s.box, 0.1, 1,
+                     response=lambda c: seen.append(c) or torch.zeros_like(c.rel_vel), spin=s.spin, friction=s.friction)
+    c = seen[0]
+    assert float(c.rel_vel.norm()) < 1e-6 and abs(float(c.slip[0])) > 1.9
+    assert float(losses.contact_errors(c, torch.zeros_like(c.rel_vel))) < 0.5  # no impulse: off by at most m_t |s|
 
 
 def test_its_gradient_reaches_the_impulse_and_not_the_answer_it_is_scored_by():
