@@ -3,6 +3,7 @@
 # the two keys below, written once and read by the spec.
 lr: 1.0e-3
 weight_decay: 0.0
+response_lr_scale: 1.0   # the contact response's parameters (the decoder) learn at lr × this; 1: one group
 optimizer:
   _target_: torch.optim.AdamW
   _partial_: true          # the module hands it its parameters

@@ -116,6 +116,7 @@ SCHEMA = {
     **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise", "response_noise")}, "loss.augment": boolean,
     "loss.response_noise_band": optional(number(0)),
     "optim.lr": number(0, strict_low=True), "optim.weight_decay": number(0),
+    "optim.response_lr_scale": number(0, strict_low=True),
     "optim.scheduler": choice(SCHEDULERS), "optim.min_lr_ratio": number(0, 1),
     "eval.rollout_scenes": integer(1),
     "threads": optional(integer(1)),

@@ -263,12 +263,23 @@ class PIGNNModule(L.LightningModule):
                          sync_dist=True)
 
     # --- optimisation -----------------------------------------------------------------
+    def _parameter_groups(self, o: dict):
+        """Every parameter at ``optim.lr``; with ``optim.response_lr_scale`` ≠ 1, the decoder's (the contact
+        response's) in a second group at that many times the lr (its cosine schedule scaled alike)."""
+        scale = float(o.get("response_lr_scale", 1.0))
+        if scale == 1.0:
+            return self.parameters()
+        response = [p for name, p in self.named_parameters() if name.startswith("sim.decoder.")]
+        chosen = {id(p) for p in response}
+        rest = [p for p in self.parameters() if id(p) not in chosen]
+        return [{"params": rest}, {"params": response, "lr": o["lr"] * scale}]
+
     def configure_optimizers(self):
         o = self.cfg["optim"]
         # a checkpoint's config from before the optimiser spec has none: AdamW, as it was then
         spec = o.get("optimizer") or {"_target_": "torch.optim.AdamW", "_partial_": True,
                                        "lr": o["lr"], "weight_decay": o["weight_decay"]}
-        opt = instantiate(spec)(self.parameters())
+        opt = instantiate(spec)(self._parameter_groups(o))
         if o["scheduler"] == "none":
             return opt
         epochs = max(1, int(self.cfg["trainer"].get("max_epochs") or 1))

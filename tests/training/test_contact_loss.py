@@ -105,3 +105,15 @@ def test_the_term_needs_a_response_that_answers_each_contact():
     cfg = compose(TINY + ["loss.contact=1.0", "+experiment=ablation_frame"])
     with pytest.raises(ValueError, match=r"^config: loss.contact needs model.kinematics=events"):
         PIGNNModule(cfg)
+
+
+def test_the_response_can_learn_at_its_own_rate():
+    module = PIGNNModule(compose(TINY + ["optim.lr=0.002", "optim.response_lr_scale=5"]))
+    opt = module.configure_optimizers()["optimizer"]
+    rest, response = opt.param_groups
+    assert rest["lr"] == 0.002 and response["lr"] == pytest.approx(0.01)
+    names = {id(p): n for n, p in module.named_parameters()}
+    assert {names[id(p)].split(".")[1] for p in response["params"]} == {"decoder"}
+    assert len(rest["params"]) + len(response["params"]) == len(list(module.parameters()))
+    plain = PIGNNModule(compose(TINY)).configure_optimizers()["optimizer"]
+    assert len(plain.param_groups) == 1
