@@ -80,8 +80,9 @@ def load_weights(sim: LearnedSimulator, path) -> None:
 
 
 def _gains_log_inputs(cfg: dict, sim: LearnedSimulator) -> bool:
+    """Whether ``sim``'s response reads the log inputs and the checkpoint's (a bounded event response) does not."""
     model = cfg.get("model") or {}
-    return (isinstance(sim, EventSimulator) and sim.spec.response_features == "log" and model.get("kinematics") == "events"
+    return (getattr(sim.decoder, "logs", False) and model.get("kinematics") == "events"
             and model.get("response") == "bounded" and model.get("response_features") == "plain")
 
 

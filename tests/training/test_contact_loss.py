@@ -1,5 +1,5 @@
-"""loss.contact: each contact the learned response answers, scored against the exact engine's answer
-to the same contact (training/losses.py)."""
+"""Training the contact response: loss.contact (each contact it answers, scored against the exact
+engine's answer to the same contact, training/losses.py) and optim.response_lr_scale (its own rate)."""
 from __future__ import annotations
 
 import lightning as L
