@@ -10,6 +10,8 @@ response: bounded        # kinematics=events: bounded (energy cannot rise at a c
 response_friction: true  # false: the response does not see μ (an ablation)
 stick_zone: 0.0          # bounded response: raw slip outputs |b| ≤ this give β = 0 exactly (the contact points leave
                          # without slip), as raw rebounds past 1 give g = 1; 0: none (model/response.py)
+slip_floor: 0.0          # bounded response: β's lower bound: 0 (friction slows a contact's slip or stops it; every raw
+                         # output ≤ 0 sticks exactly) | -1 (it may also reverse the slip; checkpoints from before it)
 response_features: log   # bounded response: log (its inputs also as ln(a/|s|), ln μ, ln(1 + e), so products of them are
                          # sums for its MLP) | plain (without; checkpoints from before it)
 decoder: impulse         # impulse (momentum-conserving by construction) | node (paper's Δv) | equivariant (per-node Δv

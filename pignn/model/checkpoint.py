@@ -38,6 +38,7 @@ CHECKPOINT_UPGRADES = {("model", "prior"): False, ("model", "correction"): True,
                        ("loss", "velocity_l1"): 0.0, ("loss", "contact"): 0.0, ("model", "kinematics"): "frame",
                        ("model", "response"): "free", ("model", "response_friction"): True,
                        ("model", "stick_zone"): 0.0, ("model", "response_features"): "plain",
+                       ("model", "slip_floor"): -1.0,
                        ("model", "conv"): "transformer"}
 
 

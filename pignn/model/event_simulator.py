@@ -58,7 +58,7 @@ class EventSimulator(LearnedSimulator):
         super().__init__(spec, **changes)
         self.decoder = ContactResponse(self.spec.hidden, self.spec.hidden, self.spec.response,
                                        self.spec.response_friction, self.spec.stick_zone,
-                                       self.spec.response_features)
+                                       self.spec.response_features, self.spec.slip_floor)
         self.compiled = True  # without a gradient, small scenes' rounds compiled (the same frames); False: torch
 
     @property

@@ -27,6 +27,16 @@ elastic contact repeated ten thousand times does not drift. g ≥ 0 also means a
 a contact still approaching. ``form="free"`` is the earlier response, kept for the checkpoints
 trained with it: g = softplus (unbounded) and a free tangential change τ of the relative velocity.
 
+**Slip that friction only slows** (``slip_floor``, ``model.slip_floor``; 0 by default, −1 in checkpoints
+from before it). β's lower bound: with 0, β ∈ [0, 1], so a contact can stop the slip of its contact
+points or slow it, never reverse it; every raw slip output at or below 0 gives β = 0 exactly, a half-line
+of outputs rather than a narrow band about one point. With −1, β ∈ [−1, 1]: a contact may also reverse the
+slip (as a superball's does), and sticking is only the raw outputs about 0. Either way |β| ≤ 1, so energy
+still cannot rise. This is a bound, as g ∈ [0, 1] is, not a friction law: nothing says when a contact stops
+its slip, or by how much it slows it; the network says that. Why: refitting the shipped response's head
+alone on the contacts of seed-5 rough rollouts (3,000 steps, scored on seed 6), the β error of the contacts
+that stick fell from 0.013 (β ∈ [−1, 1], stick zone 0.05) to 0.0015, and the mean over all from 0.027 to 0.011.
+
 **Exact sticking, if the network says so** (``stick_zone`` δ, ``model.stick_zone``; 0 by default and
 in checkpoints from before it). A raw slip output |b| ≤ δ gives β = 0 exactly (the contact points
 leave without slip), the rest is shrunk onto [−1, 1] as sign(b)(|b| − δ)/(1 − δ): sticking becomes
@@ -148,21 +158,23 @@ def clamp_passing_gradient(x: Tensor, lo: float, hi: float) -> Tensor:
     return _ClampPassingGradient.apply(x, lo, hi) if torch.is_grad_enabled() else x.clamp(lo, hi)
 
 
-REBOUND_BOUNDS, SLIP_BOUNDS = (0.0, 1.0), (-1.0, 1.0)  # g ∈ [0, 1], β ∈ [−1, 1]: energy cannot rise
-LOWER, UPPER = (torch.tensor(side, dtype=torch.float64) for side in zip(REBOUND_BOUNDS, SLIP_BOUNDS))
+REBOUND_BOUNDS, SLIP_BOUNDS = (0.0, 1.0), (-1.0, 1.0)  # g ∈ [0, 1], β ∈ [−1, 1] at widest: energy cannot rise
 
 
 BOUND_BAND = 3.0  # σ: the training noise reaches outputs this close to a bound, or past it (the default)
 
 
-def noise_at_bounds(out: Tensor, sigma: float, band: float | None = BOUND_BAND, stick_zone: float = 0.0) -> Tensor:
+def noise_at_bounds(out: Tensor, sigma: float, band: float | None = BOUND_BAND, stick_zone: float = 0.0,
+                    slip_floor: float = SLIP_BOUNDS[0]) -> Tensor:
     """Raw outputs (K, 2) of (g, β) with N(0, σ²) added to each one past its bound or within ``band`` σ
-    inside it, and to each raw slip output within ``band`` σ of the stick zone or inside it (``band=None``:
-    to every output); the rest untouched (the module docstring: noise at the bounds)."""
+    inside it (β's lower bound ``slip_floor``), and to each raw slip output within ``band`` σ of the stick zone
+    or inside it (``band=None``: to every output); the rest untouched (the module docstring: noise at the bounds)."""
     noise = sigma * torch.randn_like(out)
     if band is None:
         return out + noise
-    near = (out > UPPER.to(out) - band * sigma) | (out < LOWER.to(out) + band * sigma)
+    lower = out.new_tensor([REBOUND_BOUNDS[0], slip_floor])
+    upper = out.new_tensor([REBOUND_BOUNDS[1], SLIP_BOUNDS[1]])
+    near = (out > upper - band * sigma) | (out < lower + band * sigma)
     if stick_zone > 0:
         near[:, 1] |= out[:, 1].abs() < stick_zone + band * sigma
     return out + noise * near
@@ -185,7 +197,7 @@ class ContactResponse(nn.Module):
     :func:`log_features` to the bounded form's x, ``plain`` (older checkpoints) does not."""
 
     def __init__(self, hidden: int = 128, context: int = 128, form: str = "bounded", use_friction: bool = True,
-                 stick_zone: float = 0.0, features: str = "plain"):
+                 stick_zone: float = 0.0, features: str = "plain", slip_floor: float = SLIP_BOUNDS[0]):
         super().__init__()
         if form not in FORMS:
             raise ValueError(f"model.response must be one of {', '.join(FORMS)}, got {form!r}")
@@ -194,7 +206,10 @@ class ContactResponse(nn.Module):
         self.logs = features == "log" and form == "bounded"  # the free form has no slip to compare with
         if not 0.0 <= stick_zone < 1.0:
             raise ValueError(f"model.stick_zone must be in [0, 1), got {stick_zone!r}")
+        if not SLIP_BOUNDS[0] <= slip_floor <= 0.0:
+            raise ValueError(f"model.slip_floor must be in [-1, 0], got {slip_floor!r}")
         self.context, self.form, self.use_friction, self.stick_zone = context, form, use_friction, stick_zone
+        self.slip_bounds = (float(slip_floor), SLIP_BOUNDS[1])
         self.output_noise = 0.0  # σ of the training noise on (g, β); set by the trainer (loss.response_noise)
         self.noise_band: float | None = BOUND_BAND  # which outputs it reaches (loss.response_noise_band)
         self.on_contact = None  # training: called with (contacts, impulse) after each answer (loss.contact)
@@ -215,9 +230,9 @@ class ContactResponse(nn.Module):
         x, approach, slip = slip_frame_features(c, self.use_friction, self.logs)
         out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
         if self.training and self.output_noise > 0:
-            out = noise_at_bounds(out, self.output_noise, self.noise_band, self.stick_zone)
+            out = noise_at_bounds(out, self.output_noise, self.noise_band, self.stick_zone, self.slip_bounds[0])
         rebound = clamp_passing_gradient(out[:, 0], *REBOUND_BOUNDS)
-        keep = clamp_passing_gradient(stick_zone_passing_gradient(out[:, 1], self.stick_zone), *SLIP_BOUNDS)
+        keep = clamp_passing_gradient(stick_zone_passing_gradient(out[:, 1], self.stick_zone), *self.slip_bounds)
         m_r = c.reduced_mass
         m_slip = tangential_mass(m_r) if c.is_rough else m_r
         j_n = m_r * (rebound + 1.0) * approach

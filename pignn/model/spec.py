@@ -41,6 +41,7 @@ class SimulatorSpec:
     response_friction: bool = _key("model.response_friction")
     stick_zone: float = _key("model.stick_zone")
     response_features: str = _key("model.response_features")
+    slip_floor: float = _key("model.slip_floor")
     conv: str = _key("model.conv")
     graph_kind: str = _key("graph.kind")
     features: str = _key("graph.features")

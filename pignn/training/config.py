@@ -111,6 +111,7 @@ SCHEMA = {
     "model.attention": boolean, "model.decoder": choice(DECODERS),
     "model.conv": choice(CONVS), "model.response": choice(RESPONSE_FORMS), "model.response_friction": boolean,
     "model.stick_zone": number(0, 0.5), "model.response_features": choice(RESPONSE_FEATURES),
+    "model.slip_floor": number(-1, 0),
     "model.impulse_scale": choice(SCALES), "model.impulse_form": choice(FORMS),
     "model.kinematics": choice(KINEMATICS), "model.prior": boolean, "model.correction": boolean,
     **{f"loss.{term}": number(0) for term in (*WEIGHTED_TERMS, "noise", "response_noise")}, "loss.augment": boolean,

@@ -22,18 +22,19 @@ ENERGY_TOL = 1e-12  # relative: round-off of one contact
 
 
 def _random_response(seed: int, form: str = "bounded", gain: float = 20.0, stick_zone: float = 0.0,
-                     features: str = "plain") -> ContactResponse:
+                     features: str = "plain", slip_floor: float = -1.0) -> ContactResponse:
     torch.manual_seed(seed)
-    resp = ContactResponse(hidden=16, context=0, form=form, stick_zone=stick_zone, features=features)
+    resp = ContactResponse(hidden=16, context=0, form=form, stick_zone=stick_zone, features=features,
+                           slip_floor=slip_floor)
     with torch.no_grad():
         resp.head[-1].weight.mul_(gain)
         resp.head[-1].bias.uniform_(-3.0, 3.0)
     return resp
 
 
-def _constant_response(rebound: float, slip: float, stick_zone: float = 0.0) -> ContactResponse:
+def _constant_response(rebound: float, slip: float, stick_zone: float = 0.0, slip_floor: float = -1.0) -> ContactResponse:
     """A response whose raw outputs (g, b) are these two numbers for every contact (all weights zero)."""
-    resp = ContactResponse(hidden=8, context=0, stick_zone=stick_zone)
+    resp = ContactResponse(hidden=8, context=0, stick_zone=stick_zone, slip_floor=slip_floor)
     with torch.no_grad():
         for layer in resp.head:
             if isinstance(layer, torch.nn.Linear):
@@ -92,6 +93,13 @@ def _scenes(rough: bool) -> list[Scene]:
 def test_no_contact_and_no_frame_gains_energy_for_random_weights(seed, rough, stick_zone, features):
     worst, contacts = _worst_gain(_random_response(seed, stick_zone=stick_zone, features=features), rough)
     assert contacts >= 5  # over five frames: single, chain, squeezed and wall contacts
+    assert worst <= ENERGY_TOL, worst
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_no_contact_gains_energy_for_random_weights_with_the_slip_floor_at_zero(seed):
+    worst, contacts = _worst_gain(_random_response(seed, features="log", slip_floor=0.0), rough=True)
+    assert contacts >= 5
     assert worst <= ENERGY_TOL, worst
 
 
@@ -239,11 +247,7 @@ def test_a_raw_slip_inside_the_stick_zone_sticks_exactly():
 def test_a_rough_contact_whose_slip_output_is_in_the_stick_zone_leaves_without_slip():
     resp = _constant_response(0.5, 0.07, stick_zone=0.1)  # g = 0.5, b inside the zone
     for c in _first_frame_contacts(rough=True):
-        j = resp(c, None)
-        # the slip after the impulse: u·t changes by J_t/m_r, each spin by −r J_t/I (I = ½ m r²: r²/I = 2/m)
-        j_t = dot(j, c.tangent)
-        inv = 1.0 / c.m_second + torch.where(c.is_wall, torch.zeros_like(c.m_first), 1.0 / c.m_first)
-        slip_after = c.slip + j_t * (inv + 2.0 * inv)
+        slip_after = _slip_after(c, resp(c, None))  # I = ½ m r²: r²/I = 2/m
         torch.testing.assert_close(slip_after, torch.zeros_like(slip_after), rtol=0, atol=1e-12)
 
 
@@ -264,3 +268,39 @@ def test_all_spins_gives_the_spins_a_disk_turning_model_gives_a_smooth_scene():
     energy = 0.5 * (scene.masses * (turned.velocities**2).sum(-1)).sum(-1) \
         + 0.5 * (scene.inertia * turned.angular_velocities**2).sum(-1)
     assert (np.diff(energy) <= 1e-12 * energy[0]).all()
+
+
+def _slip_after(c, j):
+    """The slip of the contact points after the impulse j: u·t changes by J_t/m_r, each spin by −r J_t/I."""
+    j_t = dot(j, c.tangent)
+    inv = 1.0 / c.m_second + torch.where(c.is_wall, torch.zeros_like(c.m_first), 1.0 / c.m_first)
+    return c.slip + j_t * (inv + 2.0 * inv)
+
+
+@pytest.mark.parametrize("raw", [0.0, -0.3, -5.0])
+def test_with_the_slip_floor_at_zero_every_raw_slip_at_or_below_zero_sticks_exactly(raw):
+    resp = _constant_response(0.5, raw, slip_floor=0.0)
+    for c in _first_frame_contacts(rough=True):
+        slip_after = _slip_after(c, resp(c, None))
+        torch.testing.assert_close(slip_after, torch.zeros_like(slip_after), rtol=0, atol=1e-12)
+
+
+def test_with_the_slip_floor_at_minus_one_a_negative_raw_slip_reverses_the_slip():
+    resp = _constant_response(0.5, -0.25, slip_floor=-1.0)  # β = −0.25 (exact in float32): the points slip back
+    for c in _first_frame_contacts(rough=True):
+        torch.testing.assert_close(_slip_after(c, resp(c, None)), -0.25 * c.slip, rtol=0, atol=1e-12)
+
+
+def test_the_training_noise_reaches_raw_slips_near_the_slip_floor():
+    from pignn.model.response import noise_at_bounds
+
+    out = torch.tensor([[0.5, 0.02], [0.5, -0.2], [0.5, 0.4]], dtype=torch.float64)  # β near 0, past it, inside
+    torch.manual_seed(0)
+    assert (noise_at_bounds(out, 0.01, slip_floor=0.0) != out)[:, 1].tolist() == [True, True, False]
+    assert (noise_at_bounds(out, 0.01, slip_floor=-1.0) != out)[:, 1].tolist() == [False, False, False]
+
+
+@pytest.mark.parametrize("floor", [0.5, -1.5, float("nan")])
+def test_a_slip_floor_outside_minus_one_to_zero_is_refused(floor):
+    with pytest.raises(ValueError, match=r"model.slip_floor must be in \[-1, 0\], got"):
+        ContactResponse(hidden=8, context=0, slip_floor=floor)
