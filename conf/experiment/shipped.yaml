@@ -1,7 +1,8 @@
 # @package _global_
 # python -m pignn.train +experiment=shipped threads=1   (the recipe of pignn/pretrained/pignn.ckpt; the README lists
-# its six stages: lower learning rates, then the response's training noise and stick zone, loss.response_noise and
-# model.stick_zone, then its log-scale inputs, model.response_features=log; the first five ran with =plain)
+# its ten stages: lower learning rates, then the response's training noise and stick zone, loss.response_noise and
+# model.stick_zone, then its log-scale inputs, model.response_features=log, then its slip floor, model.slip_floor=0;
+# the first five ran with response_features=plain, the first six with slip_floor=-1)
 # The default learned model (exact kinematics, learned contact response that cannot create energy), trained on
 # the distribution it is scored on (DESIGN §6), smooth and rough: aimed 2–5 disks, aimed pile-ups of 8–20, the
 # 10 m box and the crowded box, each smooth and with friction and spin (μ U[0, 1], ω N(0, 2²)). e is exactly 1 in

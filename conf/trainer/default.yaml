@@ -1,5 +1,5 @@
 # Handed to lightning.Trainer as is.
-max_epochs: 6              # the main job: validation accuracy is ≥ 0.99 from the first epoch; 6 keep it within 8 min on 2 slow cores
+max_epochs: 6              # the main job: 6 keep it within 8 min on 2 slow cores (its best validation epoch is tested)
 accelerator: auto        # a GPU when there is one (the tests pin cpu); cpu | gpu to choose
 devices: 1
 gradient_clip_val: 1.0   # by total norm; the same norm stops the run on a non-finite gradient (module)

@@ -33,7 +33,7 @@ SUITES = {  # name -> (sampler, scenes)
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus ~0.01
 FLOORS = {
-    # the learned PI-GNN (+experiment=shipped, six stages, smooth and rough disks): measured 1.0, 1.0, 1.0, 0.6577,
+    # the learned PI-GNN (+experiment=shipped, ten stages, smooth and rough disks): measured 1.0, 1.0, 1.0, 0.715,
     # 1.0 (the smooth-only model before it: 0.6643 in the crowded box, whose four scenes are chaotic; pignn.evaluate's
     # 200 crowded scenes, README, compare them better)
     "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.64, "inelastic": 0.99},
@@ -121,10 +121,10 @@ ROUGH_SUITES = {
     "rough_pileup_10": (SamplerConfig(n_bodies=(10,), **ROUGH), 4),
     "rough_box": (SamplerConfig(n_bodies=(5,), box=(-5.0, -5.0, 5.0, 5.0), **ROUGH), 6),
 }
-# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9843, 0.94 / 0.9295,
-# 0.9353 / 0.864), minus ~0.01
-ROUGH_FLOORS = {"rough_aimed": (0.99, 0.97), "rough_pileup_10": (0.93, 0.92),
-                "rough_box": (0.92, 0.85)}
+# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9857, 0.9625 / 0.907,
+# 0.988 / 0.9493), minus ~0.01
+ROUGH_FLOORS = {"rough_aimed": (0.99, 0.975), "rough_pileup_10": (0.95, 0.895),
+                "rough_box": (0.975, 0.935)}
 
 
 @functools.lru_cache(maxsize=None)
@@ -178,13 +178,13 @@ def test_the_rebound_follows_e(e):
 @pytest.mark.parametrize("friction", [0.05, 0.8])
 def test_the_spins_after_an_oblique_hit_follow_the_friction(friction):
     """The same spinning oblique hit at low and high μ: the exact spins after it differ by 0.46 m/s at the
-    rim, and the learned ones follow each to 0.15 m/s, so a response that ignores μ (the same spins at
-    both) is 0.23 m/s off one of them at least. Measured on the shipped model: 0.104 at μ = 0.05 (a
-    sliding contact, its weakest kind: README), 4e-16 at μ = 0.8 (it sticks)."""
+    rim, and the learned ones follow each to 0.1 m/s, so a response that ignores μ (the same spins at
+    both) is 0.23 m/s off one of them at least. Measured on the shipped model: 0.025 at μ = 0.05 (a
+    sliding contact, its weakest kind: README), 2e-16 at μ = 0.8 (it sticks)."""
     from pignn import Scene
 
     scene = Scene([[-1.5, 0.0], [1.5, 0.45]], [[2.0, 0.0], [-1.0, 0.0]], [1.0, 2.5], [0.5, 0.4], restitution=0.9,
                   friction=friction, angular_velocities=[8.0, -2.0], steps=20)
     truth, pred = simulate(scene, 20, "exact"), load_model().rollout(scene)
     rim = np.abs(pred.angular_velocities[-1] - truth.angular_velocities[-1]) * scene.radii
-    assert rim.max() <= 0.15, rim
+    assert rim.max() <= 0.1, rim
