@@ -34,8 +34,9 @@ of outputs rather than a narrow band about one point. With −1, β ∈ [−1, 1
 slip (as a superball's does), and sticking is only the raw outputs about 0. Either way |β| ≤ 1, so energy
 still cannot rise. This is a bound, as g ∈ [0, 1] is, not a friction law: nothing says when a contact stops
 its slip, or by how much it slows it; the network says that. Why: refitting a trained response's head
-(the six-stage model's) alone on the contacts of seed-5 rough rollouts (3,000 steps, scored on seed 6), the β error of the contacts
-that stick fell from 0.013 (β ∈ [−1, 1], stick zone 0.05) to 0.0015, and the mean over all from 0.027 to 0.011.
+(the six-stage model's) alone on the contacts of seed-5 rough rollouts (3,000 steps, scored on seed 6),
+the β error of the contacts that stick fell from 0.013 (β ∈ [−1, 1], stick zone 0.05) to 0.0015, and
+the mean over all from 0.027 to 0.011.
 
 **Exact sticking, if the network says so** (``stick_zone`` δ, ``model.stick_zone``; 0 by default and
 in checkpoints from before it). A raw slip output |b| ≤ δ gives β = 0 exactly (the contact points
