@@ -58,6 +58,13 @@ def contact_energy_change(c, impulse: torch.Tensor) -> torch.Tensor:
     return change
 
 
+def _slip_after(c, j):
+    """The slip of the contact points after the impulse j: u·t changes by J_t/m_r, each spin by −r J_t/I."""
+    j_t = dot(j, c.tangent)
+    inv = 1.0 / c.m_second + torch.where(c.is_wall, torch.zeros_like(c.m_first), 1.0 / c.m_first)
+    return c.slip + j_t * (inv + 2.0 * inv)
+
+
 def _energy(state, spin=None) -> torch.Tensor:
     e = kinetic_energy(state[1], state[2], state[5], int(state[5].max()) + 1)
     if spin is not None:
@@ -268,13 +275,6 @@ def test_all_spins_gives_the_spins_a_disk_turning_model_gives_a_smooth_scene():
     energy = 0.5 * (scene.masses * (turned.velocities**2).sum(-1)).sum(-1) \
         + 0.5 * (scene.inertia * turned.angular_velocities**2).sum(-1)
     assert (np.diff(energy) <= 1e-12 * energy[0]).all()
-
-
-def _slip_after(c, j):
-    """The slip of the contact points after the impulse j: u·t changes by J_t/m_r, each spin by −r J_t/I."""
-    j_t = dot(j, c.tangent)
-    inv = 1.0 / c.m_second + torch.where(c.is_wall, torch.zeros_like(c.m_first), 1.0 / c.m_first)
-    return c.slip + j_t * (inv + 2.0 * inv)
 
 
 @pytest.mark.parametrize("raw", [0.0, -0.3, -5.0])
