@@ -4,7 +4,8 @@ Two kinds share it:
 
 - **run-folder apps** (``train``, ``generate``, ``evaluate``, ``bench``, ``audit``): ``@hydra.main`` as
   Hydra gives it, writing into ``outputs/...``; :func:`one_line_errors` shows their bad input as one line;
-- **key=value commands** (``simulate``, ``predict``, ``stability``, ``identify``, ``identify.evaluate``):
+- **key=value commands** (``simulate``, ``predict``, ``stability``, ``identify``, ``identify.evaluate``,
+  ``export``, ``refit``):
   :func:`command` composes ``conf/cli/NAME.yaml``, which writes no run folder, no ``.hydra/`` and no log
   file and keeps the caller's folder (``conf/cli/no_run_folder.yaml``). Only the config's own keys are
   taken; ``???`` marks a required one.

@@ -53,6 +53,14 @@ def integer(key: str, value) -> int | None:
     return value
 
 
+def positive_number(key: str, value) -> float | None:
+    """A finite number > 0 (``lr=``)."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                              or not 0 < value < float("inf")):
+        _refuse(key, value, "expected a positive number")
+    return None if value is None else float(value)
+
+
 def fraction(key: str, value) -> float | None:
     """A number in [0, 1] (``restitution=``)."""
     if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1):

@@ -240,7 +240,7 @@ def _sample_aimed(cfg: SamplerConfig, rng: np.random.Generator) -> Scene:
 # so that no probe or suite ever scores a model on the scenes of its own training split (and the
 # same seed still gives the same scenes everywhere). The suites of pignn.benches.evaluate use 7 as well,
 # except those that name a ``stream`` of their own (conf/scene_suites/design.yaml: the rough suites).
-STREAMS = {"train": 0, "val": 1, "test": 2, "evaluate": 7, "stability": 11}
+STREAMS = {"train": 0, "val": 1, "test": 2, "evaluate": 7, "stability": 11, "refit": 13, "refit_check": 14}
 
 
 def sample_scenes(cfg: SamplerConfig, count: int, seed: int, start: int = 0) -> list[Scene]:

@@ -191,6 +191,11 @@ def export_checkpoint(src, dst, correction: bool | None = None) -> Path:
     cfg, state = averaged_checkpoint(src) if isinstance(src, (list, tuple)) else read_checkpoint(src)
     if correction is not None:
         cfg["model"]["correction"] = bool(correction)
+    return write_checkpoint(cfg, state, dst)
+
+
+def write_checkpoint(cfg: dict, state: dict, dst) -> Path:
+    """An inference checkpoint of a run config and a simulator ``state_dict`` at ``dst``, written atomically."""
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
     tmp = dst.with_suffix(".tmp")

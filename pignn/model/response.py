@@ -99,6 +99,11 @@ def pair_frame_features(c: Contacts) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     return x, t, approach, sign
 
 
+def slip_mass(c: Contacts) -> Tensor:
+    """The mass of the slip m_t (K,): m_r / 3 for rough uniform disks, m_r for a smooth batch (no disk turns)."""
+    return tangential_mass(c.reduced_mass) if c.is_rough else c.reduced_mass
+
+
 def _mass_share(c: Contacts) -> Tensor:
     """4 m_r/(m₁+m₂): 1 for equal masses, 0 against a wall."""
     share = 4.0 * c.reduced_mass / (c.m_first + c.m_second)
@@ -227,18 +232,27 @@ class ContactResponse(nn.Module):
             self.on_contact(c, impulse)
         return impulse
 
-    def _bounded(self, c: Contacts, h: Tensor | None) -> Tensor:
+    def head_inputs(self, c: Contacts, h: Tensor | None) -> tuple[Tensor, Tensor, Tensor]:
+        """The bounded head's input (K, D) float32 (x and the pair's context), the approach speed a (K,) and the slip s (K,)."""
         x, approach, slip = slip_frame_features(c, self.use_friction, self.logs)
-        out = self.head(torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1)).double()
+        return torch.cat([x.float(), self._context(c, h, len(x), x.device)], dim=1), approach, slip
+
+    def bounded_impulse(self, out: Tensor, approach: Tensor, slip: Tensor, m_r: Tensor, m_slip: Tensor,
+                        normal: Tensor, tangent: Tensor) -> Tensor:
+        """The impulse on each second body (K, 2) from the head's raw outputs (K, 2) float64: (g, β) bounded (with the
+        training noise at the bounds while training), u_n' = g a and s' = β s, J = m_r (g + 1) a n + m_slip (β − 1) s t."""
         if self.training and self.output_noise > 0:
             out = noise_at_bounds(out, self.output_noise, self.noise_band, self.stick_zone, self.slip_bounds[0])
         rebound = clamp_passing_gradient(out[:, 0], *REBOUND_BOUNDS)
         keep = clamp_passing_gradient(stick_zone_passing_gradient(out[:, 1], self.stick_zone), *self.slip_bounds)
-        m_r = c.reduced_mass
-        m_slip = tangential_mass(m_r) if c.is_rough else m_r
         j_n = m_r * (rebound + 1.0) * approach
         j_t = m_slip * (keep - 1.0) * slip
-        return j_n[:, None] * c.normal + j_t[:, None] * c.tangent
+        return j_n[:, None] * normal + j_t[:, None] * tangent
+
+    def _bounded(self, c: Contacts, h: Tensor | None) -> Tensor:
+        inputs, approach, slip = self.head_inputs(c, h)
+        m_r = c.reduced_mass
+        return self.bounded_impulse(self.head(inputs).double(), approach, slip, m_r, slip_mass(c), c.normal, c.tangent)
 
     def _free(self, c: Contacts, h: Tensor | None) -> Tensor:
         x, t, approach, sign = pair_frame_features(c)

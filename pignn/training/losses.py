@@ -83,9 +83,19 @@ def contact_errors(c, impulse: torch.Tensor) -> torch.Tensor:
     w = √(|u|² + s²), floored at CONTACT_SPEED_FLOOR: the contact's speed with its slip. Divided by |u|
     alone, a disk that spins against a resting neighbour (u ≈ 0, s large) gives an error without bound,
     and such contacts of a crowded box would be all the term sees."""
+    return contact_miss(impulse, *exact_contact_answer(c))
+
+
+def exact_contact_answer(c) -> tuple[torch.Tensor, torch.Tensor]:
+    """(J* (K, 2), m_r w (K,)) of :func:`contact_errors`: the exact engine's answer to each contact and the
+    impulse scale its error is measured in, without a gradient."""
     with torch.no_grad():
         exact = rough_response(c) if c.is_rough else eq4_response(c)
         speed2 = dot(c.rel_vel, c.rel_vel) + (c.slip**2 if c.is_rough else 0.0)
-        scale = c.reduced_mass * speed2.sqrt().clamp_min(CONTACT_SPEED_FLOOR)
+        return exact, c.reduced_mass * speed2.sqrt().clamp_min(CONTACT_SPEED_FLOOR)
+
+
+def contact_miss(impulse: torch.Tensor, exact: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """|J − J*| / scale (K,), smooth at 0 (:func:`contact_errors`)."""
     miss = ((impulse - exact) ** 2).sum(-1) / scale**2
     return (miss + L1_SMOOTH**2).sqrt() - L1_SMOOTH
