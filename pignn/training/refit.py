@@ -75,9 +75,10 @@ def response_of(model: PretrainedModel) -> ContactResponse:
     return response
 
 
-def record_contacts(model: PretrainedModel, scenes: list) -> tuple[RecordedContacts, list]:
-    """Roll ``scenes`` out with ``model``: every contact its response answered, and the trajectories (the same as
-    ``model.rollout(scenes)``: the recording answers each contact as the response's own forward does)."""
+def record_contacts(model: PretrainedModel, scenes: list, frames: int | None = None) -> tuple[RecordedContacts, list]:
+    """Roll ``scenes`` out with ``model`` (``frames`` each; None: each scene's own): every contact its response
+    answered, and the trajectories (the same as ``model.rollout(scenes, frames)``: the recording answers each
+    contact as the response's own forward does)."""
     response = response_of(model)
     parts: list[dict] = []
 
@@ -94,7 +95,7 @@ def record_contacts(model: PretrainedModel, scenes: list) -> tuple[RecordedConta
     response.eval()  # no training noise in the rollout: the contacts are the ones inference meets
     response.forward = answer  # an instance attribute: the module's own forward is back after ``del``
     try:
-        trajectories = model.rollout(scenes)
+        trajectories = model.rollout(scenes, frames)
     finally:
         del response.forward
         response.train(was_training)
@@ -166,17 +167,19 @@ def training_scenes(cfg: dict, seed: int):
 
 
 def refit_response(model: PretrainedModel, draw, rounds: int, scenes: int, steps: int, lr: float, batch: int,
-                   seed: int, noise: float, progress: bool = True, on_round=None) -> list[dict]:
+                   seed: int, noise: float, progress: bool = True, on_round=None, frames: int | None = None) -> list[dict]:
     """Refit ``model``'s response head in place, ``rounds`` times (module docstring), on the scenes of
     ``draw(stream, k, count)`` (:func:`training_scenes`, or the CLI's suites): ``scenes`` of the ``refit`` stream a
     round, and half as many of ``refit_check`` held out. One dict a round: its contacts and the held-out scores
     before and after (``contact_error``, ``rebound_error``, ``slip_ratio_error``), each also handed to
-    ``on_round`` as the round ends."""
+    ``on_round`` as the round ends. ``frames``: how far each fitted scene is rolled out (None: its own steps;
+    further, the contacts of long rollouts join, such as the grazing ones a box gathers over time).
+    The held-out scenes keep their own steps."""
     response = response_of(model)
     held_out = draw("refit_check", 0, max(1, int(scenes * CHECK_SHARE)))
     history = []
     for round_ in range(rounds):
-        fitted, _ = record_contacts(model, draw("refit", round_, scenes))
+        fitted, _ = record_contacts(model, draw("refit", round_, scenes), frames)
         before = contact_scores(response, record_contacts(model, held_out)[0])
         loss = fit_head(response, fitted, steps, lr, batch, seed + round_, noise, progress)
         after = contact_scores(response, record_contacts(model, held_out)[0])

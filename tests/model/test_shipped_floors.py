@@ -33,10 +33,11 @@ SUITES = {  # name -> (sampler, scenes)
 SEED = 2026
 # accuracy@0.5r against the exact engine, measured on these suites at shipping time, minus ~0.01
 FLOORS = {
-    # the learned PI-GNN (+experiment=shipped, ten stages, smooth and rough disks): measured 1.0, 1.0, 1.0, 0.715,
-    # 1.0 (the smooth-only model before it: 0.6643 in the crowded box, whose four scenes are chaotic; pignn.evaluate's
-    # 200 crowded scenes, README, compare them better)
-    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.64, "inelastic": 0.99},
+    # the learned PI-GNN (+experiment=shipped, ten stages, then pignn.refit; smooth and rough disks): measured 1.0,
+    # 1.0, 1.0, 0.6342, 1.0 (the tenth stage before the refit: 0.715 in the crowded box, the smooth-only model before
+    # it 0.6643; these four crowded scenes are chaotic, and pignn.evaluate's 200, README, compare them better:
+    # 0.6931 against 0.7079)
+    "pignn.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.99, "crowded_box": 0.62, "inelastic": 0.99},
     # the frame solver with its learned correction fitted to pymunk: measured 1.0, 0.998, 0.9667, 0.5182, 1.0
     "hybrid.ckpt": {"aimed": 0.99, "box": 0.99, "pileup_10": 0.955, "crowded_box": 0.505, "inelastic": 0.99},
     # the paper's own model (+experiment=paper_model, paper_model_finetune, paper_model_rollout, then
@@ -121,10 +122,10 @@ ROUGH_SUITES = {
     "rough_pileup_10": (SamplerConfig(n_bodies=(10,), **ROUGH), 4),
     "rough_box": (SamplerConfig(n_bodies=(5,), box=(-5.0, -5.0, 5.0, 5.0), **ROUGH), 6),
 }
-# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9857, 0.9625 / 0.907,
-# 0.988 / 0.9493), minus ~0.01
-ROUGH_FLOORS = {"rough_aimed": (0.99, 0.975), "rough_pileup_10": (0.95, 0.895),
-                "rough_box": (0.975, 0.935)}
+# accuracy and spin accuracy of pignn.ckpt on these suites at shipping time (measured 1.0 / 0.9991, 0.9975 / 0.957,
+# 0.994 / 1.0), minus ~0.01
+ROUGH_FLOORS = {"rough_aimed": (0.99, 0.99), "rough_pileup_10": (0.985, 0.945),
+                "rough_box": (0.984, 0.99)}
 
 
 @functools.lru_cache(maxsize=None)
@@ -179,8 +180,8 @@ def test_the_rebound_follows_e(e):
 def test_the_spins_after_an_oblique_hit_follow_the_friction(friction):
     """The same spinning oblique hit at low and high μ: the exact spins after it differ by 0.46 m/s at the
     rim, and the learned ones follow each to 0.1 m/s, so a response that ignores μ (the same spins at
-    both) is 0.23 m/s off one of them at least. Measured on the shipped model: 0.025 at μ = 0.05 (a
-    sliding contact, its weakest kind: README), 2e-16 at μ = 0.8 (it sticks)."""
+    both) is 0.23 m/s off one of them at least. Measured on the shipped model: 0.005 at μ = 0.05 (a
+    sliding contact; the tenth stage before the refit: 0.025), 2e-16 at μ = 0.8 (it sticks)."""
     from pignn import Scene
 
     scene = Scene([[-1.5, 0.0], [1.5, 0.45]], [[2.0, 0.0], [-1.0, 0.0]], [1.0, 2.5], [0.5, 0.4], restitution=0.9,

@@ -22,7 +22,7 @@ def shipped():
     return cfg
 
 
-def _damaged(slip_shift: float = 0.15):
+def _damaged(slip_shift: float = 0.2):
     """The shipped model with its raw slip output raised by ``slip_shift``: too little friction on every contact."""
     model = load_model(SHIPPED)
     with torch.no_grad():
@@ -125,7 +125,7 @@ def test_refit_bad_input_is_one_line_and_writes_nothing(tmp_path):
     _one_line_error(_run("pignn.refit", f"checkpoint={SHIPPED}", f"out={out}", "suites=[rough_aimed,moon]"),
                     "pignn.refit", "unknown suite 'moon'")
     _one_line_error(_run("pignn.refit", f"checkpoint={SHIPPED}", f"out={out}", "scenes_from=pymunk"),
-                    "pignn.refit", "scenes_from=pymunk: must be one of suites, training")
+                    "pignn.refit", "scenes_from=pymunk: must be one of suites, training, both")
     assert list(tmp_path.iterdir()) == []
 
 
