@@ -41,7 +41,7 @@ SOURCES = ("suites", "training", "both")
 def main(args: dict) -> None:
     import torch
 
-    from pignn.model.checkpoint import load_model, read_checkpoint, write_checkpoint
+    from pignn.model.checkpoint import load_model, write_checkpoint
     from pignn.training.refit import refit_response, response_of, round_line
 
     src = values.path("checkpoint", args["checkpoint"], SUFFIXES)
@@ -61,9 +61,9 @@ def main(args: dict) -> None:
         torch.set_num_threads(threads)
     source = values.choice("scenes_from", args["scenes_from"], SOURCES)
     suites = _suites(args["suites"]) if source != "training" else None
-    cfg, _ = read_checkpoint(src)
     model = load_model(src)
     response_of(model)  # refused before any rollout if it has no bounded response
+    cfg = dict(model.config)  # the run config, as read (and upgraded) with the weights
     if noise is None:
         noise = float((cfg.get("loss") or {}).get("response_noise") or 0.0)
     draw = _draws(source, cfg, suites, seed)

@@ -6,9 +6,10 @@ sliding contact is a small share of them; what is left after it is a per-contact
 β and g. Pile-ups of 20 rough disks amplify that much (the exact law with N(0, 0.003²) noise on β inside the
 model's own loop scores 0.943 there, not 1.000). A refit round closes in on it directly:
 
-1. draw scenes from the checkpoint's own training distribution (``data``, the stream ``refit``: no split
-   draws from it) and roll the model out, recording every contact it answers, with the head's input (the
-   contact in its pair frame and both bodies' graph context) as the rollout computed it;
+1. draw scenes (``python -m pignn.refit``: by default of the DESIGN §6 suites; :func:`training_scenes`: of the
+   checkpoint's own training distribution), from the stream ``refit``, which no split or suite draws from, and
+   roll the model out, recording every contact it answers, with the head's input (the contact in its pair
+   frame and both bodies' graph context) as the rollout computed it;
 2. label each contact with the exact engine's answer to that same contact, J* (``loss.contact``'s label:
    eq. 4 along n, Coulomb along t), and fit the head alone to it (Adam, cosine schedule, the loss
    |J − J*| / (m_r w) of :func:`~pignn.training.losses.contact_errors`, with the run's training noise at
@@ -85,11 +86,12 @@ def record_contacts(model: PretrainedModel, scenes: list, frames: int | None = N
     def answer(c, h):
         inputs, approach, slip = response.head_inputs(c, h)
         exact, scale = exact_contact_answer(c)
-        parts.append(dict(inputs=inputs, approach=approach, slip=slip, m_r=c.reduced_mass, m_slip=slip_mass(c),
+        m_slip = slip_mass(c)
+        parts.append(dict(inputs=inputs, approach=approach, slip=slip, m_r=c.reduced_mass, m_slip=m_slip,
                           normal=c.normal, tangent=c.tangent, exact=exact, scale=scale, restitution=c.restitution,
                           rough=torch.full_like(slip, c.is_rough, dtype=torch.bool)))
-        return response.bounded_impulse(response.head(inputs).double(), approach, slip, c.reduced_mass,
-                                        parts[-1]["m_slip"], c.normal, c.tangent)
+        return response.bounded_impulse(response.head(inputs).double(), approach, slip, c.reduced_mass, m_slip,
+                                        c.normal, c.tangent)
 
     was_training = response.training
     response.eval()  # no training noise in the rollout: the contacts are the ones inference meets
@@ -177,10 +179,11 @@ def refit_response(model: PretrainedModel, draw, rounds: int, scenes: int, steps
     The held-out scenes keep their own steps."""
     response = response_of(model)
     held_out = draw("refit_check", 0, max(1, int(scenes * CHECK_SHARE)))
+    after = contact_scores(response, record_contacts(model, held_out)[0])
     history = []
     for round_ in range(rounds):
         fitted, _ = record_contacts(model, draw("refit", round_, scenes), frames)
-        before = contact_scores(response, record_contacts(model, held_out)[0])
+        before = after  # the model the last round left, on the same held-out scenes
         loss = fit_head(response, fitted, steps, lr, batch, seed + round_, noise, progress)
         after = contact_scores(response, record_contacts(model, held_out)[0])
         history.append({"round": round_ + 1, "fitted_contacts": len(fitted), "loss": loss,
